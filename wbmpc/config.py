@@ -1,0 +1,236 @@
+"""YAML task configs: a strict schema (pydantic v2) and a loader that reports every problem.
+
+Every model forbids unknown keys and rejects NaN / infinity. The YAML loader rejects duplicate
+keys and reads scientific notation such as ``1e-3`` as a number (plain YAML 1.1 reads it as a
+string). Units are in the field descriptions; ``docs/config.md`` documents every key.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from pathlib import Path
+from typing import Annotated, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .errors import ConfigError
+
+__all__ = [
+    "ExperimentConfig",
+    "TrajectoryConfig",
+    "load_config",
+    "config_hash",
+]
+
+PositiveFloat = Annotated[float, Field(gt=0)]
+Vector3 = tuple[float, float, float]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+class MPCConfig(_Strict):
+    """Horizon, rates and solver iteration control of the MPC."""
+
+    horizon: PositiveFloat = Field(2.0, description="prediction horizon T [s]")
+    steps: int = Field(20, ge=1, description="number of shooting stages N over the horizon")
+    rate_hz: PositiveFloat = Field(100.0, description="MPC replanning rate [Hz]")
+    policy_rate_hz: PositiveFloat = Field(250.0, description="affine policy evaluation rate [Hz]")
+    twist_frame: Literal["world", "base"] = "world"
+    terminal_weight: float = Field(1.0, ge=0, description="weight of the last node's state cost")
+    max_iterations: int = Field(1, ge=1, description="solver iterations per MPC update (1 = RTI)")
+    tolerance: PositiveFloat = 1e-6
+    line_search: bool = False
+
+
+class WeightsConfig(_Strict):
+    """The paper's lambda_0..3 and R (eq. 4); defaults are the paper's."""
+
+    end_effector: float = Field(10.0, ge=0)
+    joint_position: float = Field(1e-3, ge=0)
+    joint_velocity: float = Field(1e-3, ge=0)
+    base_collision: float = Field(1e-3, ge=0)
+    input: tuple[float, ...] = Field((1.0,) * 8, description="diagonal of R")
+
+
+class BarrierConfig(_Strict):
+    delta: PositiveFloat = Field(0.1, description="relaxed-barrier threshold delta")
+    joint_margin: float = Field(0.0, ge=0, description="joint position limit margin [rad]")
+
+
+class BaseCollisionConfig(_Strict):
+    margin: float = Field(0.05, ge=0, description="clearance added to the footprint [m]")
+    sigma: PositiveFloat = Field(10.0, description="scale of the constraint functions")
+    reach: PositiveFloat | None = Field(None, description="override of the robot's reach [m]")
+
+
+class SimulationConfig(_Strict):
+    engine: Literal["kinematic"] = "kinematic"
+    seed: int = 0
+
+
+class LineConfig(_Strict):
+    start: Vector3
+    end: Vector3
+    speed: PositiveFloat = Field(0.1, description="cruise speed [m/s]")
+    ramp_time: float = Field(1.5, ge=0, description="speed ramp-up / ramp-down time [s]")
+    run_up: bool = Field(True, description="ramp the speed outside the scored line")
+
+    @model_validator(mode="after")
+    def _nonzero(self):
+        if sum((a - b) ** 2 for a, b in zip(self.start, self.end)) == 0:
+            raise ValueError("line start and end coincide (zero-length trajectory)")
+        return self
+
+
+class CircleConfig(_Strict):
+    center: Vector3
+    radius: PositiveFloat
+    axis_1: Vector3 = (0.0, 1.0, 0.0)
+    axis_2: Vector3 = (0.0, 0.0, 1.0)
+    speed: PositiveFloat = 0.1
+    ramp_time: float = Field(1.5, ge=0)
+    turns: PositiveFloat = 1.0
+
+
+class WaypointConfig(_Strict):
+    time: float = Field(ge=0, description="[s] from the start of the waypoint segment")
+    position: Vector3
+    quaternion: tuple[float, float, float, float] | None = Field(
+        None, description="(x, y, z, w); default: the initial end-effector orientation")
+
+
+class TrajectoryConfig(_Strict):
+    """One task: an approach from the initial pose, then the recorded path, then a hold.
+
+    Positions are offsets [m] from the initial end-effector position along the initial base
+    heading axes (x forward, y left, z up) when ``frame`` is ``relative`` (the paper's
+    experiment), or world coordinates when ``world``. Orientation: the initial end-effector
+    orientation unless a waypoint gives one.
+    """
+
+    name: str = Field(min_length=1)
+    frame: Literal["relative", "world"] = "relative"
+    approach_time: float = Field(4.0, ge=0, description="minimum-jerk approach to the start [s]")
+    settle_time: float = Field(0.5, ge=0, description="hold at the start before recording [s]")
+    tail_time: float = Field(1.0, ge=0, description="hold at the end [s]")
+    line: LineConfig | None = None
+    circle: CircleConfig | None = None
+    waypoints: list[WaypointConfig] | None = None
+
+    @model_validator(mode="after")
+    def _exactly_one(self):
+        given = [k for k in ("line", "circle", "waypoints") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(f"give exactly one of line, circle, waypoints (got {given or 'none'})")
+        if self.waypoints is not None:
+            if len(self.waypoints) < 2:
+                raise ValueError("waypoints needs at least two entries")
+            times = [w.time for w in self.waypoints]
+            if times[0] != 0 or any(b <= a for a, b in zip(times, times[1:])):
+                raise ValueError("waypoint times must start at 0 and increase strictly")
+        return self
+
+
+class RecordingConfig(_Strict):
+    poses: int = Field(200, ge=2, description="end-effector poses recorded per trajectory")
+
+
+class GatesConfig(_Strict):
+    mu_pos_m: PositiveFloat | None = None
+    mu_rot_deg: PositiveFloat | None = None
+
+
+class ExperimentConfig(_Strict):
+    """A whole experiment: robot, controller, trajectories, recording and gates."""
+
+    name: str = Field(min_length=1)
+    description: str = ""
+    robot: str = "mabi_mobile"
+    solvers: tuple[str, ...] = ("riccati",)
+    mpc: MPCConfig = MPCConfig()
+    weights: WeightsConfig = WeightsConfig()
+    barrier: BarrierConfig = BarrierConfig()
+    base_collision: BaseCollisionConfig = BaseCollisionConfig()
+    simulation: SimulationConfig = SimulationConfig()
+    recording: RecordingConfig = RecordingConfig()
+    trajectories: list[TrajectoryConfig] = Field(min_length=1)
+    gates: GatesConfig = GatesConfig()
+
+    @model_validator(mode="after")
+    def _unique_names(self):
+        names = [t.name for t in self.trajectories]
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        if dupes:
+            raise ValueError(f"trajectory names must be unique: {dupes}")
+        if self.mpc.policy_rate_hz < self.mpc.rate_hz:
+            raise ValueError("mpc.policy_rate_hz must be at least mpc.rate_hz")
+        return self
+
+
+# --------------------------------------------------------------------------- YAML loading
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate keys and reads 1e-3 as a float."""
+
+
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:\d+\.\d*|\.\d+|\d+)[eE][-+]?\d+$"),
+    list("-+0123456789."),
+)
+
+
+def _construct_mapping(loader, node, deep=False):
+    seen = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            mark = key_node.start_mark
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r} (first at line {seen[key] + 1})", mark)
+        seen[key] = key_node.start_mark.line
+    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def load_config(path: str | Path) -> ExperimentConfig:
+    """Read and validate a task config.
+
+    Raises:
+        ConfigError: listing every problem as ``FILE:LINE:COL: dotted.path: message`` where
+            the position is known.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError([(str(path), "config file not found")])
+    text = path.read_text()
+    try:
+        raw = yaml.load(text, Loader=_StrictLoader)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        loc = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else str(path)
+        raise ConfigError([(loc, f"malformed YAML: {getattr(err, 'problem', err)}")]) from err
+    if raw is None:
+        raise ConfigError([(str(path), "empty config file")])
+    if not isinstance(raw, dict):
+        raise ConfigError([(str(path), f"the top level must be a mapping, not {type(raw).__name__}")])
+    try:
+        return ExperimentConfig.model_validate(raw)
+    except ValidationError as err:
+        issues = []
+        for e in err.errors():
+            dotted = ".".join(str(p) for p in e["loc"]) or "(top level)"
+            issues.append((f"{path}: {dotted}", e["msg"]))
+        raise ConfigError(issues) from err
+
+
+def config_hash(config: ExperimentConfig) -> str:
+    """Stable short hash of a validated config (its canonical JSON)."""
+    blob = json.dumps(config.model_dump(mode="json"), sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()[:12]

@@ -1,0 +1,89 @@
+"""Arm-base collision avoidance on the planar end-effector position (C_base_collision)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .barrier import RelaxedBarrier
+from .cost import StateCost
+
+__all__ = ["BaseCollision"]
+
+
+class BaseCollision(StateCost):
+    r"""Relaxed barriers keeping the end effector outside the footprint and within reach.
+
+    With ``(x, y)`` the end-effector position in the base frame [m] (a function of the arm
+    joints only):
+
+    * footprint: ``h_box = sigma * smax(sabs(x) - a, sabs(y) - b) >= 0`` where
+      ``a, b`` are the footprint half extents plus ``margin``,
+      ``sabs(s) = sqrt(s^2 + eps^2)`` and ``smax(a, b) = kappa * log(e^{a/kappa} + e^{b/kappa})``
+      (smooth stand-ins for ``|s|`` and ``max``: the cost is C^2, as the paper asks);
+    * reach: ``h_reach = sigma * (r_max^2 - x^2 - y^2) >= 0``.
+
+    ``value = weight * (B(h_box) + B(h_reach))``; Gauss-Newton Hessian
+    ``weight * sum B''(h) grad_h grad_h^T`` (positive semi-definite).
+
+    Attributes:
+        half_extents: (a, b) [m], footprint half extents plus margin.
+        reach: r_max [m].
+        sigma: Scale of both constraint functions [1/m resp. 1/m^2].
+        smoothing: (eps, kappa) [m] of the smooth |.| and max.
+    """
+
+    name = "base_collision"
+
+    def __init__(self, weight: float, footprint: tuple[float, float], reach: float,
+                 barrier: RelaxedBarrier, margin: float = 0.05, sigma: float = 10.0,
+                 smoothing: tuple[float, float] = (0.01, 0.02)):
+        super().__init__(weight)
+        self.half_extents = (0.5 * footprint[0] + margin, 0.5 * footprint[1] + margin)
+        self.reach = float(reach)
+        self.sigma = float(sigma)
+        self.smoothing = smoothing
+        self.barrier = barrier
+
+    def constraints(self, x: np.ndarray, y: np.ndarray):
+        """``(h_box, h_reach, dh_box/d(x, y), dh_reach/d(x, y))`` for planar positions [m]."""
+        eps, kappa = self.smoothing
+        a, b = self.half_extents
+        sx = np.sqrt(x * x + eps * eps)
+        sy = np.sqrt(y * y + eps * eps)
+        da, db = (sx - a) / kappa, (sy - b) / kappa
+        top = np.maximum(da, db)
+        ea, eb = np.exp(da - top), np.exp(db - top)
+        h_box = self.sigma * kappa * (top + np.log(ea + eb))
+        wa = ea / (ea + eb)
+        grad_box = self.sigma * np.stack([wa * x / sx, (1.0 - wa) * y / sy], axis=-1)
+        h_reach = self.sigma * (self.reach**2 - x * x - y * y)
+        grad_reach = self.sigma * np.stack([-2.0 * x, -2.0 * y], axis=-1)
+        return h_box, h_reach, grad_box, grad_reach
+
+    def planar_cost(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The cost over planar end-effector positions in the base frame (paper Fig. 1a)."""
+        h_box, h_reach, _, _ = self.constraints(np.asarray(x, float), np.asarray(y, float))
+        return self.weight * (self.barrier.value(h_box) + self.barrier.value(h_reach))
+
+    def evaluate(self, Q, kin, times, grad=None, hess=None):
+        K = len(times)
+        offset = kin.ee_position[:K] - kin.base_position[:K]
+        p_base = np.einsum("kji,kj->ki", kin.base_rotation[:K], offset)  # R_b^T (p - r)
+        x, y = p_base[:, 0], p_base[:, 1]
+        h_box, h_reach, g_box, g_reach = self.constraints(x, y)
+        B = self.barrier
+        values = self.weight * (B.value(h_box) + B.value(h_reach))
+        if grad is not None:
+            # d(x, y)/dx_tangent: arm columns of R_b^T dp/dx (the base moves p and r alike)
+            n_arm = Q.shape[1] - 7
+            jac = np.einsum("kji,kjl->kil", kin.base_rotation[:K], kin.ee_position_jacobian[:K, :, -n_arm:])[:, :2]
+            gb = np.einsum("ki,kil->kl", g_box, jac)
+            gr = np.einsum("ki,kil->kl", g_reach, jac)
+            d1b, d1r = B.first_derivative(h_box), B.first_derivative(h_reach)
+            d2b, d2r = B.second_derivative(h_box), B.second_derivative(h_reach)
+            grad[:, -n_arm:] += self.weight * (d1b[:, None] * gb + d1r[:, None] * gr)
+            hess[:, -n_arm:, -n_arm:] += self.weight * (
+                d2b[:, None, None] * gb[:, :, None] * gb[:, None, :]
+                + d2r[:, None, None] * gr[:, :, None] * gr[:, None, :]
+            )
+        return values

@@ -1,0 +1,67 @@
+"""Base classes of the MPC cost terms.
+
+Every term is evaluated over a whole horizon at once. A state term sees the
+:class:`~wbmpc.kinematics.NodeKinematics` of the nodes and their times; an input term sees the
+stage inputs. With ``derivatives=True`` a term *adds* its gradient and Gauss-Newton Hessian
+(with respect to the tangent state or the input) into the accumulators it is given, and
+returns its per-node values either way. Conventions: ``value = weight * c(x)``,
+``gradient = dvalue/dx``, ``hessian`` a positive semi-definite approximation of
+``d2value/dx2`` (exact where the term is quadratic in a linear function of x).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from ..kinematics import NodeKinematics
+
+__all__ = ["StateCost", "InputCost"]
+
+
+class StateCost(ABC):
+    """A cost term on the state at each node.
+
+    Attributes:
+        name: Short identifier used in configs and reports.
+        weight: Non-negative multiplier (the paper's lambda_i), dimensionless.
+    """
+
+    name: str = "state_cost"
+
+    def __init__(self, weight: float):
+        if not weight >= 0:
+            raise ValueError(f"{self.name}: weight must be >= 0, got {weight}")
+        self.weight = float(weight)
+
+    @abstractmethod
+    def evaluate(
+        self,
+        Q: np.ndarray,
+        kin: NodeKinematics,
+        times: np.ndarray,
+        grad: np.ndarray | None = None,
+        hess: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Per-node values (K,); adds into ``grad`` (K, nx) and ``hess`` (K, nx, nx) if given."""
+
+
+class InputCost(ABC):
+    """A cost term on the input of each stage."""
+
+    name: str = "input_cost"
+
+    def __init__(self, weight: float):
+        if not weight >= 0:
+            raise ValueError(f"{self.name}: weight must be >= 0, got {weight}")
+        self.weight = float(weight)
+
+    @abstractmethod
+    def evaluate(
+        self,
+        U: np.ndarray,
+        grad: np.ndarray | None = None,
+        hess: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Per-stage values (K,); adds into ``grad`` (K, nu) and ``hess`` (K, nu, nu) if given."""

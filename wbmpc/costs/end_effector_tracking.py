@@ -1,0 +1,61 @@
+"""End-effector pose tracking, the paper's C_ee."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ..kinematics import NodeKinematics
+from ..reference import Reference
+from .cost import StateCost
+
+__all__ = ["EndEffectorTracking"]
+
+
+class EndEffectorTracking(StateCost):
+    r"""``weight * (|p(x) - p_ref(t)|^2 + |e_O(R(x), R_ref(t))|^2)``.
+
+    The orientation error is ``e_O = log3(R_ref^T R)`` [rad], zero when aligned and free of
+    the quaternion sign ambiguity. With the LOCAL frame Jacobian ``J = [J_v; J_w]``:
+    ``de_p/dx = R J_v`` and ``de_O/dx = Jlog3(R_ref^T R) J_w``. Gradient ``2 w J_e^T e``,
+    Gauss-Newton Hessian ``2 w J_e^T J_e``.
+
+    Attributes:
+        reference: Time-varying end-effector reference (position [m], orientation).
+        position_scale: Extra factor on the position error (1 = paper).
+        orientation_scale: Extra factor on the orientation error (1 = paper).
+    """
+
+    name = "end_effector_tracking"
+
+    def __init__(self, weight: float, reference: Reference,
+                 position_scale: float = 1.0, orientation_scale: float = 1.0):
+        super().__init__(weight)
+        self.reference = reference
+        self.position_scale = float(position_scale)
+        self.orientation_scale = float(orientation_scale)
+
+    def errors(self, kin: NodeKinematics, times: np.ndarray, jacobians: bool):
+        """Stacked error ``e`` (K, 6) and, if asked, its Jacobian (K, 6, nx)."""
+        p_ref, R_ref = self.reference.sample(times)
+        K = len(times)
+        err = np.empty((K, 6))
+        err[:, :3] = self.position_scale * (kin.ee_position[:K] - p_ref)
+        jac = np.empty((K, 6, kin.ee_jacobian_local.shape[2])) if jacobians else None
+        for k in range(K):
+            E = R_ref[k].T @ kin.ee_rotation[k]
+            err[k, 3:] = self.orientation_scale * pin.log3(E)
+            if jacobians:
+                jac[k, 3:] = self.orientation_scale * (pin.Jlog3(E) @ kin.ee_jacobian_local[k, 3:])
+        if jacobians:
+            jac[:, :3] = self.position_scale * kin.ee_position_jacobian[:K]
+        return err, jac
+
+    def evaluate(self, Q, kin, times, grad=None, hess=None):
+        derivatives = grad is not None
+        err, jac = self.errors(kin, times, derivatives)
+        values = self.weight * np.einsum("ki,ki->k", err, err)
+        if derivatives:
+            grad += (2.0 * self.weight) * np.einsum("kij,ki->kj", jac, err)
+            hess += (2.0 * self.weight) * np.einsum("kij,kil->kjl", jac, jac)
+        return values

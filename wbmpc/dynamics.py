@@ -1,0 +1,122 @@
+"""The kinematic system model of the paper (eq. 1) and its exact discretisation.
+
+State ``x`` is pinocchio's configuration of the free-flyer + arm model (see
+:mod:`wbmpc.robot`); input ``u = [v, omega, qdot_arm]`` with ``v`` the forward speed [m/s],
+``omega`` the yaw rate [rad/s] and ``qdot_arm`` the arm joint rates [rad/s].
+
+Paper eq. (1)::
+
+    q_base' = q_base (x) (0.5 k omega)          (base-frame twist)
+    r'      = q_base (x) (i v) (x) q_base^-1     = v R e_x
+    q_arm'  = u_arm
+
+The paper applies the yaw rate in the world frame instead (rotation about world z, since its
+base pitches passively), i.e. ``q_base' = (0.5 k omega) (x) q_base``. Both are offered:
+
+* ``twist_frame="world"`` (default): angular velocity ``omega e_z`` in world frame, i.e.
+  ``omega R^T e_z`` in the base frame;
+* ``twist_frame="base"``: angular velocity ``omega e_z`` in the base frame.
+
+In both cases the base-frame body twist ``xi = (v e_x, omega_body)`` is constant while the
+input is held (for the world variant ``R(t)^T e_z`` is invariant under rotations about world
+z), so one pinocchio ``integrate`` (the SE(3) exponential of ``dt * xi``) is the *exact*
+zero-order-hold solution of eq. (1) over ``dt``; the quaternion is renormalised afterwards.
+
+Jacobians are taken in the tangent space (12-dim for the MabiMobile): for
+``x_next = F(x, u) = x (+) dt * nu(x, u)`` with ``nu`` the tangent velocity,
+
+    A = dF/dx = Jint_x + Jint_nu * dt * dnu/dx,     B = dF/du = Jint_nu * dt * dnu/du,
+
+where ``Jint_x``, ``Jint_nu`` are pinocchio's ``dIntegrate`` Jacobians and, for the world
+variant, ``d(omega R^T e_z)/d(theta) = omega [R^T e_z]_x`` for a right perturbation
+``R exp([theta]_x)`` of the base orientation.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+
+from .robot import Robot
+
+__all__ = ["KinematicModel", "TwistFrame"]
+
+TwistFrame = Literal["world", "base"]
+
+
+def _skew(a: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def _base_z_in_base(q: np.ndarray) -> np.ndarray:
+    """World z axis expressed in the base frame, ``R^T e_z``, from quaternion q[3:7] (x y z w)."""
+    x, y, z, w = q[3], q[4], q[5], q[6]
+    # third row of R
+    return np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
+
+
+class KinematicModel:
+    """Discrete-time kinematic model of a differential-drive mobile manipulator.
+
+    Attributes:
+        robot: The robot whose pinocchio model defines the configuration manifold.
+        twist_frame: ``"world"`` (paper, default) or ``"base"``; see the module docstring.
+        nx: Tangent state dimension (6 + arm joints).
+        nu: Input dimension (2 + arm joints).
+    """
+
+    def __init__(self, robot: Robot, twist_frame: TwistFrame = "world"):
+        if twist_frame not in ("world", "base"):
+            raise ValueError(f"twist_frame must be 'world' or 'base', not {twist_frame!r}")
+        self.robot = robot
+        self.model = robot.model
+        self.twist_frame = twist_frame
+        self.nx = robot.nv
+        self.nu = robot.nu
+        # dnu/du is constant except for the yaw column in the world variant.
+        self._dnu_du = np.zeros((self.nx, self.nu))
+        self._dnu_du[0, 0] = 1.0
+        self._dnu_du[5, 1] = 1.0
+        self._dnu_du[6:, 2:] = np.eye(self.nu - 2)
+
+    def tangent_velocity(self, q: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Tangent velocity ``nu(x, u)`` (base-frame twist, then joint rates)."""
+        nu = np.zeros(self.nx)
+        nu[0] = u[0]
+        if self.twist_frame == "world":
+            nu[3:6] = u[1] * _base_z_in_base(q)
+        else:
+            nu[5] = u[1]
+        nu[6:] = u[2:]
+        return nu
+
+    def step(self, q: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+        """Exact zero-order-hold integration of eq. (1) over ``dt`` [s]; returns a new state."""
+        q_next = pin.integrate(self.model, q, dt * self.tangent_velocity(q, u))
+        q_next[3:7] /= np.linalg.norm(q_next[3:7])
+        return q_next
+
+    def input_jacobian_of_velocity(self, q: np.ndarray) -> np.ndarray:
+        """``dnu/du`` (nx x nu) at state q."""
+        if self.twist_frame == "world":
+            jac = self._dnu_du.copy()
+            jac[3:6, 1] = _base_z_in_base(q)
+            return jac
+        return self._dnu_du
+
+    def linearize(self, q: np.ndarray, u: np.ndarray, dt: float):
+        """Next state and tangent Jacobians ``(x_next, A, B)`` of :meth:`step`."""
+        nu = self.tangent_velocity(q, u)
+        dnu = dt * nu
+        q_next = pin.integrate(self.model, q, dnu)
+        q_next[3:7] /= np.linalg.norm(q_next[3:7])
+        jac_x = pin.dIntegrate(self.model, q, dnu, pin.ArgumentPosition.ARG0)
+        jac_nu = pin.dIntegrate(self.model, q, dnu, pin.ArgumentPosition.ARG1)
+        B = jac_nu @ (dt * self.input_jacobian_of_velocity(q))
+        A = jac_x
+        if self.twist_frame == "world":
+            # dnu/dx is non-zero only in its (omega, theta) block: omega [R^T e_z]_x
+            A[:, 3:6] += (dt * u[1]) * (jac_nu[:, 3:6] @ _skew(_base_z_in_base(q)))
+        return q_next, A, B

@@ -1,0 +1,178 @@
+"""The optimal control problem of the MPC and its linear-quadratic approximation.
+
+Discretisation of paper eq. (3) with N stages of ``dt = T / N`` [s] and zero-order-hold inputs:
+
+    J = sum_{k<N} dt * (L_x(x_k, t_k) + L_u(u_k)) + dt * w_N * L_x(x_N, t_N),
+    x_{k+1} = F(x_k, u_k)        (exact integration of eq. 1, see :mod:`wbmpc.dynamics`)
+
+where ``L_x`` collects the state terms (end-effector tracking, joint position limits, base
+collision) and ``L_u`` the input terms (u^T R u and input limits). ``w_N`` weights the end of
+the horizon (1: the integral's right end, 0: the authors' public code).
+
+:meth:`OptimalControlProblem.linearize` builds, at a trajectory guess (X, U), the LQ
+subproblem in the tangent spaces of the nodes (multiple shooting):
+
+    min  sum_k 1/2 dx_k^T Q_k dx_k + q_k^T dx_k + 1/2 du_k^T R_k du_k + r_k^T du_k + du_k^T S_k dx_k
+         + 1/2 dx_N^T Q_N dx_N + q_N^T dx_N
+    s.t. dx_0 = x0 (-) X_0,    dx_{k+1} = A_k dx_k + B_k du_k + c_k,
+
+with ``c_k = F(X_k, U_k) (-) X_{k+1}`` the shooting defects. It only builds; solving is the job
+of :mod:`wbmpc.solvers`. All arrays are preallocated once and refreshed in place.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .costs import InputCost, StateCost
+from .dynamics import KinematicModel
+from .kinematics import NodeKinematics
+
+__all__ = ["LQProblem", "OptimalControlProblem"]
+
+
+@dataclass
+class LQProblem:
+    """Linear-quadratic subproblem (arrays owned by the OCP; copy to keep).
+
+    Shapes: A (N, nx, nx), B (N, nx, nu), c (N, nx), Q (N+1, nx, nx), q (N+1, nx),
+    R (N, nu, nu), r (N, nu), S (N, nu, nx), dx0 (nx,). ``cost`` is the nonlinear cost at the
+    linearisation point and ``defect_norm`` the max-norm of the defects c.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    c: np.ndarray
+    Q: np.ndarray
+    q: np.ndarray
+    R: np.ndarray
+    r: np.ndarray
+    S: np.ndarray
+    dx0: np.ndarray
+    cost: float = 0.0
+    defect_norm: float = 0.0
+
+    @property
+    def horizon(self) -> int:
+        return self.A.shape[0]
+
+    def copy(self) -> "LQProblem":
+        return LQProblem(*(np.array(getattr(self, f)) for f in
+                           ("A", "B", "c", "Q", "q", "R", "r", "S", "dx0")),
+                         cost=self.cost, defect_norm=self.defect_norm)
+
+
+class OptimalControlProblem:
+    """Kinematic whole-body OCP over a fixed horizon.
+
+    Attributes:
+        model: Discrete kinematic model.
+        state_costs, input_costs: The cost terms.
+        horizon_steps: N.
+        dt: Stage duration [s].
+        terminal_weight: w_N (see module docstring).
+        t0: Start time [s] of the horizon currently set by :meth:`set_time`.
+    """
+
+    def __init__(self, model: KinematicModel, state_costs: list[StateCost],
+                 input_costs: list[InputCost], horizon_steps: int, dt: float,
+                 terminal_weight: float = 1.0):
+        if horizon_steps < 1 or not dt > 0:
+            raise ValueError("horizon needs at least one step of positive duration")
+        self.model = model
+        self.robot = model.robot
+        self.state_costs = list(state_costs)
+        self.input_costs = list(input_costs)
+        self.horizon_steps = N = horizon_steps
+        self.dt = float(dt)
+        self.terminal_weight = float(terminal_weight)
+        nx, nu = model.nx, model.nu
+        self.nx, self.nu = nx, nu
+        self.kinematics = NodeKinematics(self.robot, N + 1)
+        self._kin_trial = NodeKinematics(self.robot, N + 1)
+        self._node_weights = np.full(N + 1, self.dt)
+        self._node_weights[-1] *= self.terminal_weight
+        self.lq = LQProblem(
+            A=np.zeros((N, nx, nx)), B=np.zeros((N, nx, nu)), c=np.zeros((N, nx)),
+            Q=np.zeros((N + 1, nx, nx)), q=np.zeros((N + 1, nx)),
+            R=np.zeros((N, nu, nu)), r=np.zeros((N, nu)), S=np.zeros((N, nu, nx)),
+            dx0=np.zeros(nx),
+        )
+        self._x_pred = np.zeros((N, self.robot.nq))
+        self.t0 = 0.0
+        self.times = np.arange(N + 1) * self.dt
+
+    # ------------------------------------------------------------------ setup
+    def set_time(self, t0: float) -> None:
+        """Place the horizon at ``[t0, t0 + N dt]`` [s]."""
+        self.t0 = float(t0)
+        self.times = self.t0 + np.arange(self.horizon_steps + 1) * self.dt
+
+    # ------------------------------------------------------------------ evaluation
+    def rollout(self, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """States (N+1, nq) of the model driven by U from x0."""
+        X = np.empty((self.horizon_steps + 1, self.robot.nq))
+        X[0] = x0
+        for k in range(self.horizon_steps):
+            X[k + 1] = self.model.step(X[k], U[k], self.dt)
+        return X
+
+    def cost(self, X: np.ndarray, U: np.ndarray) -> float:
+        """Nonlinear cost J of (X, U) on the current horizon."""
+        kin = self._kin_trial.compute(X, jacobians=False)
+        node = np.zeros(self.horizon_steps + 1)
+        for term in self.state_costs:
+            node += term.evaluate(X, kin, self.times)
+        stage = np.zeros(self.horizon_steps)
+        for term in self.input_costs:
+            stage += term.evaluate(U)
+        return float(self._node_weights @ node + self.dt * stage.sum())
+
+    def defects(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """Shooting defects ``F(X_k, U_k) (-) X_{k+1}`` (N, nx)."""
+        out = np.empty((self.horizon_steps, self.nx))
+        for k in range(self.horizon_steps):
+            out[k] = pin.difference(self.model.model, X[k + 1], self.model.step(X[k], U[k], self.dt))
+        return out
+
+    # ------------------------------------------------------------------ linearisation
+    def linearize(self, X: np.ndarray, U: np.ndarray, x0: np.ndarray) -> LQProblem:
+        """Refresh and return the LQ subproblem at (X, U) for initial state x0."""
+        lq = self.lq
+        N, dt, pmodel = self.horizon_steps, self.dt, self.model.model
+        for k in range(N):
+            x_next, A, B = self.model.linearize(X[k], U[k], dt)
+            defect = pin.difference(pmodel, X[k + 1], x_next)
+            lq.c[k] = defect
+            if np.abs(defect).max() > 1e-12:
+                jac = pin.dDifference(pmodel, X[k + 1], x_next, pin.ArgumentPosition.ARG1)
+                np.matmul(jac, A, out=lq.A[k])
+                np.matmul(jac, B, out=lq.B[k])
+            else:
+                lq.A[k] = A
+                lq.B[k] = B
+        lq.defect_norm = float(np.abs(lq.c).max())
+        lq.dx0[:] = pin.difference(pmodel, X[0], x0)
+
+        kin = self.kinematics.compute(X, jacobians=True)
+        lq.Q.fill(0.0)
+        lq.q.fill(0.0)
+        node = np.zeros(N + 1)
+        for term in self.state_costs:
+            node += term.evaluate(X, kin, self.times, lq.q, lq.Q)
+        w = self._node_weights
+        lq.q *= w[:, None]
+        lq.Q *= w[:, None, None]
+        lq.R.fill(0.0)
+        lq.r.fill(0.0)
+        stage = np.zeros(N)
+        for term in self.input_costs:
+            stage += term.evaluate(U, lq.r, lq.R)
+        lq.r *= dt
+        lq.R *= dt
+        lq.cost = float(w @ node + dt * stage.sum())
+        return lq

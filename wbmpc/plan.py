@@ -1,0 +1,59 @@
+"""The result of one MPC solve: an optimal trajectory with its affine feedback."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Plan"]
+
+
+@dataclass
+class Plan:
+    """State/input trajectories, feedback gains and solver diagnostics.
+
+    Attributes:
+        t0: Time of the first node [s].
+        dt: Stage duration [s].
+        states: (N+1, nq) configurations.
+        inputs: (N, nu) zero-order-hold inputs.
+        gains: (N, nu, nx) feedback gains K_k of ``u = u_k + K_k (x (-) x_k)``.
+        status: ``"solved"`` (converged), ``"max_iterations"`` (iteration budget used, the
+            normal case of a real-time iteration) or a failure status.
+        iterations: Number of (SQP / SLQ) iterations taken.
+        cost: Nonlinear cost at the returned trajectory.
+        defect_norm: Max-norm of the shooting defects at the returned trajectory.
+        step_norm: Max-norm of the last accepted input step.
+        linearize_s, solve_s: Wall time [s] spent building LQ subproblems and solving them
+            (including line searches and rollouts).
+        backend: Name of the solver / LQ backend that produced the plan.
+    """
+
+    t0: float
+    dt: float
+    states: np.ndarray
+    inputs: np.ndarray
+    gains: np.ndarray
+    status: str = "solved"
+    iterations: int = 0
+    cost: float = float("nan")
+    defect_norm: float = 0.0
+    step_norm: float = float("nan")
+    linearize_s: float = 0.0
+    solve_s: float = 0.0
+    backend: str = ""
+    info: dict = field(default_factory=dict)
+
+    @property
+    def horizon_steps(self) -> int:
+        return self.inputs.shape[0]
+
+    @property
+    def ok(self) -> bool:
+        return self.status in ("solved", "max_iterations")
+
+    def stage_index(self, t: float) -> int:
+        """Stage holding time t [s], clipped to the horizon."""
+        k = int(np.floor((t - self.t0) / self.dt + 1e-9))
+        return min(max(k, 0), self.horizon_steps - 1)

@@ -1,0 +1,267 @@
+"""Time-parametrised end-effector references: lines, circles, timed waypoints.
+
+A :class:`Reference` maps times [s] to poses: positions [m] (K, 3) and rotation matrices
+(K, 3, 3). A :class:`Trajectory` chains segments in time and remembers which interval is the
+*recorded* one (the part of the task that is scored, e.g. the sprayed line). Before its
+start and after its end a trajectory holds its first / last pose, so an MPC horizon that
+runs past the end sees a standing target.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+__all__ = [
+    "Reference",
+    "Segment",
+    "LineSegment",
+    "CircleSegment",
+    "WaypointSegment",
+    "Trajectory",
+    "smooth_speed_profile",
+    "minimum_jerk_profile",
+]
+
+
+class Reference(ABC):
+    """A pose reference ``t -> (p(t), R(t))``."""
+
+    @abstractmethod
+    def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (K, 3) [m] and rotations (K, 3, 3) at ``times`` (K,) [s]."""
+
+
+def smooth_speed_profile(t: np.ndarray, length: float, speed: float, ramp_time: float) -> np.ndarray:
+    """Arc length s(t) [m] for cruising at ``speed`` [m/s] with raised-cosine speed ramps.
+
+    Speed rises as ``speed * (1 - cos(pi t / T_r)) / 2`` over ``T_r = ramp_time`` [s], cruises,
+    and falls symmetrically; duration ``length / speed + T_r``. Acceleration is continuous.
+    """
+    v, Tr = speed, ramp_time
+    T = length / v + Tr
+    t = np.clip(np.asarray(t, dtype=float), 0.0, T)
+
+    def ramp(tt):
+        if Tr == 0:
+            return np.zeros_like(tt)
+        return v * (0.5 * tt - Tr / (2 * math.pi) * np.sin(math.pi * tt / Tr))
+
+    s_ramp = 0.5 * v * Tr
+    return np.where(
+        t < Tr, ramp(t),
+        np.where(t <= T - Tr, s_ramp + v * (t - Tr), length - ramp(T - t)),
+    )
+
+
+def minimum_jerk_profile(t: np.ndarray, length: float, duration: float) -> np.ndarray:
+    """Arc length of a rest-to-rest minimum-jerk motion: ``L (10 tau^3 - 15 tau^4 + 6 tau^5)``."""
+    tau = np.clip(np.asarray(t, dtype=float) / duration, 0.0, 1.0)
+    return length * tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+
+
+class Segment(ABC):
+    """A piece of a trajectory over local time ``[0, duration]``."""
+
+    duration: float
+    recorded: bool = False
+    label: str = ""
+
+    def record_window(self) -> tuple[float, float]:
+        """Local time interval [s] scored when the segment is ``recorded`` (default: all)."""
+        return (0.0, self.duration)
+
+    @abstractmethod
+    def positions(self, tau: np.ndarray) -> np.ndarray: ...
+
+    @abstractmethod
+    def rotations(self, tau: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass
+class LineSegment(Segment):
+    """Straight line from ``start`` to ``end`` [m] at constant orientation.
+
+    ``profile="cruise"``: cruise ``speed`` [m/s] with raised-cosine ramps of ``ramp_time`` [s];
+    ``profile="min_jerk"``: rest-to-rest minimum jerk over ``duration`` [s] (``speed`` unused).
+    A zero-length line is a hold of ``duration``. With ``run_up=True`` (cruise only) the line
+    is extended at both ends by the ramp distance ``speed * ramp_time / 2``, so the speed
+    changes happen outside [start, end] and the record window is the constant-speed part,
+    as a painter starts the stroke before opening the airbrush.
+    """
+
+    start: np.ndarray
+    end: np.ndarray
+    rotation: np.ndarray
+    speed: float = 0.1
+    ramp_time: float = 1.0
+    profile: str = "cruise"
+    duration: float = 0.0
+    recorded: bool = False
+    label: str = ""
+    run_up: bool = False
+
+    def __post_init__(self):
+        self.start = np.asarray(self.start, dtype=float)
+        self.end = np.asarray(self.end, dtype=float)
+        self.scored_length = float(np.linalg.norm(self.end - self.start))
+        if self.run_up and self.profile == "cruise" and self.scored_length > 0:
+            direction = (self.end - self.start) / self.scored_length
+            extension = 0.5 * self.speed * self.ramp_time
+            self.start = self.start - extension * direction
+            self.end = self.end + extension * direction
+        self.length = float(np.linalg.norm(self.end - self.start))
+        if self.profile == "cruise":
+            if not self.speed > 0:
+                raise ValueError("line speed must be positive")
+            if self.length == 0:
+                raise ValueError("a cruising line needs a non-zero length")
+            self.ramp_time = min(self.ramp_time, self.length / self.speed)
+            self.duration = self.length / self.speed + self.ramp_time
+        elif self.profile == "min_jerk":
+            if not self.duration > 0:
+                raise ValueError("a minimum-jerk segment needs a positive duration")
+        else:
+            raise ValueError(f"unknown profile {self.profile!r}; valid: cruise, min_jerk")
+
+    def record_window(self):
+        if self.run_up and self.profile == "cruise":
+            return (self.ramp_time, self.duration - self.ramp_time)
+        return (0.0, self.duration)
+
+    def arc_length(self, tau):
+        if self.length == 0:
+            return np.zeros_like(np.asarray(tau, dtype=float))
+        if self.profile == "cruise":
+            return smooth_speed_profile(tau, self.length, self.speed, self.ramp_time)
+        return minimum_jerk_profile(tau, self.length, self.duration)
+
+    def positions(self, tau):
+        if self.length == 0:
+            return np.broadcast_to(self.start, (len(tau), 3)).copy()
+        s = self.arc_length(tau) / self.length
+        return self.start + s[:, None] * (self.end - self.start)
+
+    def rotations(self, tau):
+        return np.broadcast_to(self.rotation, (len(tau), 3, 3)).copy()
+
+
+@dataclass
+class CircleSegment(Segment):
+    """Circle (or arc) of ``radius`` [m] about ``center`` in the plane of unit axes (a1, a2).
+
+    Starts at ``center + radius * a1`` and turns ``turns`` times towards ``a2`` with the cruise
+    speed profile of :func:`smooth_speed_profile`; constant orientation.
+    """
+
+    center: np.ndarray
+    radius: float
+    axis_1: np.ndarray
+    axis_2: np.ndarray
+    rotation: np.ndarray
+    speed: float = 0.1
+    ramp_time: float = 1.0
+    turns: float = 1.0
+    recorded: bool = False
+    label: str = ""
+
+    def __post_init__(self):
+        if not (self.radius > 0 and self.speed > 0 and self.turns > 0):
+            raise ValueError("circle radius, speed and turns must be positive")
+        self.center = np.asarray(self.center, float)
+        self.axis_1 = np.asarray(self.axis_1, float) / np.linalg.norm(self.axis_1)
+        a2 = np.asarray(self.axis_2, float)
+        a2 = a2 - a2.dot(self.axis_1) * self.axis_1
+        self.axis_2 = a2 / np.linalg.norm(a2)
+        self.length = 2 * math.pi * self.radius * self.turns
+        self.ramp_time = min(self.ramp_time, self.length / self.speed)
+        self.duration = self.length / self.speed + self.ramp_time
+
+    def positions(self, tau):
+        phi = smooth_speed_profile(tau, self.length, self.speed, self.ramp_time) / self.radius
+        return (self.center + self.radius * (np.cos(phi)[:, None] * self.axis_1
+                                             + np.sin(phi)[:, None] * self.axis_2))
+
+    def rotations(self, tau):
+        return np.broadcast_to(self.rotation, (len(tau), 3, 3)).copy()
+
+
+@dataclass
+class WaypointSegment(Segment):
+    """Timed poses, linearly interpolated in position and by slerp in orientation.
+
+    ``times`` [s] are local (first 0, strictly increasing), ``positions`` (M, 3) [m],
+    ``quaternions`` (M, 4) as (x, y, z, w).
+    """
+
+    times: np.ndarray
+    positions_: np.ndarray
+    quaternions: np.ndarray
+    recorded: bool = False
+    label: str = ""
+
+    def __post_init__(self):
+        self.times = np.asarray(self.times, float)
+        self.positions_ = np.asarray(self.positions_, float)
+        if len(self.times) < 2 or self.times[0] != 0 or np.any(np.diff(self.times) <= 0):
+            raise ValueError("waypoint times must start at 0 and increase strictly (>= 2 waypoints)")
+        self.duration = float(self.times[-1])
+        self._slerp = Slerp(self.times, Rotation.from_quat(np.asarray(self.quaternions, float)))
+
+    def positions(self, tau):
+        tau = np.clip(tau, 0.0, self.duration)
+        return np.stack([np.interp(tau, self.times, self.positions_[:, i]) for i in range(3)], axis=1)
+
+    def rotations(self, tau):
+        return self._slerp(np.clip(tau, 0.0, self.duration)).as_matrix()
+
+
+class Trajectory(Reference):
+    """Segments played one after the other from ``t_start`` [s]; holds the ends outside.
+
+    Attributes:
+        segments: The pieces, in order.
+        boundaries: Start times of each segment and the end time, (len(segments) + 1,) [s].
+        recorded_interval: ``(t_a, t_b)`` [s] spanning the segments marked ``recorded``.
+    """
+
+    def __init__(self, segments: list[Segment], t_start: float = 0.0, name: str = ""):
+        if not segments:
+            raise ValueError("a trajectory needs at least one segment")
+        self.segments = list(segments)
+        self.name = name
+        durations = np.array([s.duration for s in self.segments])
+        self.boundaries = t_start + np.concatenate([[0.0], np.cumsum(durations)])
+        rec = [i for i, s in enumerate(self.segments) if s.recorded]
+        if rec:
+            first, last = self.segments[rec[0]], self.segments[rec[-1]]
+            self.recorded_interval = (float(self.boundaries[rec[0]] + first.record_window()[0]),
+                                      float(self.boundaries[rec[-1]] + last.record_window()[1]))
+        else:
+            self.recorded_interval = (float(self.boundaries[0]), float(self.boundaries[-1]))
+
+    @property
+    def t_end(self) -> float:
+        return float(self.boundaries[-1])
+
+    def recorded_length(self) -> float:
+        """Path length [m] of the recorded segments (lines and circles)."""
+        return float(sum(getattr(s, "scored_length", getattr(s, "length", 0.0))
+                         for s in self.segments if s.recorded))
+
+    def sample(self, times):
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        index = np.clip(np.searchsorted(self.boundaries, times, side="right") - 1, 0, len(self.segments) - 1)
+        positions = np.empty((len(times), 3))
+        rotations = np.empty((len(times), 3, 3))
+        for i in np.unique(index):
+            mask = index == i
+            segment = self.segments[i]
+            tau = np.clip(times[mask] - self.boundaries[i], 0.0, segment.duration)
+            positions[mask] = segment.positions(tau)
+            rotations[mask] = segment.rotations(tau)
+        return positions, rotations

@@ -1,0 +1,92 @@
+"""Sequential linear-quadratic (SLQ / iLQR) solver, the paper's choice (OCS2).
+
+Single shooting: the guess is always a rollout of the model from x0. Each iteration
+linearises around it (defects are zero), runs the Riccati backward pass, and rolls out the
+nonlinear model under the affine update ``u_k = U_k + alpha k_k + K_k (x_k (-) X_k)``;
+alpha halves until the cost decreases (Armijo on the predicted decrease ``alpha * sum q_u^T k``).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import NoSolutionError
+from ..plan import Plan
+from .riccati import RiccatiSolver
+from .solver import OCPSolver, SolverSettings
+
+__all__ = ["SLQSolver"]
+
+
+class SLQSolver(OCPSolver):
+    """SLQ with a backtracking line search on the nonlinear rollout."""
+
+    name = "slq"
+
+    def __init__(self, ocp, settings: SolverSettings = SolverSettings()):
+        super().__init__(ocp, settings)
+        self.riccati = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu)
+
+    def _rollout_policy(self, x0, X, U, K, kff, alpha):
+        ocp = self.ocp
+        model, pmodel, dt = ocp.model, ocp.model.model, ocp.dt
+        X_new = np.empty_like(X)
+        U_new = np.empty_like(U)
+        X_new[0] = x0
+        for k in range(ocp.horizon_steps):
+            U_new[k] = U[k] + alpha * kff[k] + K[k] @ pin.difference(pmodel, X[k], X_new[k])
+            X_new[k + 1] = model.step(X_new[k], U_new[k], dt)
+        return X_new, U_new
+
+    def solve(self, x0, X, U):
+        ocp, settings = self.ocp, self.settings
+        U = np.array(U, dtype=float)
+        tic = time.perf_counter()
+        X = ocp.rollout(x0, U)
+        t_solve = time.perf_counter() - tic
+        t_lin = 0.0
+        status, step_norm, cost = "max_iterations", float("nan"), float("nan")
+        gains = np.zeros((ocp.horizon_steps, ocp.nu, ocp.nx))
+        iterations = 0
+        for iterations in range(1, settings.max_iterations + 1):
+            tic = time.perf_counter()
+            lq = ocp.linearize(X, U, x0)
+            toc = time.perf_counter()
+            t_lin += toc - tic
+            try:
+                self.riccati.backward(lq)
+            except NoSolutionError as err:
+                t_solve += time.perf_counter() - toc
+                return Plan(ocp.t0, ocp.dt, X, U, gains, status=err.status, iterations=iterations,
+                            cost=lq.cost, linearize_s=t_lin, solve_s=t_solve, backend=self.name)
+            K, kff = self.riccati.K, self.riccati.kff
+            gains[:] = K
+            # predicted first-order decrease of the cost along the feedforward
+            qu = lq.r + np.einsum("kij,ki->kj", lq.B, self.riccati.p[1:])
+            slope = float(np.einsum("ki,ki->", qu, kff))
+            alpha, accepted = 1.0, False
+            for _ in range(settings.max_line_search_steps):
+                X_try, U_try = self._rollout_policy(x0, X, U, K, kff, alpha)
+                cost = ocp.cost(X_try, U_try)
+                if cost <= lq.cost + settings.armijo * alpha * min(slope, 0.0):
+                    accepted = True
+                    break
+                alpha *= 0.5
+            if accepted:
+                step_norm = float(np.abs(U_try - U).max(initial=0.0))
+                X, U = X_try, U_try
+            else:
+                cost, step_norm = lq.cost, 0.0
+            t_solve += time.perf_counter() - toc
+            if not (np.all(np.isfinite(U)) and np.all(np.isfinite(X))):
+                return Plan(ocp.t0, ocp.dt, X, U, gains, status="non_finite", iterations=iterations,
+                            linearize_s=t_lin, solve_s=t_solve, backend=self.name)
+            if step_norm < settings.tolerance:
+                status = "solved"
+                break
+        return Plan(ocp.t0, ocp.dt, X, U, gains.copy(), status=status, iterations=iterations,
+                    cost=cost, defect_norm=0.0, step_norm=step_norm,
+                    linearize_s=t_lin, solve_s=t_solve, backend=self.name)

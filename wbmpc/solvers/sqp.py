@@ -1,0 +1,112 @@
+"""Multiple-shooting Gauss-Newton SQP with a merit line search (or real-time iterations).
+
+Each iteration linearises the OCP at the current guess (:meth:`OptimalControlProblem.linearize`),
+solves the LQ subproblem with an :class:`LQBackend` (the built-in Riccati recursion by default),
+and steps ``X_k <- X_k (+) alpha dX_k``, ``U_k <- U_k + alpha dU_k``. With the line search,
+alpha halves until the l1 merit ``phi = J + nu * sum_k |c_k|_1`` decreases sufficiently
+(Armijo on its directional derivative ``q^T dX + r^T dU - nu |c|_1``); ``nu`` is kept above the
+largest dynamics multiplier ``lambda_{k+1} = P_{k+1} dX_{k+1} + p_{k+1}``. With
+``max_iterations=1`` and no line search this is the real-time iteration of Diehl et al.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import NoSolutionError
+from ..plan import Plan
+from .riccati import LQSolution, RiccatiSolver
+from .solver import OCPSolver, SolverSettings
+
+__all__ = ["SQPSolver"]
+
+
+class SQPSolver(OCPSolver):
+    """Gauss-Newton SQP; the LQ subproblem goes to ``lq_backend`` (default: Riccati)."""
+
+    name = "riccati"
+
+    def __init__(self, ocp, settings: SolverSettings = SolverSettings(), lq_backend=None):
+        super().__init__(ocp, settings)
+        self.riccati = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu)
+        self.lq_backend = lq_backend
+        self._merit_weight = 1.0
+
+    def _solve_lq(self, lq) -> LQSolution:
+        if self.lq_backend is None:
+            return self.riccati.solve(lq)
+        return self.lq_backend.solve(lq, self.riccati)
+
+    def _retract(self, X, dX, alpha):
+        model = self.ocp.model.model
+        out = np.empty_like(X)
+        for k in range(len(X)):
+            out[k] = pin.integrate(model, X[k], alpha * dX[k])
+            out[k, 3:7] /= np.linalg.norm(out[k, 3:7])
+        return out
+
+    def solve(self, x0, X, U):
+        ocp, settings = self.ocp, self.settings
+        X = np.array(X, dtype=float)
+        U = np.array(U, dtype=float)
+        t_lin = t_solve = 0.0
+        status, step_norm, cost, defect = "max_iterations", float("nan"), float("nan"), float("nan")
+        gains = np.zeros((ocp.horizon_steps, ocp.nu, ocp.nx))
+        iterations = 0
+        for iterations in range(1, settings.max_iterations + 1):
+            tic = time.perf_counter()
+            lq = ocp.linearize(X, U, x0)
+            toc = time.perf_counter()
+            t_lin += toc - tic
+            try:
+                sol = self._solve_lq(lq)
+            except NoSolutionError as err:
+                t_solve += time.perf_counter() - toc
+                return Plan(ocp.t0, ocp.dt, X, U, gains, status=err.status, iterations=iterations,
+                            cost=lq.cost, defect_norm=lq.defect_norm, linearize_s=t_lin,
+                            solve_s=t_solve, backend=self.name)
+            gains[:] = sol.K
+            cost, defect = lq.cost, lq.defect_norm
+            alpha = 1.0
+            if settings.line_search:
+                alpha, X_new, U_new, cost, defect = self._line_search(lq, sol, X, U)
+            else:
+                X_new = self._retract(X, sol.dX, 1.0)
+                U_new = U + sol.dU
+            step_norm = alpha * float(np.abs(sol.dU).max(initial=0.0))
+            dx_norm = alpha * float(np.abs(sol.dX).max(initial=0.0))
+            X, U = X_new, U_new
+            t_solve += time.perf_counter() - toc
+            if not (np.all(np.isfinite(U)) and np.all(np.isfinite(X))):
+                return Plan(ocp.t0, ocp.dt, X, U, gains, status="non_finite", iterations=iterations,
+                            linearize_s=t_lin, solve_s=t_solve, backend=self.name)
+            if max(step_norm, dx_norm) < settings.tolerance and lq.defect_norm < settings.tolerance:
+                status = "solved"
+                break
+        return Plan(ocp.t0, ocp.dt, X, U, gains.copy(), status=status, iterations=iterations,
+                    cost=cost, defect_norm=defect, step_norm=step_norm,
+                    linearize_s=t_lin, solve_s=t_solve, backend=self.name)
+
+    def _line_search(self, lq, sol, X, U):
+        ocp, settings = self.ocp, self.settings
+        lam = np.einsum("kij,kj->ki", self.riccati.P[1:], sol.dX[1:]) + self.riccati.p[1:]
+        self._merit_weight = max(self._merit_weight, 1.5 * float(np.abs(lam).max(initial=0.0)))
+        nu = self._merit_weight
+        infeas0 = float(np.abs(lq.c).sum())
+        merit0 = lq.cost + nu * infeas0
+        slope = float(np.einsum("ki,ki->", lq.q, sol.dX) + np.einsum("ki,ki->", lq.r, sol.dU)) - nu * infeas0
+        alpha = 1.0
+        for _ in range(settings.max_line_search_steps):
+            X_try = self._retract(X, sol.dX, alpha)
+            U_try = U + alpha * sol.dU
+            cost = ocp.cost(X_try, U_try)
+            defects = ocp.defects(X_try, U_try)
+            merit = cost + nu * float(np.abs(defects).sum())
+            if merit <= merit0 + settings.armijo * alpha * min(slope, 0.0):
+                return alpha, X_try, U_try, cost, float(np.abs(defects).max())
+            alpha *= 0.5
+        # no sufficient decrease: keep the smallest step (a tiny move along a descent direction)
+        return alpha, X_try, U_try, cost, float(np.abs(defects).max())
