@@ -12,6 +12,10 @@ mpc:
   rate_hz: 100
   policy_rate_hz: 250
   twist_frame: world
+  # The paper integrates the cost up to T with no terminal term. A weight of 50 on the last
+  # node (50 * dt of cost-to-go, dt = 0.1 s) stands in for the task beyond the horizon and
+  # removes the lag a free horizon end causes (1.1 mm at 0.05 m/s with weight 1).
+  terminal_weight: 50.0
   max_iterations: 1
 weights:
   end_effector: 10.0
@@ -24,18 +28,21 @@ barrier:
 recording:
   poses: 200
 trajectories:
+  # Speeds ramp up and down on a 3 s run-up outside each scored line (the painter starts the
+  # stroke before opening the airbrush). 1.5 m at 0.05 m/s: 30 s of spraying per line.
   - name: horizontal_mid
-    line: {start: [0.0, 0.75, 0.0], end: [0.0, -0.75, 0.0], speed: 0.1}
+    line: {start: [0.0, 0.75, 0.0], end: [0.0, -0.75, 0.0], speed: 0.05, ramp_time: 3.0}
   - name: horizontal_low
-    line: {start: [0.0, -0.75, -0.25], end: [0.0, 0.75, -0.25], speed: 0.1}
+    line: {start: [0.0, -0.75, -0.3], end: [0.0, 0.75, -0.3], speed: 0.05, ramp_time: 3.0}
   - name: horizontal_high
-    line: {start: [0.0, 0.75, 0.25], end: [0.0, -0.75, 0.25], speed: 0.1}
+    line: {start: [0.0, 0.75, 0.15], end: [0.0, -0.75, 0.15], speed: 0.05, ramp_time: 3.0}
   - name: diagonal_rising
-    line: {start: [0.0, 0.65, -0.375], end: [0.0, -0.65, 0.375], speed: 0.1}
+    line: {start: [0.0, 0.68065, -0.45], end: [0.0, -0.68065, 0.18], speed: 0.05, ramp_time: 3.0}
   - name: diagonal_falling
-    line: {start: [0.0, -0.65, 0.375], end: [0.0, 0.65, -0.375], speed: 0.1}
-  - name: vertical
-    line: {start: [0.0, 0.0, -0.75], end: [0.0, 0.0, 0.75], speed: 0.1}
+    line: {start: [0.0, -0.68065, 0.18], end: [0.0, 0.68065, -0.45], speed: 0.05, ramp_time: 3.0}
+  # Beyond the arm's reach from a standing base: the base has to turn and drive along the wall.
+  - name: lateral_long
+    line: {start: [0.0, 0.0, -0.1], end: [0.0, -1.5, -0.1], speed: 0.05, ramp_time: 3.0}
 gates:
   mu_pos_m: 0.001
   mu_rot_deg: 0.1

@@ -1,0 +1,15 @@
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from wbmpc.robot import load_robot
+
+
+@pytest.fixture(scope="session")
+def mabi():
+    return load_robot("mabi_mobile")
+
+
+@pytest.fixture(scope="session")
+def ur5():
+    return load_robot("ur5_diffdrive")
