@@ -34,6 +34,7 @@ variant, ``d(omega R^T e_z)/d(theta) = omega [R^T e_z]_x`` for a right perturbat
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 import numpy as np
@@ -47,12 +48,13 @@ TwistFrame = Literal["world", "base"]
 
 
 def _skew(a: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    x, y, z = a.tolist()
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
 def _base_z_in_base(q: np.ndarray) -> np.ndarray:
     """World z axis expressed in the base frame, ``R^T e_z``, from quaternion q[3:7] (x y z w)."""
-    x, y, z, w = q[3], q[4], q[5], q[6]
+    x, y, z, w = q[3:7].tolist()
     # third row of R
     return np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
 
@@ -75,48 +77,45 @@ class KinematicModel:
         self.twist_frame = twist_frame
         self.nx = robot.nv
         self.nu = robot.nu
-        # dnu/du is constant except for the yaw column in the world variant.
-        self._dnu_du = np.zeros((self.nx, self.nu))
-        self._dnu_du[0, 0] = 1.0
-        self._dnu_du[5, 1] = 1.0
-        self._dnu_du[6:, 2:] = np.eye(self.nu - 2)
 
     def tangent_velocity(self, q: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Tangent velocity ``nu(x, u)`` (base-frame twist, then joint rates)."""
-        nu = np.zeros(self.nx)
-        nu[0] = u[0]
+        nu = np.empty(self.nx)
+        nu[:3] = (u[0], 0.0, 0.0)
         if self.twist_frame == "world":
             nu[3:6] = u[1] * _base_z_in_base(q)
         else:
-            nu[5] = u[1]
+            nu[3:6] = (0.0, 0.0, u[1])
         nu[6:] = u[2:]
         return nu
 
     def step(self, q: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
         """Exact zero-order-hold integration of eq. (1) over ``dt`` [s]; returns a new state."""
         q_next = pin.integrate(self.model, q, dt * self.tangent_velocity(q, u))
-        q_next[3:7] /= np.linalg.norm(q_next[3:7])
+        q_next[3:7] /= math.sqrt(q_next[3:7] @ q_next[3:7])
         return q_next
 
-    def input_jacobian_of_velocity(self, q: np.ndarray) -> np.ndarray:
-        """``dnu/du`` (nx x nu) at state q."""
-        if self.twist_frame == "world":
-            jac = self._dnu_du.copy()
-            jac[3:6, 1] = _base_z_in_base(q)
-            return jac
-        return self._dnu_du
-
     def linearize(self, q: np.ndarray, u: np.ndarray, dt: float):
-        """Next state and tangent Jacobians ``(x_next, A, B)`` of :meth:`step`."""
+        """Next state and tangent Jacobians ``(x_next, A, B)`` of :meth:`step`.
+
+        ``dnu/du`` is sparse (forward speed -> e_x, yaw rate -> the yaw axis, arm rates -> I),
+        so ``B`` is assembled from columns of ``Jint_nu`` instead of a dense product.
+        """
         nu = self.tangent_velocity(q, u)
         dnu = dt * nu
         q_next = pin.integrate(self.model, q, dnu)
-        q_next[3:7] /= np.linalg.norm(q_next[3:7])
-        jac_x = pin.dIntegrate(self.model, q, dnu, pin.ArgumentPosition.ARG0)
+        q_next[3:7] /= math.sqrt(q_next[3:7] @ q_next[3:7])
+        A = pin.dIntegrate(self.model, q, dnu, pin.ArgumentPosition.ARG0)
         jac_nu = pin.dIntegrate(self.model, q, dnu, pin.ArgumentPosition.ARG1)
-        B = jac_nu @ (dt * self.input_jacobian_of_velocity(q))
-        A = jac_x
+        B = np.empty((self.nx, self.nu))
+        B[:, 0] = dt * jac_nu[:, 0]
         if self.twist_frame == "world":
+            z = _base_z_in_base(q)
+            rot = jac_nu[:, 3:6]
+            B[:, 1] = dt * (rot @ z)
             # dnu/dx is non-zero only in its (omega, theta) block: omega [R^T e_z]_x
-            A[:, 3:6] += (dt * u[1]) * (jac_nu[:, 3:6] @ _skew(_base_z_in_base(q)))
+            A[:, 3:6] += (dt * u[1]) * (rot @ _skew(z))
+        else:
+            B[:, 1] = dt * jac_nu[:, 5]
+        B[:, 2:] = dt * jac_nu[:, 6:]
         return q_next, A, B

@@ -41,14 +41,20 @@ class EndEffectorTracking(StateCost):
         K = len(times)
         err = np.empty((K, 6))
         err[:, :3] = self.position_scale * (kin.ee_position[:K] - p_ref)
-        jac = np.empty((K, 6, kin.ee_jacobian_local.shape[2])) if jacobians else None
+        E = np.matmul(R_ref.transpose(0, 2, 1), kin.ee_rotation[:K])
         for k in range(K):
-            E = R_ref[k].T @ kin.ee_rotation[k]
-            err[k, 3:] = self.orientation_scale * pin.log3(E)
-            if jacobians:
-                jac[k, 3:] = self.orientation_scale * (pin.Jlog3(E) @ kin.ee_jacobian_local[k, 3:])
-        if jacobians:
-            jac[:, :3] = self.position_scale * kin.ee_position_jacobian[:K]
+            err[k, 3:] = pin.log3(E[k])
+        if self.orientation_scale != 1.0:
+            err[:, 3:] *= self.orientation_scale
+        if not jacobians:
+            return err, None
+        jac = np.empty((K, 6, kin.ee_jacobian_local.shape[2]))
+        jlog = np.empty((K, 3, 3))
+        for k in range(K):
+            jlog[k] = pin.Jlog3(E[k])
+        np.matmul(jlog, kin.ee_jacobian_local[:K, 3:], out=jac[:, 3:])
+        jac[:, 3:] *= self.orientation_scale
+        jac[:, :3] = self.position_scale * kin.ee_position_jacobian[:K]
         return err, jac
 
     def evaluate(self, Q, kin, times, grad=None, hess=None):

@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dposv
 
 from ..errors import NoSolutionError
 from ..ocp import LQProblem
@@ -80,17 +81,15 @@ class RiccatiSolver:
             p[k] = lq.q[k] + A.T @ s + Qux.T @ kff[k]
 
     def _solve_spd(self, M: np.ndarray, rhs: np.ndarray, eye: np.ndarray) -> np.ndarray:
-        mu = 0.0
-        while True:
-            try:
-                L = np.linalg.cholesky(M + mu * eye if mu else M)
-                break
-            except np.linalg.LinAlgError:
-                mu = self.regularization if mu == 0.0 else 10.0 * mu
-                if mu > self.max_regularization:
-                    raise NoSolutionError("Riccati: Quu is not positive definite", "indefinite") from None
-        y = np.linalg.solve(L, rhs)
-        return np.linalg.solve(L.T, y)
+        """``M^-1 rhs`` by one LAPACK Cholesky solve (dposv), regularising M if not SPD."""
+        _, sol, info = dposv(M, rhs)
+        mu = self.regularization
+        while info != 0:
+            if info < 0 or mu > self.max_regularization:
+                raise NoSolutionError("Riccati: Quu is not positive definite", "indefinite")
+            _, sol, info = dposv(M + mu * eye, rhs)
+            mu *= 10.0
+        return sol
 
     def forward(self, lq: LQProblem) -> None:
         dX, dU = self.dX, self.dU

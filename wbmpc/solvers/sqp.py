@@ -11,6 +11,7 @@ largest dynamics multiplier ``lambda_{k+1} = P_{k+1} dX_{k+1} + p_{k+1}``. With
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -45,7 +46,7 @@ class SQPSolver(OCPSolver):
         out = np.empty_like(X)
         for k in range(len(X)):
             out[k] = pin.integrate(model, X[k], alpha * dX[k])
-            out[k, 3:7] /= np.linalg.norm(out[k, 3:7])
+            out[k, 3:7] /= math.sqrt(out[k, 3:7] @ out[k, 3:7])
         return out
 
     def solve(self, x0, X, U):
