@@ -124,3 +124,16 @@ def test_sqp_and_slq_agree_at_convergence(mabi, ocp):
 def test_unknown_solver_lists_the_valid_names(ocp):
     with pytest.raises(SolverNotFoundError, match="riccati.*slq"):
         make_solver("fancy", ocp)
+
+
+def test_the_core_is_not_mabi_specific_ur5_plan_converges(ur5):
+    cfg = _config()
+    x0 = ur5.initial_configuration()
+    ocp = build_ocp(cfg, ur5, build_reference(cfg.trajectories[0], ur5, x0))
+    ocp.set_time(1.0)
+    U0 = np.zeros((ocp.horizon_steps, ocp.nu))
+    plan = make_solver("riccati", ocp, SolverSettings(max_iterations=100, tolerance=1e-9, line_search=True)).solve(
+        x0, ocp.rollout(x0, U0), U0)
+    assert plan.status == "solved"
+    assert np.abs(_reduced_gradient(ocp, x0, plan.inputs)).max() < 1e-6
+    assert plan.cost < ocp.cost(ocp.rollout(x0, U0), U0)
