@@ -7,6 +7,7 @@ same 2 s horizon. Timings are wall-clock ``time.perf_counter`` on the current ma
 
 from __future__ import annotations
 
+import os
 import platform
 
 import numpy as np
@@ -27,7 +28,6 @@ def machine_description() -> str:
                     break
     except OSError:
         pass
-    import os
     return f"{cpu}, {os.cpu_count()} logical cores, Python {platform.python_version()}, {platform.system()}"
 
 

@@ -41,14 +41,13 @@ def evaluate(configs, sim, solvers, out_dir):
     from .config import load_config
     from .resources import default_config_path
     from .runner import evaluate as run_evaluation, write_csv_atomic
-    from .solvers import make_solver, solver_names
+    from .solvers import solver_class
 
     paths = list(configs) or [default_config_path()]
     try:
         loaded = [load_config(p) for p in paths]
         for name in solvers or [s for c in loaded for s in c.solvers]:
-            if name not in solver_names():
-                make_solver(name, None)  # raises the error listing the valid names
+            solver_class(name)  # an unknown name raises the error listing the valid ones
         out_dir.mkdir(parents=True, exist_ok=True)
         if not _writable(out_dir):
             raise WbmpcError(f"output folder {out_dir} is not writable")

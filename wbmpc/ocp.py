@@ -22,7 +22,6 @@ of :mod:`wbmpc.solvers`. All arrays are preallocated once and refreshed in place
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np

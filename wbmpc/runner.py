@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .config import ExperimentConfig, config_hash, load_config
+from .config import ExperimentConfig, config_hash
 from .metrics import table1_statistics
 from .robot import load_robot
 from .simulation import TrialResult, run_trial
@@ -117,6 +117,3 @@ def write_csv_atomic(table: pd.DataFrame, path: Path) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
 
-
-def load_configs(paths: list[Path]) -> list[ExperimentConfig]:
-    return [load_config(p) for p in paths]

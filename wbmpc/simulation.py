@@ -12,7 +12,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
 from .config import ExperimentConfig, TrajectoryConfig
 from .experiment import build_controller, build_reference

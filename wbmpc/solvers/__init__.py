@@ -21,6 +21,7 @@ __all__ = [
     "LQSolution",
     "SOLVERS",
     "solver_names",
+    "solver_class",
     "make_solver",
 ]
 
@@ -32,16 +33,20 @@ def solver_names() -> list[str]:
     return sorted(SOLVERS)
 
 
-def make_solver(name: str, ocp, settings: SolverSettings = SolverSettings()) -> OCPSolver:
-    """Instantiate the solver registered as ``name`` for ``ocp``.
+def solver_class(name: str) -> type[OCPSolver]:
+    """The solver class registered as ``name``.
 
     Raises:
         SolverNotFoundError: no solver of that name; the message lists the valid ones.
     """
     try:
-        cls = SOLVERS[name]
+        return SOLVERS[name]
     except KeyError:
         raise SolverNotFoundError(
             f"unknown solver {name!r}; valid solvers: {', '.join(solver_names())}"
         ) from None
-    return cls(ocp, settings)
+
+
+def make_solver(name: str, ocp, settings: SolverSettings = SolverSettings()) -> OCPSolver:
+    """Instantiate the solver registered as ``name`` for ``ocp`` (see :func:`solver_class`)."""
+    return solver_class(name)(ocp, settings)
