@@ -101,7 +101,6 @@ class OptimalControlProblem:
             R=np.zeros((N, nu, nu)), r=np.zeros((N, nu)), S=np.zeros((N, nu, nx)),
             dx0=np.zeros(nx),
         )
-        self._x_pred = np.zeros((N, self.robot.nq))
         self.t0 = 0.0
         self.times = np.arange(N + 1) * self.dt
 
