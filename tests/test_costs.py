@@ -81,6 +81,12 @@ def test_gauss_newton_hessian_of_tracking_is_exact_at_a_zero_residual(mabi):
     assert_close_relative(H, 0.5 * (H_fd + H_fd.T), 1e-5, "tracking Hessian")
 
 
+def _input_gradient(term, U):
+    grad = np.zeros_like(U)
+    term.evaluate(U, grad, np.zeros((U.shape[0], U.shape[1], U.shape[1])))
+    return grad[0]
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_input_cost_gradients_match_finite_differences(mabi, seed):
     rng = np.random.default_rng(seed)
@@ -99,11 +105,8 @@ def test_input_cost_gradients_match_finite_differences(mabi, seed):
         fd = np.array([(term.evaluate(U + eps * e)[0] - term.evaluate(U - eps * e)[0]) / (2 * eps)
                        for e in np.eye(mabi.nu)])
         assert_close_relative(grad[0], fd, 1e-6, term.name)
-        H_fd = np.column_stack([
-            ((g1 := np.zeros((1, mabi.nu)), term.evaluate(U + eps * e, g1, np.zeros((1, mabi.nu, mabi.nu))), g1)[2][0]
-             - (g2 := np.zeros((1, mabi.nu)), term.evaluate(U - eps * e, g2, np.zeros((1, mabi.nu, mabi.nu))), g2)[2][0]) / (2 * eps)
-            for e in np.eye(mabi.nu)
-        ])
+        H_fd = np.column_stack([(_input_gradient(term, U + eps * e) - _input_gradient(term, U - eps * e)) / (2 * eps)
+                                for e in np.eye(mabi.nu)])
         assert_close_relative(hess[0], H_fd, 1e-5, term.name + " Hessian")
 
 

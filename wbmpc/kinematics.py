@@ -25,7 +25,6 @@ class NodeKinematics:
         ee_jacobian_local: (K, 6, nv) end-effector frame Jacobian in the LOCAL frame, i.e.
             ``[R^T dp/dx ; dtheta/dx]`` with respect to the tangent perturbation ``x (+) dx``.
         ee_position_jacobian: (K, 3, nv) ``dp/dx`` in world axes [m per tangent unit].
-        has_jacobians: Whether the last :meth:`compute` filled the Jacobians.
     """
 
     def __init__(self, robot: Robot, n_nodes: int):
@@ -38,7 +37,6 @@ class NodeKinematics:
         self.base_rotation = np.zeros((n_nodes, 3, 3))
         self.ee_jacobian_local = np.zeros((n_nodes, 6, nv))
         self.ee_position_jacobian = np.zeros((n_nodes, 3, nv))
-        self.has_jacobians = False
 
     def compute(self, Q: np.ndarray, jacobians: bool = True) -> "NodeKinematics":
         """Fill the arrays for configurations ``Q`` (K x nq)."""
@@ -60,5 +58,4 @@ class NodeKinematics:
             self.base_rotation[k] = base.rotation
         if jacobians:
             np.matmul(self.ee_rotation, self.ee_jacobian_local[:, :3, :], out=self.ee_position_jacobian)
-        self.has_jacobians = jacobians
         return self

@@ -30,7 +30,6 @@ class ModelPredictiveController:
         self.initial_solver = initial_solver or solver
         self.plan: Plan | None = None
         self.failures = 0
-        self.last_status = ""
 
     def reset(self, t0: float, x0: np.ndarray) -> Plan:
         """First plan from rest: zero inputs, states held at x0."""
@@ -41,7 +40,6 @@ class ModelPredictiveController:
         plan = self.initial_solver.solve(x0, X, U)
         self.failures = 0
         self.plan = plan
-        self.last_status = plan.status
         return plan
 
     def shifted_guess(self, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -67,7 +65,6 @@ class ModelPredictiveController:
         X, U = self.shifted_guess(t)
         self.ocp.set_time(t)
         plan = self.solver.solve(x, X, U)
-        self.last_status = plan.status
         if plan.ok:
             self.plan = plan
         else:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -43,7 +43,6 @@ class Plan:
     linearize_s: float = 0.0
     solve_s: float = 0.0
     backend: str = ""
-    info: dict = field(default_factory=dict)
 
     @property
     def horizon_steps(self) -> int:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -52,7 +52,6 @@ class TrialResult:
     qp_failures: int
     sim_time_s: float
     wall_time_s: float
-    extra: dict = field(default_factory=dict)
 
 
 def _period_us(rate_hz: float, what: str) -> int:
@@ -108,7 +107,7 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
             break
     status = "ok" if next_record == len(record_times) and np.all(np.isfinite(record_states)) else "diverged"
     pos_err, rot_err, ee_pos, ref_pos = tracking_errors(robot, reference, record_times,
-                                                        record_states[:max(next_record, 0)])
+                                                        record_states[:next_record])
     timing = np.array(updates) * 1e3 if updates else np.zeros((0, 3))
     return TrialResult(
         trajectory=trajectory.name, solver=solver, status=status,

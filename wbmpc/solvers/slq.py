@@ -87,6 +87,6 @@ class SLQSolver(OCPSolver):
             if step_norm < settings.tolerance:
                 status = "solved"
                 break
-        return Plan(ocp.t0, ocp.dt, X, U, gains.copy(), status=status, iterations=iterations,
+        return Plan(ocp.t0, ocp.dt, X, U, gains, status=status, iterations=iterations,
                     cost=cost, defect_norm=0.0, step_norm=step_norm,
                     linearize_s=t_lin, solve_s=t_solve, backend=self.name)

@@ -1,7 +1,7 @@
 """Multiple-shooting Gauss-Newton SQP with a merit line search (or real-time iterations).
 
 Each iteration linearises the OCP at the current guess (:meth:`OptimalControlProblem.linearize`),
-solves the LQ subproblem with an :class:`LQBackend` (the built-in Riccati recursion by default),
+solves the LQ subproblem exactly with the built-in Riccati recursion,
 and steps ``X_k <- X_k (+) alpha dX_k``, ``U_k <- U_k + alpha dU_k``. With the line search,
 alpha halves until the l1 merit ``phi = J + nu * sum_k |c_k|_1`` decreases sufficiently
 (Armijo on its directional derivative ``q^T dX + r^T dU - nu |c|_1``); ``nu`` is kept above the
@@ -26,20 +26,17 @@ __all__ = ["SQPSolver"]
 
 
 class SQPSolver(OCPSolver):
-    """Gauss-Newton SQP; the LQ subproblem goes to ``lq_backend`` (default: Riccati)."""
+    """Gauss-Newton SQP whose LQ subproblems are solved by the Riccati recursion."""
 
     name = "riccati"
 
-    def __init__(self, ocp, settings: SolverSettings = SolverSettings(), lq_backend=None):
+    def __init__(self, ocp, settings: SolverSettings = SolverSettings()):
         super().__init__(ocp, settings)
         self.riccati = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu)
-        self.lq_backend = lq_backend
         self._merit_weight = 1.0
 
     def _solve_lq(self, lq) -> LQSolution:
-        if self.lq_backend is None:
-            return self.riccati.solve(lq)
-        return self.lq_backend.solve(lq, self.riccati)
+        return self.riccati.solve(lq)
 
     def _retract(self, X, dX, alpha):
         model = self.ocp.model.model
@@ -87,7 +84,7 @@ class SQPSolver(OCPSolver):
             if max(step_norm, dx_norm) < settings.tolerance and lq.defect_norm < settings.tolerance:
                 status = "solved"
                 break
-        return Plan(ocp.t0, ocp.dt, X, U, gains.copy(), status=status, iterations=iterations,
+        return Plan(ocp.t0, ocp.dt, X, U, gains, status=status, iterations=iterations,
                     cost=cost, defect_norm=defect, step_norm=step_norm,
                     linearize_s=t_lin, solve_s=t_solve, backend=self.name)
 
