@@ -33,7 +33,8 @@ def machine_description() -> str:
 
 def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str = "riccati",
               updates: int = 300, warmup: int = 20) -> list[dict]:
-    """One result dict per N with keys N, update_ms_median/p95, linearize_ms_*, solve_ms_*."""
+    """One result dict per N with keys N, solver, updates, update_ms_*, linearize_ms_*,
+    solve_ms_*, qp_ms_* (median and p95)."""
     trajectory = config.trajectories[0]
     duration = (updates + warmup + 1) / config.mpc.rate_hz
     # a short trajectory: approach only, long enough for the requested number of updates
@@ -43,11 +44,13 @@ def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str
     for N in steps_list:
         cfg = config.model_copy(update={"mpc": config.mpc.model_copy(update={"steps": int(N)})})
         trial = run_trial(cfg, trajectory, solver)
-        u, lin, sol = (a[warmup:warmup + updates] for a in (trial.update_ms, trial.linearize_ms, trial.solve_ms))
+        u, lin, sol, qp = (a[warmup:warmup + updates] for a in
+                           (trial.update_ms, trial.linearize_ms, trial.solve_ms, trial.qp_ms))
         results.append({
             "N": int(N), "solver": solver, "updates": int(len(u)),
             "update_ms_median": float(np.median(u)), "update_ms_p95": float(np.percentile(u, 95)),
             "linearize_ms_median": float(np.median(lin)), "linearize_ms_p95": float(np.percentile(lin, 95)),
             "solve_ms_median": float(np.median(sol)), "solve_ms_p95": float(np.percentile(sol, 95)),
+            "qp_ms_median": float(np.median(qp)), "qp_ms_p95": float(np.percentile(qp, 95)),
         })
     return results

@@ -33,6 +33,31 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
 
+class QPConfig(_Strict):
+    """Settings of the QP backends (ignored by riccati and slq); translated per backend."""
+
+    form: Literal["auto", "sparse", "condensed"] = Field(
+        "auto", description="QP transcription: the backend's natural form, or forced")
+    eps_abs: PositiveFloat = Field(1e-9, description="absolute tolerance")
+    eps_rel: float = Field(0.0, ge=0, description="relative tolerance")
+    max_iter: int | None = Field(None, ge=1, description="iteration limit (None: backend default)")
+    time_limit_s: PositiveFloat | None = Field(None, description="wall-time limit per QP [s]")
+    options: dict[str, float | int | bool | str] = Field(
+        default_factory=dict, description="backend-specific options, passed unchanged")
+
+
+class LimitsConfig(_Strict):
+    """How each limit term is enforced: ``soft`` (the paper's relaxed barrier) or ``hard``
+    (QP inequalities: needs an inequality-capable backend)."""
+
+    joint_position: Literal["soft", "hard"] = "soft"
+    input: Literal["soft", "hard"] = "soft"
+
+    @property
+    def any_hard(self) -> bool:
+        return "hard" in (self.joint_position, self.input)
+
+
 class MPCConfig(_Strict):
     """Horizon, rates and solver iteration control of the MPC."""
 
@@ -45,6 +70,7 @@ class MPCConfig(_Strict):
     max_iterations: int = Field(1, ge=1, description="solver iterations per MPC update (1 = RTI)")
     tolerance: PositiveFloat = 1e-6
     line_search: bool = False
+    qp: QPConfig = QPConfig()
 
 
 class WeightsConfig(_Strict):
@@ -155,6 +181,7 @@ class ExperimentConfig(_Strict):
     mpc: MPCConfig = MPCConfig()
     weights: WeightsConfig = WeightsConfig()
     barrier: BarrierConfig = BarrierConfig()
+    limits: LimitsConfig = LimitsConfig()
     base_collision: BaseCollisionConfig = BaseCollisionConfig()
     simulation: SimulationConfig = SimulationConfig()
     recording: RecordingConfig = RecordingConfig()

@@ -11,12 +11,12 @@ from .costs import (BaseCollision, EndEffectorTracking, InputLimits, InputRegula
 from .dynamics import KinematicModel
 from .errors import ConfigError
 from .mpc import ModelPredictiveController
-from .ocp import OptimalControlProblem
+from .ocp import HardBounds, OptimalControlProblem
 from .reference import CircleSegment, LineSegment, Segment, Trajectory, WaypointSegment
 from .robot import Robot
-from .solvers import SolverSettings, make_solver
+from .solvers import QPSettings, SolverSettings, make_solver
 
-__all__ = ["build_reference", "build_ocp", "build_controller"]
+__all__ = ["build_reference", "build_ocp", "build_controller", "solver_settings"]
 
 
 def _heading_frame(q0: np.ndarray) -> np.ndarray:
@@ -109,29 +109,47 @@ def build_ocp(config: ExperimentConfig, robot: Robot, reference: Trajectory) -> 
     barrier = RelaxedBarrier(config.barrier.delta)
     model = KinematicModel(robot, mpc.twist_frame)
     spec = robot.spec.base
+    limits, margin = config.limits, config.barrier.joint_margin
     state_costs = [
         EndEffectorTracking(w.end_effector, reference),
-        JointPositionLimits(w.joint_position, robot.arm_q_lower, robot.arm_q_upper, barrier,
-                            margin=config.barrier.joint_margin),
         BaseCollision(w.base_collision, spec.footprint, config.base_collision.reach or spec.reach,
                       barrier, margin=config.base_collision.margin, sigma=config.base_collision.sigma),
     ]
-    input_costs = [
-        InputRegularization(1.0, np.asarray(w.input)),
-        InputLimits(w.joint_velocity, robot.input_lower, robot.input_upper, barrier),
-    ]
+    input_costs = [InputRegularization(1.0, np.asarray(w.input))]
+    bounds = {}
+    if limits.joint_position == "soft":
+        state_costs.insert(1, JointPositionLimits(w.joint_position, robot.arm_q_lower,
+                                                  robot.arm_q_upper, barrier, margin=margin))
+    else:
+        bounds.update(joint_lower=np.asarray(robot.arm_q_lower) + margin,
+                      joint_upper=np.asarray(robot.arm_q_upper) - margin)
+    if limits.input == "soft":
+        input_costs.append(InputLimits(w.joint_velocity, robot.input_lower, robot.input_upper, barrier))
+    else:
+        bounds.update(input_lower=np.asarray(robot.input_lower, float),
+                      input_upper=np.asarray(robot.input_upper, float))
     return OptimalControlProblem(model, state_costs, input_costs, mpc.steps,
-                                 mpc.horizon / mpc.steps, terminal_weight=mpc.terminal_weight)
+                                 mpc.horizon / mpc.steps, terminal_weight=mpc.terminal_weight,
+                                 hard_bounds=HardBounds(**bounds))
+
+
+def solver_settings(config: ExperimentConfig, **overrides) -> SolverSettings:
+    """The config's solver settings (iteration control and QP backend settings)."""
+    mpc, qp = config.mpc, config.mpc.qp
+    values = dict(max_iterations=mpc.max_iterations, tolerance=mpc.tolerance,
+                  line_search=mpc.line_search,
+                  qp=QPSettings(form=qp.form, eps_abs=qp.eps_abs, eps_rel=qp.eps_rel,
+                                max_iter=qp.max_iter, time_limit_s=qp.time_limit_s,
+                                options=dict(qp.options)))
+    values.update(overrides)
+    return SolverSettings(**values)
 
 
 def build_controller(config: ExperimentConfig, robot: Robot, reference: Trajectory,
                      solver_name: str) -> ModelPredictiveController:
     """MPC with the named solver; the first plan is solved to convergence."""
     ocp = build_ocp(config, robot, reference)
-    mpc = config.mpc
-    settings = SolverSettings(max_iterations=mpc.max_iterations, tolerance=mpc.tolerance,
-                              line_search=mpc.line_search)
-    solver = make_solver(solver_name, ocp, settings)
-    initial = make_solver(solver_name, ocp, SolverSettings(max_iterations=50, tolerance=1e-8,
-                                                           line_search=True))
+    solver = make_solver(solver_name, ocp, solver_settings(config))
+    initial = make_solver(solver_name, ocp, solver_settings(
+        config, max_iterations=50, tolerance=1e-8, line_search=True))
     return ModelPredictiveController(ocp, solver, initial)

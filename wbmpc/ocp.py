@@ -18,6 +18,13 @@ subproblem in the tangent spaces of the nodes (multiple shooting):
 
 with ``c_k = F(X_k, U_k) (-) X_{k+1}`` the shooting defects. It only builds; solving is the job
 of :mod:`wbmpc.solvers`. All arrays are preallocated once and refreshed in place.
+
+Hard limits (:class:`HardBounds`, instead of the relaxed barriers) add box constraints to the
+subproblem. Both are exact in the tangent space: inputs are Euclidean, and the arm joints are
+the last ``n`` components of both the configuration and its tangent, so
+
+    u_min - U_k <= du_k <= u_max - U_k                 (k = 0 .. N-1),
+    q_min - q(X_k) <= dx_k[-n:] <= q_max - q(X_k)      (k = 1 .. N; dx_0 is fixed by x0).
 """
 
 from __future__ import annotations
@@ -31,7 +38,42 @@ from .costs import InputCost, StateCost
 from .dynamics import KinematicModel
 from .kinematics import NodeKinematics
 
-__all__ = ["LQProblem", "OptimalControlProblem"]
+__all__ = ["HardBounds", "LQProblem", "OptimalControlProblem"]
+
+
+@dataclass(frozen=True)
+class HardBounds:
+    """Box limits enforced as QP inequalities (``None``: that limit is soft or absent).
+
+    Attributes:
+        input_lower, input_upper: (nu,) input bounds [m/s, rad/s, rad/s ...].
+        joint_lower, joint_upper: (n,) bounds [rad] on the last n configuration entries (the arm).
+    """
+
+    input_lower: np.ndarray | None = None
+    input_upper: np.ndarray | None = None
+    joint_lower: np.ndarray | None = None
+    joint_upper: np.ndarray | None = None
+
+    def __post_init__(self):
+        for lo, up, what in ((self.input_lower, self.input_upper, "input"),
+                             (self.joint_lower, self.joint_upper, "joint")):
+            if (lo is None) != (up is None):
+                raise ValueError(f"hard {what} bounds need both a lower and an upper bound")
+            if lo is not None and np.any(np.asarray(lo) > np.asarray(up)):
+                raise ValueError(f"hard {what} bounds: lower > upper")
+
+    @property
+    def has_inputs(self) -> bool:
+        return self.input_lower is not None
+
+    @property
+    def has_joints(self) -> bool:
+        return self.joint_lower is not None
+
+    @property
+    def any(self) -> bool:
+        return self.has_inputs or self.has_joints
 
 
 @dataclass
@@ -54,15 +96,26 @@ class LQProblem:
     dx0: np.ndarray
     cost: float = 0.0
     defect_norm: float = 0.0
+    du_lower: np.ndarray | None = None
+    du_upper: np.ndarray | None = None
+    dq_lower: np.ndarray | None = None
+    dq_upper: np.ndarray | None = None
+
+    _ARRAYS = ("A", "B", "c", "Q", "q", "R", "r", "S", "dx0",
+               "du_lower", "du_upper", "dq_lower", "dq_upper")
 
     @property
     def horizon(self) -> int:
         return self.A.shape[0]
 
+    @property
+    def has_inequalities(self) -> bool:
+        return self.du_lower is not None or self.dq_lower is not None
+
     def copy(self) -> "LQProblem":
-        return LQProblem(*(np.array(getattr(self, f)) for f in
-                           ("A", "B", "c", "Q", "q", "R", "r", "S", "dx0")),
-                         cost=self.cost, defect_norm=self.defect_norm)
+        arrays = {f: None if getattr(self, f) is None else np.array(getattr(self, f))
+                  for f in self._ARRAYS}
+        return LQProblem(**arrays, cost=self.cost, defect_norm=self.defect_norm)
 
 
 class OptimalControlProblem:
@@ -79,7 +132,7 @@ class OptimalControlProblem:
 
     def __init__(self, model: KinematicModel, state_costs: list[StateCost],
                  input_costs: list[InputCost], horizon_steps: int, dt: float,
-                 terminal_weight: float = 1.0):
+                 terminal_weight: float = 1.0, hard_bounds: HardBounds = HardBounds()):
         if horizon_steps < 1 or not dt > 0:
             raise ValueError("horizon needs at least one step of positive duration")
         self.model = model
@@ -101,6 +154,14 @@ class OptimalControlProblem:
             R=np.zeros((N, nu, nu)), r=np.zeros((N, nu)), S=np.zeros((N, nu, nx)),
             dx0=np.zeros(nx),
         )
+        self.hard_bounds = hard_bounds
+        if hard_bounds.has_inputs:
+            self.lq.du_lower = np.zeros((N, nu))
+            self.lq.du_upper = np.zeros((N, nu))
+        if hard_bounds.has_joints:
+            n = len(hard_bounds.joint_lower)
+            self.lq.dq_lower = np.zeros((N + 1, n))
+            self.lq.dq_upper = np.zeros((N + 1, n))
         self.t0 = 0.0
         self.times = np.arange(N + 1) * self.dt
 
@@ -173,4 +234,12 @@ class OptimalControlProblem:
         lq.r *= dt
         lq.R *= dt
         lq.cost = float(w @ node + dt * stage.sum())
+        hb = self.hard_bounds
+        if hb.has_inputs:
+            np.subtract(hb.input_lower, U, out=lq.du_lower)
+            np.subtract(hb.input_upper, U, out=lq.du_upper)
+        if hb.has_joints:
+            n = lq.dq_lower.shape[1]
+            np.subtract(hb.joint_lower, X[:, -n:], out=lq.dq_lower)
+            np.subtract(hb.joint_upper, X[:, -n:], out=lq.dq_upper)
         return lq

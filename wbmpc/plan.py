@@ -27,6 +27,8 @@ class Plan:
         step_norm: Max-norm of the last accepted input step.
         linearize_s, solve_s: Wall time [s] spent building LQ subproblems and solving them
             (including line searches and rollouts).
+        qp_s: Part of ``solve_s`` [s] spent solving the LQ subproblems themselves (for a QP
+            backend: refreshing the QP, validating it, the backend call and the gains' pass).
         backend: Name of the solver / LQ backend that produced the plan.
     """
 
@@ -42,6 +44,7 @@ class Plan:
     step_norm: float = float("nan")
     linearize_s: float = 0.0
     solve_s: float = 0.0
+    qp_s: float = 0.0
     backend: str = ""
 
     @property

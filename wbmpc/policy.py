@@ -17,12 +17,15 @@ class AffinePolicy:
     ``x*(t)`` is the planned state inside the stage, ``x*_k (+) (t - t_k) nu(x*_k, u*_k)``: the
     exact zero-order-hold motion of the model, so between MPC updates the policy tracks the
     plan's continuous-time trajectory rather than its nodes. Beyond the horizon the last stage
-    is held.
+    is held. With hard input bounds the output is clipped to them.
     """
 
-    def __init__(self, model: KinematicModel, plan: Plan):
+    def __init__(self, model: KinematicModel, plan: Plan, input_lower: np.ndarray | None = None,
+                 input_upper: np.ndarray | None = None):
         self.model = model
         self.plan = plan
+        self.input_lower = input_lower
+        self.input_upper = input_upper
 
     def planned_state(self, t: float) -> tuple[int, np.ndarray]:
         plan = self.plan
@@ -34,4 +37,7 @@ class AffinePolicy:
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """Input [m/s, rad/s, rad/s...] at time t [s] for the (estimated) state x."""
         k, x_star = self.planned_state(t)
-        return self.plan.inputs[k] + self.plan.gains[k] @ pin.difference(self.model.model, x_star, x)
+        u = self.plan.inputs[k] + self.plan.gains[k] @ pin.difference(self.model.model, x_star, x)
+        if self.input_lower is not None:
+            np.clip(u, self.input_lower, self.input_upper, out=u)
+        return u

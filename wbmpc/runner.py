@@ -20,16 +20,17 @@ from .metrics import table1_statistics
 from .robot import load_robot
 from .simulation import TrialResult, run_trial
 
-__all__ = ["TABLE1_COLUMNS", "TIMING_COLUMNS", "EvaluationResult", "evaluate", "write_csv_atomic",
-           "check_gates"]
+__all__ = ["TABLE1_COLUMNS", "TIMING_COLUMNS", "SOLVERS_COLUMNS", "EvaluationResult", "evaluate",
+           "compare", "write_csv_atomic", "check_gates"]
 
 TABLE1_COLUMNS = [
     "config", "robot", "trajectory", "solver", "seed",
     "mu_pos_m", "sigma_pos_m", "mu_rot_deg", "sigma_rot_deg", "max_pos_m",
-    "status", "qp_failures", "mpc_step_ms_median", "mpc_step_ms_p95", "config_hash",
+    "status", "qp_failures", "mpc_step_ms_median", "mpc_step_ms_p95", "qp_ms_median",
+    "config_hash",
 ]
 #: Wall-clock measurements: the only columns that differ between two runs of the same config.
-TIMING_COLUMNS = ["mpc_step_ms_median", "mpc_step_ms_p95"]
+TIMING_COLUMNS = ["mpc_step_ms_median", "mpc_step_ms_p95", "qp_ms_median"]
 
 
 @dataclass
@@ -44,6 +45,7 @@ def _row(config: ExperimentConfig, trial: TrialResult | None, trajectory: str, s
     stats = table1_statistics(trial.position_errors, trial.rotation_errors) if trial else \
         table1_statistics(np.array([]), np.array([]))
     update = trial.update_ms if trial is not None and len(trial.update_ms) else np.array([np.nan])
+    qp = trial.qp_ms if trial is not None and len(trial.qp_ms) else np.array([np.nan])
     return {
         "config": config.name,
         "robot": config.robot,
@@ -55,6 +57,7 @@ def _row(config: ExperimentConfig, trial: TrialResult | None, trajectory: str, s
         "qp_failures": trial.qp_failures if trial else 0,
         "mpc_step_ms_median": float(np.median(update)),
         "mpc_step_ms_p95": float(np.percentile(update, 95)),
+        "qp_ms_median": float(np.median(qp)),
         "config_hash": config_hash(config),
     }
 
@@ -103,6 +106,54 @@ def evaluate(configs: list[ExperimentConfig], solvers: list[str] | None = None,
     for config in configs:
         gate_failures += check_gates(config, table)
     return EvaluationResult(table, trials, gate_failures)
+
+
+SOLVERS_COLUMNS = ["solver", "usable", "trials", "failed_trials", "failures", "worst_mu_pos_m",
+                   "worst_mu_rot_deg", "mpc_step_ms_median", "mpc_step_ms_p95", "qp_ms_median",
+                   "reason"]
+
+
+def compare(configs: list[ExperimentConfig], solvers: list[str], progress=None) -> tuple[pd.DataFrame, EvaluationResult]:
+    """Run the same trials with each solver; one summary row per solver.
+
+    ``failures`` counts failed QP solves over all trials (the MPC kept its previous plan),
+    ``failed_trials`` trials whose status is not ``ok``. Timings pool every MPC update of the
+    solver's trials. An unusable solver gets a row with ``usable = False`` and the reason.
+    """
+    from .solvers import check_solver
+    from .errors import WbmpcError
+
+    needs_ineq = any(c.limits.any_hard for c in configs)
+    usable, reasons = [], {}
+    for name in solvers:
+        try:
+            check_solver(name, needs_inequalities=needs_ineq)
+            usable.append(name)
+        except WbmpcError as err:
+            reasons[name] = str(err)
+    result = evaluate(configs, usable, progress=progress) if usable else \
+        EvaluationResult(pd.DataFrame(columns=TABLE1_COLUMNS), [], [])
+    rows = []
+    for name in solvers:
+        if name in reasons:
+            rows.append({"solver": name, "usable": False, "trials": 0, "failed_trials": 0,
+                         "failures": 0, "reason": reasons[name]})
+            continue
+        table = result.table[result.table["solver"] == name]
+        trials = [t for t in result.trials if t.solver == name]
+        update = np.concatenate([t.update_ms for t in trials]) if trials else np.array([np.nan])
+        qp = np.concatenate([t.qp_ms for t in trials]) if trials else np.array([np.nan])
+        rows.append({
+            "solver": name, "usable": True, "trials": len(table),
+            "failed_trials": int((table["status"] != "ok").sum()),
+            "failures": int(table["qp_failures"].fillna(0).sum()),
+            "worst_mu_pos_m": float(table["mu_pos_m"].max()),
+            "worst_mu_rot_deg": float(table["mu_rot_deg"].max()),
+            "mpc_step_ms_median": float(np.median(update)),
+            "mpc_step_ms_p95": float(np.percentile(update, 95)),
+            "qp_ms_median": float(np.median(qp)), "reason": "",
+        })
+    return pd.DataFrame(rows, columns=SOLVERS_COLUMNS), result
 
 
 def write_csv_atomic(table: pd.DataFrame, path: Path) -> None:

@@ -34,6 +34,7 @@ class TrialResult:
         position_errors: (M,) [m]; rotation_errors: (M,) [deg].
         ee_positions, reference_positions: (M, 3) recorded and desired positions [m].
         update_ms, linearize_ms, solve_ms: Wall time of each MPC update [ms].
+        qp_ms: Part of solve_ms spent in the LQ subproblem solves (see :class:`~wbmpc.plan.Plan`).
         qp_failures: Updates whose solve failed (the previous plan was kept).
         sim_time_s: Simulated duration [s]; wall_time_s: wall-clock duration [s].
     """
@@ -49,6 +50,7 @@ class TrialResult:
     update_ms: np.ndarray
     linearize_ms: np.ndarray
     solve_ms: np.ndarray
+    qp_ms: np.ndarray
     qp_failures: int
     sim_time_s: float
     wall_time_s: float
@@ -84,8 +86,9 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
     next_record = 0
 
     plan = mpc.reset(0.0, x0)
-    policy = AffinePolicy(model, plan)
-    updates: list[tuple[float, float, float]] = []
+    hard = mpc.ocp.hard_bounds
+    policy = AffinePolicy(model, plan, hard.input_lower, hard.input_upper)
+    updates: list[tuple[float, float, float, float]] = []
     u = np.zeros(robot.nu)
     for tick in range(n_ticks + 1):
         t_us = tick * tick_us
@@ -94,7 +97,8 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
         if t_us % mpc_us == 0 and tick > 0:
             tic = time.perf_counter()
             new_plan = mpc.update(t, x)
-            updates.append((time.perf_counter() - tic, new_plan.linearize_s, new_plan.solve_s))
+            updates.append((time.perf_counter() - tic, new_plan.linearize_s, new_plan.solve_s,
+                            new_plan.qp_s))
             policy.plan = mpc.plan
         if t_us % policy_us == 0:
             u = policy(t, x)
@@ -108,12 +112,13 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
     status = "ok" if next_record == len(record_times) and np.all(np.isfinite(record_states)) else "diverged"
     pos_err, rot_err, ee_pos, ref_pos = tracking_errors(robot, reference, record_times,
                                                         record_states[:next_record])
-    timing = np.array(updates) * 1e3 if updates else np.zeros((0, 3))
+    timing = np.array(updates) * 1e3 if updates else np.zeros((0, 4))
     return TrialResult(
         trajectory=trajectory.name, solver=solver, status=status,
         record_times=record_times, position_errors=pos_err, rotation_errors=rot_err,
         ee_positions=ee_pos, reference_positions=ref_pos,
         update_ms=timing[:, 0], linearize_ms=timing[:, 1], solve_ms=timing[:, 2],
+        qp_ms=timing[:, 3],
         qp_failures=mpc.failures, sim_time_s=n_ticks * tick_us * 1e-6,
         wall_time_s=time.perf_counter() - wall0,
     )

@@ -25,6 +25,7 @@ class SLQSolver(OCPSolver):
     """SLQ with a backtracking line search on the nonlinear rollout."""
 
     name = "slq"
+    description = "the paper's SLQ (single shooting, Riccati backward pass, rollout line search)"
 
     def __init__(self, ocp, settings: SolverSettings = SolverSettings()):
         super().__init__(ocp, settings)
@@ -47,7 +48,7 @@ class SLQSolver(OCPSolver):
         tic = time.perf_counter()
         X = ocp.rollout(x0, U)
         t_solve = time.perf_counter() - tic
-        t_lin = 0.0
+        t_lin = t_qp = 0.0
         status, step_norm, cost = "max_iterations", float("nan"), float("nan")
         gains = np.zeros((ocp.horizon_steps, ocp.nu, ocp.nx))
         iterations = 0
@@ -61,7 +62,9 @@ class SLQSolver(OCPSolver):
             except NoSolutionError as err:
                 t_solve += time.perf_counter() - toc
                 return Plan(ocp.t0, ocp.dt, X, U, gains, status=err.status, iterations=iterations,
-                            cost=lq.cost, linearize_s=t_lin, solve_s=t_solve, backend=self.name)
+                            cost=lq.cost, linearize_s=t_lin, solve_s=t_solve,
+                            qp_s=t_qp + time.perf_counter() - toc, backend=self.name)
+            t_qp += time.perf_counter() - toc
             K, kff = self.riccati.K, self.riccati.kff
             gains[:] = K
             # predicted first-order decrease of the cost along the feedforward
@@ -83,10 +86,10 @@ class SLQSolver(OCPSolver):
             t_solve += time.perf_counter() - toc
             if not (np.all(np.isfinite(U)) and np.all(np.isfinite(X))):
                 return Plan(ocp.t0, ocp.dt, X, U, gains, status="non_finite", iterations=iterations,
-                            linearize_s=t_lin, solve_s=t_solve, backend=self.name)
+                            linearize_s=t_lin, solve_s=t_solve, qp_s=t_qp, backend=self.name)
             if step_norm < settings.tolerance:
                 status = "solved"
                 break
         return Plan(ocp.t0, ocp.dt, X, U, gains, status=status, iterations=iterations,
                     cost=cost, defect_norm=0.0, step_norm=step_norm,
-                    linearize_s=t_lin, solve_s=t_solve, backend=self.name)
+                    linearize_s=t_lin, solve_s=t_solve, qp_s=t_qp, backend=self.name)

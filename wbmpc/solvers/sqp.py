@@ -29,6 +29,7 @@ class SQPSolver(OCPSolver):
     """Gauss-Newton SQP whose LQ subproblems are solved by the Riccati recursion."""
 
     name = "riccati"
+    description = "Gauss-Newton SQP, LQ subproblems by the built-in Riccati recursion"
 
     def __init__(self, ocp, settings: SolverSettings = SolverSettings()):
         super().__init__(ocp, settings)
@@ -50,7 +51,7 @@ class SQPSolver(OCPSolver):
         ocp, settings = self.ocp, self.settings
         X = np.array(X, dtype=float)
         U = np.array(U, dtype=float)
-        t_lin = t_solve = 0.0
+        t_lin = t_solve = t_qp = 0.0
         status, step_norm, cost, defect = "max_iterations", float("nan"), float("nan"), float("nan")
         gains = np.zeros((ocp.horizon_steps, ocp.nu, ocp.nx))
         iterations = 0
@@ -65,7 +66,9 @@ class SQPSolver(OCPSolver):
                 t_solve += time.perf_counter() - toc
                 return Plan(ocp.t0, ocp.dt, X, U, gains, status=err.status, iterations=iterations,
                             cost=lq.cost, defect_norm=lq.defect_norm, linearize_s=t_lin,
-                            solve_s=t_solve, backend=self.name)
+                            solve_s=t_solve, qp_s=t_qp + time.perf_counter() - toc,
+                            backend=self.name)
+            t_qp += time.perf_counter() - toc
             gains[:] = sol.K
             cost, defect = lq.cost, lq.defect_norm
             alpha = 1.0
@@ -80,13 +83,13 @@ class SQPSolver(OCPSolver):
             t_solve += time.perf_counter() - toc
             if not (np.all(np.isfinite(U)) and np.all(np.isfinite(X))):
                 return Plan(ocp.t0, ocp.dt, X, U, gains, status="non_finite", iterations=iterations,
-                            linearize_s=t_lin, solve_s=t_solve, backend=self.name)
+                            linearize_s=t_lin, solve_s=t_solve, qp_s=t_qp, backend=self.name)
             if max(step_norm, dx_norm) < settings.tolerance and lq.defect_norm < settings.tolerance:
                 status = "solved"
                 break
         return Plan(ocp.t0, ocp.dt, X, U, gains, status=status, iterations=iterations,
                     cost=cost, defect_norm=defect, step_norm=step_norm,
-                    linearize_s=t_lin, solve_s=t_solve, backend=self.name)
+                    linearize_s=t_lin, solve_s=t_solve, qp_s=t_qp, backend=self.name)
 
     def _line_search(self, lq, sol, X, U):
         ocp, settings = self.ocp, self.settings

@@ -1,0 +1,305 @@
+"""QP backends: agreement with the Riccati recursion, hard limits, failure semantics, registry."""
+
+import base64
+import hashlib
+import json
+import subprocess
+import sys
+import zipfile
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from wbmpc.cli import main
+from wbmpc.config import ExperimentConfig
+from wbmpc.errors import SolverNotFoundError, SolverUnavailableError
+from wbmpc.experiment import build_ocp, build_reference, solver_settings
+from wbmpc.solvers import (RiccatiSolver, QPSettings, SolverSettings,
+                           check_solver, make_solver, registered_solvers)
+from wbmpc.solvers.transcription import QPData, SparseTranscription, validate_qp
+from wbmpc.simulation import run_trial
+
+QP_BACKENDS = [e.name for e in registered_solvers() if e.usable and e.inequalities]
+
+#: Agreement of the first input with the Riccati solution, per backend (default 1e-6). The
+#: first-order and conic backends converge to about their tolerance, not to machine precision:
+#: SCS (operator splitting) and ECOS (the QP as a second-order cone program).
+TOLERANCE = {"scs": 1e-5, "ecos": 1e-4}
+
+#: The nine backends a full install (wbmpc[all-solvers]) must offer.
+REQUIRED = ["riccati", "slq", "proxqp", "piqp", "osqp", "clarabel", "daqp", "quadprog", "highs"]
+
+
+def _config(**extra):
+    return ExperimentConfig.model_validate({
+        "name": "unit", "mpc": {"horizon": 2.0, "steps": 20},
+        "trajectories": [{"name": "line", "approach_time": 0.5, "settle_time": 0.0,
+                          "line": {"start": [0.0, 0.1, 0.05], "end": [0.0, -0.3, 0.1],
+                                   "speed": 0.2, "ramp_time": 0.5}}],
+        **extra,
+    })
+
+
+def _lq(mabi, config, U_scale=0.1, seed=0):
+    x0 = mabi.initial_configuration()
+    ocp = build_ocp(config, mabi, build_reference(config.trajectories[0], mabi, x0))
+    ocp.set_time(0.7)
+    rng = np.random.default_rng(seed)
+    U = U_scale * rng.standard_normal((ocp.horizon_steps, ocp.nu))
+    X = ocp.rollout(x0, U)
+    X[1:, 7:] += 0.02 * rng.standard_normal((ocp.horizon_steps, 6))  # non-zero defects
+    return ocp, ocp.linearize(X, U, x0), X, U
+
+
+def test_full_install_offers_the_required_solvers():
+    usable = {e.name for e in registered_solvers() if e.usable}
+    missing = [name for name in REQUIRED if name not in usable]
+    assert not missing, f"not usable here: {missing} (install wbmpc[all-solvers])"
+
+
+@pytest.mark.parametrize("backend", QP_BACKENDS)
+def test_backend_matches_riccati_on_the_lq_subproblem(mabi, backend):
+    ocp, lq, _, _ = _lq(mabi, _config())
+    reference = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu).solve(lq.copy())
+    dU0, dX_ref = reference.dU[0].copy(), reference.dX.copy()
+    solver = make_solver(backend, ocp, SolverSettings())
+    solution = solver._solve_lq(lq)
+    tol = TOLERANCE.get(backend, 1e-6)
+    assert np.abs(dU0).max() > 1e-3  # a non-trivial step
+    np.testing.assert_allclose(solution.dU[0], dU0, atol=tol, rtol=0)
+    np.testing.assert_allclose(solution.dX, dX_ref, atol=10 * tol, rtol=0)
+    # the policy's gains come from the same LQ data, whichever backend solved it
+    np.testing.assert_allclose(solution.K, reference.K, atol=1e-12)
+
+
+@pytest.mark.parametrize("form", ["sparse", "condensed"])
+def test_forced_qp_form_gives_the_same_step(mabi, form):
+    cfg = _config()
+    ocp, lq, _, _ = _lq(mabi, cfg)
+    reference = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu).solve(lq.copy())
+    settings = SolverSettings(qp=QPSettings(form=form))
+    solver = make_solver("proxqp", ocp, settings)
+    assert solver.transcription.form == form
+    np.testing.assert_allclose(solver._solve_lq(lq).dU, reference.dU, atol=1e-6)
+
+
+def _hard_config():
+    return _config(limits={"input": "hard", "joint_position": "hard"})
+
+
+def test_hard_limits_are_active_and_all_inequality_backends_agree(mabi):
+    cfg = _hard_config()
+    x0 = mabi.initial_configuration()
+    ocp = build_ocp(cfg, mabi, build_reference(cfg.trajectories[0], mabi, x0))
+    ocp.set_time(0.7)
+    # start far from the reference (fast motions wanted: input bounds bind) with the arm
+    # displaced so that the unconstrained step leaves the joint range
+    xs = x0.copy()
+    xs[0] -= 0.8
+    xs[1] += 0.3
+    xs[7:] += 0.4
+    xs[8] = -0.03
+    U = np.zeros((ocp.horizon_steps, ocp.nu))
+    X = ocp.rollout(xs, U)
+    lq = ocp.linearize(X, U, xs)
+    hb = ocp.hard_bounds
+    unconstrained = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu).solve(lq.copy())
+    assert (np.abs(unconstrained.dU) > hb.input_upper).sum() >= 3
+    dq = unconstrained.dX[1:, -6:]
+    assert ((dq > lq.dq_upper[1:] + 0.05) | (dq < lq.dq_lower[1:] - 0.05)).any()
+    solutions = {}
+    for backend in QP_BACKENDS:
+        solver = make_solver(backend, ocp, SolverSettings())
+        sol = solver._solve_lq(lq)
+        solutions[backend] = (sol.dU.copy(), sol.dX.copy())
+    dU_ref, dX_ref = solutions["clarabel"]
+    active_u = np.isclose(dU_ref, hb.input_upper, atol=1e-6) | np.isclose(dU_ref, hb.input_lower, atol=1e-6)
+    active_q = np.isclose(dX_ref[1:, -6:], lq.dq_upper[1:], atol=1e-6) | \
+        np.isclose(dX_ref[1:, -6:], lq.dq_lower[1:], atol=1e-6)
+    assert active_u.sum() >= 3 and active_q.sum() >= 1, "the bounds must bind"
+    for backend, (dU, dX) in solutions.items():
+        tol = 10 * TOLERANCE.get(backend, 1e-6)
+        assert np.all(dU <= hb.input_upper + tol) and np.all(dU >= hb.input_lower - tol), backend
+        assert np.all(dX[1:, -6:] <= lq.dq_upper[1:] + tol), backend
+        assert np.all(dX[1:, -6:] >= lq.dq_lower[1:] - tol), backend
+        np.testing.assert_allclose(dU, dU_ref, atol=tol, rtol=0, err_msg=backend)
+
+
+def test_hard_limits_refuse_solvers_without_inequalities(mabi):
+    cfg = _hard_config()
+    ocp, _, _, _ = _lq(mabi, cfg)
+    with pytest.raises(SolverUnavailableError, match="cannot enforce hard limits.*piqp"):
+        make_solver("riccati", ocp, SolverSettings())
+
+
+def test_validation_catches_bad_qps_before_the_backend():
+    n = 3
+    good = dict(P=np.eye(n), q=np.zeros(n), lb=-np.ones(n), ub=np.ones(n))
+    validate_qp(QPData(**good))
+    cases = {
+        "lower bound > upper bound": dict(good, lb=np.array([0.0, 2.0, 0.0])),
+        "P has shape": dict(good, P=np.eye(n + 1)),
+        "cost is not finite": dict(good, q=np.array([0.0, np.nan, 0.0])),
+        "G has shape": dict(good, G=np.ones((2, n + 1)), h=np.ones(2)),
+        "not finite": dict(good, A=np.ones((1, n)), b=np.array([np.inf])),
+    }
+    from wbmpc.errors import NoSolutionError
+    for message, data in cases.items():
+        with pytest.raises(NoSolutionError, match=message) as info:
+            validate_qp(QPData(**data))
+        assert info.value.status == "qp_invalid"
+
+
+def test_sparse_pattern_is_fixed_across_updates(mabi):
+    cfg = _hard_config()
+    ocp, lq, X, U = _lq(mabi, cfg)
+    tr = SparseTranscription(ocp.horizon_steps, ocp.nx, ocp.nu, True, 6)
+    qp = tr.update(lq)
+    P, A = qp.P, qp.A
+    indices = (P.indices.copy(), P.indptr.copy(), A.indices.copy(), A.indptr.copy())
+    lq2 = ocp.linearize(X, 0.5 * U, ocp.robot.initial_configuration())
+    qp2 = tr.update(lq2)
+    assert qp2.P is P and qp2.A is A  # refreshed in place
+    for before, after in zip(indices, (P.indices, P.indptr, A.indices, A.indptr)):
+        np.testing.assert_array_equal(before, after)
+    # dense check of the refreshed values against the LQ data
+    nx, nu = ocp.nx, ocp.nu
+    Pd = P.toarray()
+    np.testing.assert_allclose(Pd[:nx, :nx], lq2.Q[0])
+    np.testing.assert_allclose(Pd[nx:nx + nu, :nx], lq2.S[0])
+    np.testing.assert_allclose(A.toarray()[nx:2 * nx, :nx], -lq2.A[0])
+
+
+STROKE = {
+    "name": "stroke", "mpc": {"terminal_weight": 50.0}, "recording": {"poses": 30},
+    "trajectories": [{"name": "stroke", "approach_time": 1.0, "settle_time": 0.5, "tail_time": 0.2,
+                      "line": {"start": [0.0, 0.05, 0.0], "end": [0.0, -0.05, 0.0],
+                               "speed": 0.05, "ramp_time": 1.0}}],
+}
+
+
+@pytest.fixture(scope="module")
+def riccati_stroke(mabi):
+    cfg = ExperimentConfig.model_validate(STROKE)
+    return run_trial(cfg, cfg.trajectories[0], "riccati", robot=mabi)
+
+
+@pytest.mark.parametrize("backend", QP_BACKENDS)
+def test_closed_loop_with_every_backend_matches_riccati(mabi, backend, riccati_stroke):
+    """Same QPs, same closed loop: every backend reproduces the Riccati trial's errors."""
+    cfg = ExperimentConfig.model_validate(STROKE)
+    trial = run_trial(cfg, cfg.trajectories[0], backend, robot=mabi)
+    assert trial.status == "ok"
+    assert trial.qp_failures == 0
+    tol = 10 * TOLERANCE.get(backend, 1e-6)
+    np.testing.assert_allclose(trial.position_errors, riccati_stroke.position_errors, atol=tol)
+    np.testing.assert_allclose(trial.rotation_errors, riccati_stroke.rotation_errors, atol=1e3 * tol)
+
+
+def test_failed_qps_are_counted_and_the_trial_goes_on(mabi):
+    # a time limit no solve can meet: every QP is discarded, the MPC keeps its previous plan
+    cfg = ExperimentConfig.model_validate({**STROKE, "mpc": {"qp": {"time_limit_s": 1e-9}}})
+    trial = run_trial(cfg, cfg.trajectories[0], "daqp", robot=mabi)
+    assert trial.status == "ok"
+    assert trial.qp_failures == len(trial.update_ms) > 100
+
+
+def test_registry_errors_name_the_fix(monkeypatch):
+    with pytest.raises(SolverNotFoundError, match="valid solvers: .*riccati"):
+        check_solver("no-such-solver")
+    # a known backend that is not installed names its extra
+    import wbmpc.solvers.registry as registry
+    entries = {e.name: e for e in registered_solvers()}
+    gone = [e for e in entries.values() if e.kind == "qpsolvers" and not e.usable and "wbmpc[" in e.reason]
+    if not gone:  # everything installed: fake a missing one
+        import dataclasses
+        fake = dataclasses.replace(entries["osqp"], usable=False, factory=None,
+                                   reason=registry._install_hint("osqp", "osqp"))
+        monkeypatch.setitem(registry._registry(), "osqp", fake)
+        gone = [fake]
+    with pytest.raises(SolverUnavailableError, match=r"pip install 'wbmpc\[\w+\]'"):
+        check_solver(gone[0].name)
+
+
+def test_solvers_command_lists_backends():
+    result = CliRunner().invoke(main, ["solvers", "--format", "json"])
+    assert result.exit_code == 0, result.output
+    listed = {e["name"]: e for e in json.loads(result.output)}
+    for name in REQUIRED:
+        assert listed[name]["usable"], name
+    assert listed["riccati"]["inequalities"] is False
+    assert listed["piqp-native"]["inequalities"] is True
+
+
+# ------------------------------------------------------------------ plugins
+PLUGIN_MODULE = '''
+from wbmpc.solvers import SQPSolver
+
+
+class DemoSolver(SQPSolver):
+    """A third-party solver: the built-in SQP under another name."""
+
+    description = "demo plugin solver"
+'''
+
+
+def _wheel(tmp_path):
+    """A minimal wheel (a zip with a dist-info) declaring a `wbmpc.solvers` entry point."""
+    name, version = "wbmpc_demo_plugin", "0.1"
+    dist = f"{name}-{version}.dist-info"
+    files = {
+        f"{name}.py": PLUGIN_MODULE,
+        f"{dist}/METADATA": f"Metadata-Version: 2.1\nName: {name}\nVersion: {version}\n",
+        f"{dist}/WHEEL": "Wheel-Version: 1.0\nGenerator: wbmpc-tests\nRoot-Is-Purelib: true\nTag: py3-none-any\n",
+        f"{dist}/entry_points.txt": f"[wbmpc.solvers]\ndemo = {name}:DemoSolver\n",
+    }
+    record = []
+    for path, text in files.items():
+        digest = base64.urlsafe_b64encode(hashlib.sha256(text.encode()).digest()).rstrip(b"=").decode()
+        record.append(f"{path},sha256={digest},{len(text.encode())}")
+    record.append(f"{dist}/RECORD,,")
+    files[f"{dist}/RECORD"] = "\n".join(record) + "\n"
+    path = tmp_path / f"{name}-{version}-py3-none-any.whl"
+    with zipfile.ZipFile(path, "w") as zf:
+        for p, text in files.items():
+            zf.writestr(p, text)
+    return path
+
+
+def test_plugin_distribution_is_listed_and_used(tmp_path):
+    target = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-index",
+                    "--target", str(target), str(_wheel(tmp_path))], check=True)
+    import os
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(target), os.environ.get("PYTHONPATH", "")]))
+    listed = subprocess.run([sys.executable, "-m", "wbmpc.cli", "solvers", "--format", "json"],
+                            env=env, capture_output=True, text=True, check=True)
+    entries = {e["name"]: e for e in json.loads(listed.stdout)}
+    assert entries["demo"]["kind"] == "plugin" and entries["demo"]["usable"]
+    import yaml
+    cfg = tmp_path / "stroke.yaml"
+    cfg.write_text(yaml.safe_dump({**STROKE, "solvers": ["demo"]}))
+    run = subprocess.run([sys.executable, "-m", "wbmpc.cli", "evaluate", str(cfg), "--out",
+                          str(tmp_path / "out")], env=env, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    import pandas as pd
+    table = pd.read_csv(tmp_path / "out" / "table1.csv")
+    assert list(table["solver"]) == ["demo"] and list(table["status"]) == ["ok"]
+
+
+def test_compare_writes_one_row_per_solver(tmp_path):
+    import pandas as pd
+    import yaml
+    cfg = tmp_path / "stroke.yaml"
+    cfg.write_text(yaml.safe_dump(STROKE))
+    result = CliRunner().invoke(main, ["compare", str(cfg), "--solvers", "riccati,daqp,piqp-native",
+                                       "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    table = pd.read_csv(tmp_path / "solvers.csv")
+    assert list(table["solver"]) == ["riccati", "daqp", "piqp-native"]
+    assert (table["usable"]).all() and (table["trials"] == 1).all() and (table["failures"] == 0).all()
+    assert (table["worst_mu_pos_m"] < 1e-2).all()
+    assert (table["qp_ms_median"] > 0).all()
+    # the three solve the same QPs: the same closed loop to well below the error itself
+    assert table["worst_mu_pos_m"].max() - table["worst_mu_pos_m"].min() < 1e-5

@@ -1,0 +1,210 @@
+"""Solver registry: built-in solvers, every qpsolvers backend, native backends and plugins.
+
+Names:
+
+- ``riccati``, ``slq``: built-in (no inequalities).
+- every backend qpsolvers supports, by its qpsolvers name (``proxqp``, ``piqp``, ``osqp``,
+  ``clarabel``, ``daqp``, ``quadprog``, ``highs``, ...): SQP with that backend's QP solve
+  through ``qpsolvers.solve_problem``;
+- ``proxqp-native``, ``piqp-native``: the same backends through their own update / warm-start
+  APIs (set up once, updated in place);
+- third-party solvers from the entry-point group ``wbmpc.solvers``: each entry point names an
+  :class:`~wbmpc.solvers.solver.OCPSolver` subclass, constructed as ``cls(ocp, settings)``.
+
+:func:`registered_solvers` lists them all with whether each is usable here; a known but
+uninstalled backend names the ``pip install 'wbmpc[EXTRA]'`` that fixes it.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.metadata
+import importlib.util
+import warnings
+from dataclasses import dataclass
+from typing import Callable
+
+from ..errors import SolverNotFoundError, SolverUnavailableError
+from .backends import BACKEND_INFO, PiqpNativeBackend, ProxqpNativeBackend, QpsolversBackend
+from .qp_sqp import QPSQPSolver
+from .slq import SLQSolver
+from .solver import OCPSolver, SolverSettings
+from .sqp import SQPSolver
+
+__all__ = ["SolverEntry", "ENTRY_POINT_GROUP", "registered_solvers", "solver_entry",
+           "solver_names", "make_solver", "check_solver"]
+
+ENTRY_POINT_GROUP = "wbmpc.solvers"
+
+#: Extras of pyproject.toml, by solver name.
+EXTRAS = {name: name for name in ("proxqp", "piqp", "osqp", "clarabel", "scs", "qpalm", "highs",
+                                  "cvxopt", "kvxopt", "daqp", "quadprog", "ecos", "pyqpmad",
+                                  "gurobi", "mosek")}
+EXTRAS.update({"proxqp-native": "proxqp", "piqp-native": "piqp"})
+
+
+@dataclass(frozen=True)
+class SolverEntry:
+    """One registered solver.
+
+    Attributes:
+        name: Registry name (what configs and ``--solver`` take).
+        kind: ``builtin``, ``qpsolvers``, ``native`` or ``plugin``.
+        description: One line.
+        usable: Whether it can run here.
+        reason: Why not, and what fixes it (empty when usable).
+        inequalities: Whether it enforces hard limits.
+        form: QP form given to the backend (``sparse``/``condensed``), or ``""``.
+        factory: ``factory(ocp, settings) -> OCPSolver`` (None when not usable).
+    """
+
+    name: str
+    kind: str
+    description: str
+    usable: bool
+    reason: str
+    inequalities: bool
+    form: str = ""
+    factory: Callable[..., OCPSolver] | None = None
+
+
+def _install_hint(name: str, package: str) -> str:
+    extra = EXTRAS.get(name)
+    if extra:
+        return f"not installed: pip install 'wbmpc[{extra}]' (or 'wbmpc[all-solvers]')"
+    if package:
+        return f"not installed: pip install {package}"
+    return "not installed: its Python interface is not on PyPI (build it from source)"
+
+
+def _qpsolvers_entries() -> list[SolverEntry]:
+    try:
+        import qpsolvers
+        available = set(qpsolvers.available_solvers)
+    except ImportError:  # qpsolvers is a dependency; only a broken install lands here
+        available = set()
+    entries = []
+    names = sorted(set(BACKEND_INFO) | available)
+    for name in names:
+        form, package, kind = BACKEND_INFO.get(name, ("sparse", name, "unknown"))
+        if name in available and name not in BACKEND_INFO:
+            import qpsolvers
+            form = "sparse" if name in qpsolvers.sparse_solvers else "condensed"
+
+        def factory(ocp, settings, _name=name, _form=form):
+            chosen = settings.qp.form if settings.qp.form != "auto" else _form
+            return QPSQPSolver(ocp, settings, QpsolversBackend(_name, chosen, settings.qp))
+
+        usable = name in available
+        entries.append(SolverEntry(
+            name=name, kind="qpsolvers", description=f"SQP + {name} via qpsolvers ({kind})",
+            usable=usable, reason="" if usable else _install_hint(name, package),
+            inequalities=True, form=form, factory=factory if usable else None))
+    return entries
+
+
+def _native_entries() -> list[SolverEntry]:
+    out = []
+    for name, module, cls, text in (
+            ("proxqp-native", "proxsuite", ProxqpNativeBackend,
+             "SQP + proxsuite sparse ProxQP, set up once, updated and warm-started in place"),
+            ("piqp-native", "piqp", PiqpNativeBackend,
+             "SQP + piqp sparse interior point, set up once, updated in place")):
+        usable = importlib.util.find_spec(module) is not None
+
+        def factory(ocp, settings, _cls=cls):
+            return QPSQPSolver(ocp, settings, _cls(settings.qp))
+
+        out.append(SolverEntry(name, "native", text, usable,
+                               "" if usable else _install_hint(name, module), True, "sparse",
+                               factory if usable else None))
+    return out
+
+
+def _plugin_entries(taken: set[str]) -> list[SolverEntry]:
+    out = []
+    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name in taken:
+            warnings.warn(f"solver plugin {ep.value!r} ignored: the name {ep.name!r} is taken",
+                          stacklevel=2)
+            continue
+        try:
+            cls = ep.load()
+            if not (isinstance(cls, type) and issubclass(cls, OCPSolver)):
+                raise TypeError(f"{ep.value} is not an OCPSolver subclass")
+        except Exception as err:  # noqa: BLE001 - a broken plugin is listed, not fatal
+            out.append(SolverEntry(ep.name, "plugin", f"plugin {ep.value}", False,
+                                   f"plugin failed to load: {type(err).__name__}: {err}", False))
+            continue
+
+        def factory(ocp, settings, _cls=cls, _name=ep.name):
+            solver = _cls(ocp, settings)
+            solver.name = _name
+            return solver
+
+        out.append(SolverEntry(ep.name, "plugin", cls.description or f"plugin {ep.value}", True,
+                               "", bool(cls.supports_inequalities), "", factory))
+    taken.update(e.name for e in out)
+    return out
+
+
+@functools.lru_cache(maxsize=1)
+def _registry() -> dict[str, SolverEntry]:
+    entries = [
+        SolverEntry("riccati", "builtin", SQPSolver.description, True, "", False, "",
+                    lambda ocp, settings: SQPSolver(ocp, settings)),
+        SolverEntry("slq", "builtin", SLQSolver.description, True, "", False, "",
+                    lambda ocp, settings: SLQSolver(ocp, settings)),
+    ]
+    entries += _native_entries()
+    entries += _qpsolvers_entries()
+    taken = {e.name for e in entries}
+    entries += _plugin_entries(taken)
+    return {e.name: e for e in entries}
+
+
+def registered_solvers() -> list[SolverEntry]:
+    """Every registered solver (built-in, native, qpsolvers, plugins), usable or not."""
+    return list(_registry().values())
+
+
+def solver_names(usable_only: bool = False) -> list[str]:
+    return [e.name for e in registered_solvers() if e.usable or not usable_only]
+
+
+def solver_entry(name: str) -> SolverEntry:
+    """The entry registered as ``name``.
+
+    Raises:
+        SolverNotFoundError: no solver of that name; the message lists the valid ones.
+    """
+    try:
+        return _registry()[name]
+    except KeyError:
+        raise SolverNotFoundError(
+            f"unknown solver {name!r}; valid solvers: {', '.join(solver_names())}") from None
+
+
+def check_solver(name: str, needs_inequalities: bool = False) -> SolverEntry:
+    """The usable entry ``name``, or an error that says why not and what fixes it.
+
+    Raises:
+        SolverNotFoundError: unknown name (lists the valid ones).
+        SolverUnavailableError: registered but not installed (names the extra), or it cannot
+            enforce hard limits while the config asks for them (lists the ones that can).
+    """
+    entry = solver_entry(name)
+    if not entry.usable:
+        raise SolverUnavailableError(f"solver {name!r} is {entry.reason}")
+    if needs_inequalities and not entry.inequalities:
+        valid = [e.name for e in registered_solvers() if e.usable and e.inequalities]
+        raise SolverUnavailableError(
+            f"solver {name!r} cannot enforce hard limits (QP inequalities); with `hard` limits "
+            f"use one of: {', '.join(valid)}")
+    return entry
+
+
+def make_solver(name: str, ocp, settings: SolverSettings = SolverSettings()) -> OCPSolver:
+    """Instantiate the solver ``name`` for ``ocp`` (errors as :func:`check_solver`)."""
+    entry = check_solver(name, needs_inequalities=ocp.hard_bounds.any)
+    return entry.factory(ocp, settings)
