@@ -244,15 +244,16 @@ class DemoSolver(SQPSolver):
 '''
 
 
-def _wheel(tmp_path):
+def _wheel(tmp_path, module=PLUGIN_MODULE, name="wbmpc_demo_plugin",
+           entry="demo = wbmpc_demo_plugin:DemoSolver"):
     """A minimal wheel (a zip with a dist-info) declaring a `wbmpc.solvers` entry point."""
-    name, version = "wbmpc_demo_plugin", "0.1"
+    version = "0.1"
     dist = f"{name}-{version}.dist-info"
     files = {
-        f"{name}.py": PLUGIN_MODULE,
+        f"{name}.py": module,
         f"{dist}/METADATA": f"Metadata-Version: 2.1\nName: {name}\nVersion: {version}\n",
         f"{dist}/WHEEL": "Wheel-Version: 1.0\nGenerator: wbmpc-tests\nRoot-Is-Purelib: true\nTag: py3-none-any\n",
-        f"{dist}/entry_points.txt": f"[wbmpc.solvers]\ndemo = {name}:DemoSolver\n",
+        f"{dist}/entry_points.txt": f"[wbmpc.solvers]\n{entry}\n",
     }
     record = []
     for path, text in files.items():

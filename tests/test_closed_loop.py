@@ -69,7 +69,7 @@ def test_failed_gate_exits_1_and_names_the_row(tmp_path):
     result = CliRunner().invoke(main, ["evaluate", str(_write(tmp_path, data)), "--solver", "riccati",
                                        "--out", str(tmp_path / "o")])
     assert result.exit_code == 1
-    assert "short/stroke/riccati: mu_pos_m" in result.output
+    assert "short/stroke/riccati/seed 0: mu_pos_m" in result.output
 
 
 @pytest.mark.parametrize(

@@ -1,89 +1,226 @@
-"""The ``wbmpc`` command line. It only parses arguments and hands off to library functions."""
+"""The ``wbmpc`` command line. It only parses arguments and hands off to library functions.
+
+Exit codes (every command): 0 success; 1 a gate failed; 2 bad input (the message names the
+file, line, column and field); 3 some trials failed or crashed (the others are kept).
+"""
 
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
 import click
 
-from .errors import WbmpcError
+from .errors import ConfigError, WbmpcError
 
 EXIT_OK, EXIT_GATE, EXIT_INPUT, EXIT_TRIALS = 0, 1, 2, 3
 
 
-def _fail_input(err: Exception) -> None:
-    click.echo(f"error: {err}", err=True)
+def _fail_input(messages: list[str] | str) -> None:
+    for message in [messages] if isinstance(messages, str) else messages:
+        click.echo(f"error: {message}", err=True)
     sys.exit(EXIT_INPUT)
+
+
+def _load_all(paths, solvers=None, check_models=True):
+    """Load and validate every config; exit 2 listing every problem of every file."""
+    from .config import load_config_file
+    from .validation import validate_config_file
+
+    loaded, problems = [], []
+    for path in paths:
+        try:
+            cf = load_config_file(path)
+            if check_models:
+                validate_config_file(cf, list(solvers) if solvers else None)
+            loaded.append(cf)
+        except ConfigError as err:
+            problems += [f"{loc}: {msg}" if loc else msg for loc, msg in err.issues]
+        except WbmpcError as err:
+            problems.append(f"{path}: {err}")
+    if problems:
+        _fail_input(problems)
+    return loaded
+
+
+def _prepare_out_dir(out_dir: Path) -> None:
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        _fail_input(f"{out_dir}: --out: cannot create the output folder: {err.strerror or err}")
+    if not os.access(out_dir, os.W_OK | os.X_OK):
+        _fail_input(f"{out_dir}: --out: the output folder is not writable")
+
+
+def _default_paths(configs):
+    from .resources import default_config_path
+    return list(configs) or [default_config_path()]
+
+
+class _Progress:
+    """A progress bar with ETA on a terminal; one plain line per finished trial otherwise."""
+
+    def __init__(self, total: int, label: str):
+        self.total, self.bar, self.task = total, None, None
+        if sys.stderr.isatty() and total:
+            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                                       TimeElapsedColumn, TimeRemainingColumn)
+            self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+                                transient=True)
+            self.task = self.bar.add_task(label, total=total)
+            self.bar.start()
+
+    def __call__(self, record: dict, done: int, total: int) -> None:
+        line = (f"[{done}/{total}] {record['config']}/{record['trajectory']}/{record['solver']}"
+                f"/seed {record['seed']}: {record['status']}")
+        if record.get("mu_pos_m") == record.get("mu_pos_m"):  # not NaN
+            line += f", mu_pos {record['mu_pos_m']:.3g} m, mu_rot {record['mu_rot_deg']:.3g} deg"
+        if self.bar is not None:
+            self.bar.update(self.task, completed=done)
+            if record["status"] != "ok":
+                self.bar.console.print(line)
+        else:
+            click.echo(line, err=True)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.stop()
+
+
+def _executor(executor: str, workers: int, scheduler: str | None):
+    from .batch import DaskExecutor, LocalExecutor
+
+    if executor == "dask":
+        if not scheduler:
+            _fail_input("--executor dask needs --scheduler tcp://HOST:PORT")
+        return DaskExecutor(scheduler)
+    if scheduler:
+        _fail_input("--scheduler is only used with --executor dask")
+    return LocalExecutor(workers)
 
 
 @click.group()
 @click.version_option(package_name="wbmpc")
 def main() -> None:
-    """Whole-body kinematic MPC of mobile manipulators: batch evaluation (Pankert & Hutter)."""
+    """Whole-body kinematic MPC of mobile manipulators: batch evaluation (Pankert & Hutter).
+
+    Start with `wbmpc evaluate` (the bundled paper experiment), `wbmpc solvers` (the QP
+    backends usable here) or `wbmpc validate CONFIG`.
+    """
+
+
+_run_options = [
+    click.option("--sim", type=click.Choice(["kinematic"]), default=None,
+                 help="Plant of the closed-loop trials [default: each config's simulation.engine]."),
+    click.option("--out", "out_dir", type=click.Path(path_type=Path), default=Path("out"),
+                 show_default=True, help="Output folder."),
+    click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+                 help="Trials run in parallel (local executor), each in its own process."),
+    click.option("--resume", is_flag=True,
+                 help="Keep the trials already recorded in OUT/trials.jsonl under the same "
+                      "config hash and run only the missing ones."),
+    click.option("--executor", type=click.Choice(["local", "dask"]), default="local", show_default=True,
+                 help="Where trials run: local processes, or a Dask distributed cluster."),
+    click.option("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://127.0.0.1:8786."),
+    click.option("--plots/--no-plots", default=True, show_default=True, help="Write OUT/plots/*.png."),
+]
+
+
+def _with_run_options(func):
+    for option in reversed(_run_options):
+        func = option(func)
+    return func
 
 
 @main.command()
 @click.argument("configs", nargs=-1, type=click.Path(path_type=Path))
-@click.option("--sim", type=click.Choice(["kinematic"]), default="kinematic", show_default=True,
-              help="Plant of the closed-loop trials.")
 @click.option("--solver", "solvers", multiple=True,
-              help="Solver to run (repeatable); default: each config's list.")
-@click.option("--out", "out_dir", type=click.Path(path_type=Path), default=Path("out"),
-              show_default=True, help="Folder for table1.csv.")
-def evaluate(configs, sim, solvers, out_dir):
-    """Run every trajectory x solver of CONFIGS and write a Table I report.
+              help="Solver to run (repeatable); default: each config's `solvers` list.")
+@_with_run_options
+def evaluate(configs, solvers, sim, out_dir, workers, resume, executor, scheduler, plots):
+    """Run every trajectory x solver x seed of CONFIGS and write a Table I report.
 
-    Without CONFIGS, runs the bundled paper experiment (airbrush.yaml). Exit codes: 0 all
-    gates passed, 1 a gate failed, 2 bad input, 3 some trials failed.
+    Without CONFIGS, runs the bundled paper experiment (airbrush.yaml). Writes
+    OUT/trials.jsonl (one record per trial, as it finishes), OUT/table1.csv, OUT/report.md and
+    OUT/plots/. Exit codes: 0 all trials ran and all gates passed, 1 a gate failed, 2 bad
+    input, 3 some trials failed or crashed.
     """
-    from .config import load_config
-    from .resources import default_config_path
-    from .runner import evaluate as run_evaluation, write_csv_atomic
-    from .solvers import check_solver
+    from .report import write_outputs
+    from .runner import evaluate as run_evaluation
 
-    paths = list(configs) or [default_config_path()]
+    loaded = _load_all(_default_paths(configs), solvers)
+    _prepare_out_dir(out_dir)
+    engine = _executor(executor, workers, scheduler)
+    pairs = [(str(cf.path), cf.config) for cf in loaded]
+    from .batch import make_tasks
+    progress = _Progress(len(make_tasks(pairs, list(solvers) or None, sim)), "trials")
     try:
-        loaded = [load_config(p) for p in paths]
-        for config in loaded:
-            for name in solvers or config.solvers:
-                # unknown: lists the valid names; uninstalled: names the extra; hard limits:
-                # lists the inequality-capable solvers
-                check_solver(name, needs_inequalities=config.limits.any_hard)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        if not _writable(out_dir):
-            raise WbmpcError(f"output folder {out_dir} is not writable")
-    except (WbmpcError, OSError) as err:
-        _fail_input(err)
+        result = run_evaluation(pairs, list(solvers) or None, sim=sim, executor=engine,
+                                out_dir=out_dir, resume=resume, progress=progress)
+    finally:
+        progress.close()
+    write_outputs(out_dir, result.records, [c for _, c in pairs], plots=plots)
+    _finish(result.table, result.gate_failures, out_dir)
 
-    def progress(row):
-        click.echo(f"  {row['config']}/{row['trajectory']}/{row['solver']}: {row['status']}, "
-                   f"mu_pos {row['mu_pos_m']:.3g} m, mu_rot {row['mu_rot_deg']:.3g} deg", err=True)
 
-    result = run_evaluation(loaded, list(solvers) or None, progress=progress)
-    csv_path = out_dir / "table1.csv"
-    write_csv_atomic(result.table, csv_path)
-    _print_table(result.table)
-    click.echo(f"wrote {csv_path}")
-    if (result.table["status"] != "ok").any():
-        click.echo("some trials failed", err=True)
+def _finish(table, gate_failures, out_dir):
+    _print_table(table)
+    click.echo(f"wrote {out_dir / 'table1.csv'}, {out_dir / 'report.md'}, {out_dir / 'trials.jsonl'}")
+    bad = table[table["status"] != "ok"]
+    if len(bad):
+        for _, row in bad.iterrows():
+            click.echo(f"trial {row['status']}: {row['config']}/{row['trajectory']}/{row['solver']}"
+                       f"/seed {row['seed']}", err=True)
         sys.exit(EXIT_TRIALS)
-    if result.gate_failures:
-        for message in result.gate_failures:
+    if gate_failures:
+        for message in gate_failures:
             click.echo(f"gate failed: {message}", err=True)
         sys.exit(EXIT_GATE)
 
 
-def _writable(folder: Path) -> bool:
-    import os
-    return os.access(folder, os.W_OK)
-
-
 def _print_table(table) -> None:
-    cols = ["trajectory", "solver", "mu_pos_m", "sigma_pos_m", "mu_rot_deg", "sigma_rot_deg",
-            "status", "mpc_step_ms_median"]
-    click.echo(table[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    cols = ["config", "trajectory", "solver", "seed", "mu_pos_m", "sigma_pos_m", "mu_rot_deg",
+            "sigma_rot_deg", "status", "mpc_step_ms_median"]
+    if len(table):
+        click.echo(table[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+
+
+@main.command()
+@click.argument("configs", nargs=-1, required=True, type=click.Path(path_type=Path))
+def validate(configs):
+    """Check CONFIGS (schema, robot model, solvers, trajectories) without running anything.
+
+    Prints every problem of every file as FILE:LINE:COL: dotted.path: message and exits 2 if
+    there is any, else prints one line per valid config and exits 0.
+    """
+    from .batch import make_tasks
+
+    for cf in _load_all(configs):
+        n = len(make_tasks([(str(cf.path), cf.config)]))
+        click.echo(f"{cf.path}: ok ({cf.config.name}: {len(cf.config.trajectories)} trajectories, "
+                   f"{n} trials)")
+
+
+@main.command()
+@click.argument("out_dir", type=click.Path(path_type=Path, exists=True, file_okay=False))
+@click.option("--plots/--no-plots", default=True, show_default=True)
+def report(out_dir, plots):
+    """Rebuild OUT_DIR's table1.csv, report.md and plots/ from its trials.jsonl.
+
+    Exit codes as for evaluate (for the recorded trials).
+    """
+    from .report import rebuild_report
+    from .runner import table_from_records
+
+    if not (out_dir / "trials.jsonl").exists():
+        _fail_input(f"{out_dir}: no trials.jsonl (not an output folder of wbmpc evaluate)")
+    if not (out_dir / "configs.json").exists():
+        _fail_input(f"{out_dir}: no configs.json (not an output folder of wbmpc evaluate)")
+    records, _, gate_failures = rebuild_report(out_dir, plots=plots)
+    _finish(table_from_records(records), gate_failures, out_dir)
 
 
 @main.command()
@@ -101,14 +238,16 @@ def bench(config, solver_arg, steps_list, updates, fmt):
     update_ms_p95, linearize_ms_median/p95, solve_ms_median/p95, qp_ms_median/p95.
     """
     from .bench import benchmark, machine_description
-    from .config import load_config
-    from .resources import default_config_path
     from .solvers import check_solver, registered_solvers
 
+    cf = _load_all(_default_paths([config] if config else []), check_models=False)[0]
+    cfg = cf.config
     try:
-        cfg = load_config(config or default_config_path())
         steps = [int(s) for s in steps_list.split(",") if s.strip()]
-        needs_ineq = cfg.limits.any_hard
+    except ValueError:
+        _fail_input(f"--steps: expected comma-separated integers, got {steps_list!r}")
+    needs_ineq = cfg.limits.any_hard
+    try:
         if solver_arg == "all":
             names = [e.name for e in registered_solvers()
                      if e.usable and (e.inequalities or not needs_ineq)]
@@ -116,8 +255,8 @@ def bench(config, solver_arg, steps_list, updates, fmt):
             names = [s.strip() for s in solver_arg.split(",") if s.strip()]
             for name in names:
                 check_solver(name, needs_inequalities=needs_ineq)
-    except (WbmpcError, ValueError) as err:
-        _fail_input(err)
+    except WbmpcError as err:
+        _fail_input(f"--solver: {err}")
     results = []
     for name in names:
         results += benchmark(cfg, steps, solver=name, updates=updates)
@@ -125,7 +264,7 @@ def bench(config, solver_arg, steps_list, updates, fmt):
         click.echo(json.dumps(results, indent=2))
         return
     click.echo(f"machine: {machine_description()}")
-    click.echo(f"{updates} updates per N, horizon {cfg.mpc.horizon} s; times in ms (median / p95)")
+    click.echo(f"{updates} updates per N, horizon {cfg.mpc.horizon} s; times in ms")
     click.echo(f"{'solver':>14} {'N':>4} {'update':>8} {'p95':>8} {'linearize':>10} {'solve':>8} {'qp':>8}")
     for r in results:
         click.echo(f"{r['solver']:>14} {r['N']:>4} {r['update_ms_median']:>8.3f} {r['update_ms_p95']:>8.3f} "
@@ -161,48 +300,44 @@ def solvers(fmt):
 @click.argument("configs", nargs=-1, type=click.Path(path_type=Path))
 @click.option("--solvers", "solver_list", required=True,
               help="Comma-separated solver names, or 'all' (every usable solver).")
-@click.option("--out", "out_dir", type=click.Path(path_type=Path), default=Path("out"),
-              show_default=True, help="Folder for solvers.csv and table1.csv.")
-def compare(configs, solver_list, out_dir):
-    """Run the same trials of CONFIGS with each solver and write DIR/solvers.csv.
+@_with_run_options
+def compare(configs, solver_list, sim, out_dir, workers, resume, executor, scheduler, plots):
+    """Run the same trials of CONFIGS with each solver and write OUT/solvers.csv.
 
     One row per solver: usable, trials, failed trials, QP failures, worst mu_pos_m and
-    mu_rot_deg, MPC step median / p95 and QP median [ms]. Without CONFIGS, the bundled paper
-    experiment. Exit codes as for evaluate (3 when a solver is unusable or a trial failed).
+    mu_rot_deg, MPC step median / p95 and QP median [ms]; the trials also go to
+    OUT/table1.csv and OUT/report.md. Without CONFIGS, the bundled paper experiment. Exit
+    codes as for evaluate (3 also when a named solver is not usable here).
     """
-    from .config import load_config
-    from .resources import default_config_path
+    from .report import write_outputs
     from .runner import compare as run_compare, write_csv_atomic
     from .solvers import registered_solvers, solver_entry
 
-    paths = list(configs) or [default_config_path()]
-    try:
-        loaded = [load_config(p) for p in paths]
-        if solver_list == "all":
-            hard = any(c.limits.any_hard for c in loaded)
-            names = [e.name for e in registered_solvers() if e.usable and (e.inequalities or not hard)]
-        else:
-            names = [s.strip() for s in solver_list.split(",") if s.strip()]
+    loaded = _load_all(_default_paths(configs))
+    pairs = [(str(cf.path), cf.config) for cf in loaded]
+    if solver_list == "all":
+        hard = any(c.limits.any_hard for _, c in pairs)
+        names = [e.name for e in registered_solvers() if e.usable and (e.inequalities or not hard)]
+    else:
+        names = [s.strip() for s in solver_list.split(",") if s.strip()]
+        try:
             for name in names:
                 solver_entry(name)  # unknown names are bad input; unusable ones become rows
-        out_dir.mkdir(parents=True, exist_ok=True)
-        if not _writable(out_dir):
-            raise WbmpcError(f"output folder {out_dir} is not writable")
-    except (WbmpcError, OSError) as err:
-        _fail_input(err)
-
-    def progress(row):
-        click.echo(f"  {row['trajectory']}/{row['solver']}: {row['status']}, "
-                   f"mu_pos {row['mu_pos_m']:.3g} m", err=True)
-
-    summary, result = run_compare(loaded, names, progress=progress)
+        except WbmpcError as err:
+            _fail_input(f"--solvers: {err}")
+    _prepare_out_dir(out_dir)
+    engine = _executor(executor, workers, scheduler)
+    progress = _Progress(0, "trials")
+    summary, result = run_compare(pairs, names, sim=sim, executor=engine, out_dir=out_dir,
+                                  resume=resume, progress=progress)
+    progress.close()
     write_csv_atomic(summary, out_dir / "solvers.csv")
-    write_csv_atomic(result.table, out_dir / "table1.csv")
+    write_outputs(out_dir, result.records, [c for _, c in pairs], plots=plots)
     click.echo(summary.drop(columns=["reason"]).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    for _, row in summary[~summary["usable"]].iterrows():
+    for _, row in summary[~summary["usable"].astype(bool)].iterrows():
         click.echo(f"{row['solver']}: {row['reason']}", err=True)
     click.echo(f"wrote {out_dir / 'solvers.csv'}")
-    if (~summary["usable"]).any() or (summary["failed_trials"] > 0).any():
+    if (~summary["usable"].astype(bool)).any() or (summary["failed_trials"] > 0).any():
         sys.exit(EXIT_TRIALS)
 
 

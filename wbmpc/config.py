@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -21,7 +22,9 @@ from .errors import ConfigError
 __all__ = [
     "ExperimentConfig",
     "TrajectoryConfig",
+    "ConfigFile",
     "load_config",
+    "load_config_file",
     "config_hash",
 ]
 
@@ -95,8 +98,8 @@ class BaseCollisionConfig(_Strict):
 
 
 class SimulationConfig(_Strict):
-    engine: Literal["kinematic"] = "kinematic"
-    seed: int = 0
+    engine: Literal["kinematic"] = Field("kinematic", description="plant of the closed-loop trials")
+    seeds: tuple[int, ...] = Field((0,), min_length=1, description="one trial per seed")
 
 
 class LineConfig(_Strict):
@@ -167,8 +170,11 @@ class RecordingConfig(_Strict):
 
 
 class GatesConfig(_Strict):
-    mu_pos_m: PositiveFloat | None = None
-    mu_rot_deg: PositiveFloat | None = None
+    """CI thresholds on every Table I row (None: no gate); a miss makes ``evaluate`` exit 1."""
+
+    mu_pos_m: PositiveFloat | None = Field(None, description="mean position error [m]")
+    mu_rot_deg: PositiveFloat | None = Field(None, description="mean rotation error [deg]")
+    qp_failures: int | None = Field(None, ge=0, description="failed QP solves per trial")
 
 
 class ExperimentConfig(_Strict):
@@ -226,35 +232,143 @@ def _construct_mapping(loader, node, deep=False):
 _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 
 
-def load_config(path: str | Path) -> ExperimentConfig:
-    """Read and validate a task config.
+@dataclass
+class ConfigFile:
+    """A validated config with where it came from.
+
+    Attributes:
+        path: The YAML file.
+        config: The validated config (relative paths resolved against the file's folder).
+        positions: ``(line, column)`` (1-based) of each value, by its path of keys / indices.
+    """
+
+    path: Path
+    config: ExperimentConfig
+    positions: dict[tuple, tuple[int, int]]
+
+    def location(self, loc: tuple) -> str:
+        """``FILE:LINE:COL: dotted.path`` of the longest known prefix of ``loc``."""
+        return _location(self.path, self.positions, loc)
+
+
+def _node_positions(node, path=(), out=None, keys=None):
+    """Positions of every value node (and, in ``keys``, of every mapping key)."""
+    out = {} if out is None else out
+    keys = {} if keys is None else keys
+    out[path] = (node.start_mark.line + 1, node.start_mark.column + 1)
+    if isinstance(node, yaml.MappingNode):
+        for key_node, value_node in node.value:
+            sub = path + (key_node.value,)
+            keys[sub] = (key_node.start_mark.line + 1, key_node.start_mark.column + 1)
+            _node_positions(value_node, sub, out, keys)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            _node_positions(item, path + (i,), out, keys)
+    return out, keys
+
+
+def _location(path: Path, positions: dict, loc: tuple) -> str:
+    """``FILE:LINE:COL: dotted.path`` for a pydantic error location (or any key path)."""
+    # keep the elements that are real keys / indices (pydantic adds union tags such as 'int')
+    real: list = []
+    for part in loc:
+        candidate = tuple(real) + (part,)
+        if candidate in positions:
+            real.append(part)
+        elif isinstance(part, str) and not real and part not in positions:
+            real.append(part)  # a missing top-level key: name it anyway
+            break
+        elif isinstance(part, (str, int)) and tuple(real) in positions and part not in ("function-after",):
+            # a key that is absent from the file (missing field) or a union tag: stop here,
+            # naming the missing key when it is a plain field name
+            if isinstance(part, str) and part.isidentifier():
+                real.append(part)
+            break
+    dotted = ".".join(str(p) for p in real) or "(top level)"
+    prefix = tuple(real)
+    while prefix and prefix not in positions:
+        prefix = prefix[:-1]
+    line, col = positions.get(prefix, (1, 1))
+    return f"{path}:{line}:{col}: {dotted}"
+
+
+def _resolve_paths(raw: dict, folder: Path) -> dict:
+    """Relative file paths of the config (a robot given as a path) against its folder."""
+    robot = raw.get("robot")
+    if isinstance(robot, str) and (robot.endswith((".yaml", ".yml")) or "/" in robot):
+        candidate = Path(robot)
+        if not candidate.is_absolute():
+            raw = dict(raw, robot=str((folder / candidate).resolve()))
+    return raw
+
+
+def load_config_file(path: str | Path) -> ConfigFile:
+    """Read and validate a task config, keeping the position of every value.
 
     Raises:
-        ConfigError: listing every problem as ``FILE:LINE:COL: dotted.path: message`` where
-            the position is known.
+        ConfigError: listing every problem of the file as ``FILE:LINE:COL: dotted.path: message``.
     """
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise ConfigError([(str(path), "config file not found")])
-    text = path.read_text()
+    if not path.is_file():
+        raise ConfigError([(str(path), "not a file")])
     try:
-        raw = yaml.load(text, Loader=_StrictLoader)
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError([(str(path), f"cannot read: {err}")]) from err
+    loader = _StrictLoader(text)
+    try:
+        node = loader.get_single_node()
+        raw = loader.construct_document(node) if node is not None else None
     except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        loc = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else str(path)
-        raise ConfigError([(loc, f"malformed YAML: {getattr(err, 'problem', err)}")]) from err
+        mark = getattr(err, "problem_mark", None) or getattr(err, "context_mark", None)
+        loc = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else f"{path}:1:1"
+        problem = getattr(err, "problem", None) or str(err)
+        raise ConfigError([(f"{loc}: (yaml)", f"malformed YAML: {problem}")]) from err
+    finally:
+        loader.dispose()
     if raw is None:
-        raise ConfigError([(str(path), "empty config file")])
+        raise ConfigError([(f"{path}:1:1: (top level)", "empty config file")])
     if not isinstance(raw, dict):
-        raise ConfigError([(str(path), f"the top level must be a mapping, not {type(raw).__name__}")])
+        raise ConfigError([(f"{path}:1:1: (top level)",
+                            f"the top level must be a mapping, not {type(raw).__name__}")])
+    values, keys = _node_positions(node)
+    raw = _resolve_paths(raw, path.parent)
     try:
-        return ExperimentConfig.model_validate(raw)
+        config = ExperimentConfig.model_validate(raw)
     except ValidationError as err:
         issues = []
         for e in err.errors():
-            dotted = ".".join(str(p) for p in e["loc"]) or "(top level)"
-            issues.append((f"{path}: {dotted}", e["msg"]))
+            loc = tuple(e["loc"])
+            positions = keys if e["type"] == "extra_forbidden" else values
+            where = _location(path, {**values, **positions}, loc)
+            issues.append((where, _message(e)))
         raise ConfigError(issues) from err
+    return ConfigFile(path, config, values)
+
+
+def _message(error: dict) -> str:
+    kind, msg = error["type"], error["msg"]
+    if kind == "extra_forbidden":
+        return "unknown key"
+    if kind == "missing":
+        if error["loc"] and isinstance(error["loc"][-1], int):
+            return f"too few items (item {error['loc'][-1]} is missing)"
+        return "required key missing"
+    if kind in ("finite_number",):
+        return "must be a finite number (NaN and infinities are rejected)"
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    value = error.get("input")
+    if kind not in ("missing",) and not isinstance(value, (dict, list)):
+        return f"{msg} (got {value!r})"
+    return msg
+
+
+def load_config(path: str | Path) -> ExperimentConfig:
+    """Read and validate a task config (see :func:`load_config_file`)."""
+    return load_config_file(path).config
 
 
 def config_hash(config: ExperimentConfig) -> str:

@@ -1,111 +1,121 @@
-"""Batch evaluation: every trajectory x solver of each config, Table I rows, gates.
+"""Batch evaluation: run the trials of each config, build Table I, check the gates.
 
-Only this layer catches broadly: a trial that raises becomes a row with status ``error``
-(and its message) instead of ending the run.
+Trials go through an executor of :mod:`wbmpc.batch` (local processes or Dask) and their
+records through a :class:`~wbmpc.batch.RecordStore` (``trials.jsonl``) when an output folder is
+given; the tables are built from the records, in task order, so they do not depend on which
+trial finished first, on the executor, or on a resume.
 """
 
 from __future__ import annotations
 
 import os
 import tempfile
-import traceback
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pandas as pd
 
-from .config import ExperimentConfig, config_hash
-from .metrics import table1_statistics
-from .robot import load_robot
-from .simulation import TrialResult, run_trial
+from .batch import LocalExecutor, RecordStore, TrialTask, make_tasks
+from .config import ExperimentConfig
 
 __all__ = ["TABLE1_COLUMNS", "TIMING_COLUMNS", "SOLVERS_COLUMNS", "EvaluationResult", "evaluate",
-           "compare", "write_csv_atomic", "check_gates"]
+           "compare", "table_from_records", "write_csv_atomic", "check_gates"]
 
 TABLE1_COLUMNS = [
-    "config", "robot", "trajectory", "solver", "seed",
+    "config", "robot", "trajectory", "solver", "seed", "sim",
     "mu_pos_m", "sigma_pos_m", "mu_rot_deg", "sigma_rot_deg", "max_pos_m",
     "status", "qp_failures", "mpc_step_ms_median", "mpc_step_ms_p95", "qp_ms_median",
     "config_hash",
 ]
 #: Wall-clock measurements: the only columns that differ between two runs of the same config.
 TIMING_COLUMNS = ["mpc_step_ms_median", "mpc_step_ms_p95", "qp_ms_median"]
+#: Record fields that never go to table1.csv (time series, bookkeeping).
+_NOT_IN_TABLE = {"series", "key", "index", "config_path", "error", "sim_time_s", "wall_time_s"}
 
 
 @dataclass
 class EvaluationResult:
+    """Table I rows (task order), the records behind them, and the gate failures."""
+
     table: pd.DataFrame
-    trials: list[TrialResult]
+    records: list[dict]
     gate_failures: list[str]
 
 
-def _row(config: ExperimentConfig, trial: TrialResult | None, trajectory: str, solver: str,
-         status: str | None = None) -> dict:
-    stats = table1_statistics(trial.position_errors, trial.rotation_errors) if trial else \
-        table1_statistics(np.array([]), np.array([]))
-    update = trial.update_ms if trial is not None and len(trial.update_ms) else np.array([np.nan])
-    qp = trial.qp_ms if trial is not None and len(trial.qp_ms) else np.array([np.nan])
-    return {
-        "config": config.name,
-        "robot": config.robot,
-        "trajectory": trajectory,
-        "solver": solver,
-        "seed": config.simulation.seed,
-        **{k: stats[k] for k in ("mu_pos_m", "sigma_pos_m", "mu_rot_deg", "sigma_rot_deg", "max_pos_m")},
-        "status": status or (trial.status if trial else "error"),
-        "qp_failures": trial.qp_failures if trial else 0,
-        "mpc_step_ms_median": float(np.median(update)),
-        "mpc_step_ms_p95": float(np.percentile(update, 95)),
-        "qp_ms_median": float(np.median(qp)),
-        "config_hash": config_hash(config),
-    }
+def table_from_records(records: list[dict]) -> pd.DataFrame:
+    """Table I rows of the records (in their order); extra metrics after the core columns."""
+    rows = [{k: v for k, v in r.items() if k not in _NOT_IN_TABLE} for r in records]
+    table = pd.DataFrame(rows)
+    for column in TABLE1_COLUMNS:
+        if column not in table:
+            table[column] = np.nan
+    extra = [c for c in table.columns if c not in TABLE1_COLUMNS]
+    return table[TABLE1_COLUMNS + extra]
 
 
 def check_gates(config: ExperimentConfig, table: pd.DataFrame) -> list[str]:
     """Messages naming each row and metric that misses the config's gates."""
     failures = []
     rows = table[table["config"] == config.name]
-    for metric in ("mu_pos_m", "mu_rot_deg"):
+    for metric in ("mu_pos_m", "mu_rot_deg", "qp_failures"):
         limit = getattr(config.gates, metric)
         if limit is None:
             continue
         for _, row in rows.iterrows():
             value = row[metric]
             if not (value <= limit):
-                failures.append(f"{config.name}/{row['trajectory']}/{row['solver']}: "
+                failures.append(f"{config.name}/{row['trajectory']}/{row['solver']}/seed {row['seed']}: "
                                 f"{metric} = {value:.6g} > gate {limit:g}")
     return failures
 
 
-def evaluate(configs: list[ExperimentConfig], solvers: list[str] | None = None,
-             progress=None) -> EvaluationResult:
-    """Run every trajectory x solver of every config (solvers override the configs' lists)."""
-    rows, trials, gate_failures = [], [], []
-    for config in configs:
-        robot = load_robot(config.robot)
-        for trajectory in config.trajectories:
-            for solver in solvers or config.solvers:
-                try:
-                    trial = run_trial(config, trajectory, solver, robot=robot)
-                    rows.append(_row(config, trial, trajectory.name, solver))
-                    trials.append(trial)
-                except Exception as err:  # the batch runner keeps going: a failed row, not a crash
-                    row = _row(config, None, trajectory.name, solver, status="error")
-                    row["error"] = f"{type(err).__name__}: {err}"
-                    rows.append(row)
-                    traceback.print_exc()
-                if progress is not None:
-                    progress(rows[-1])
-    table = pd.DataFrame(rows)
-    for column in TABLE1_COLUMNS:
-        if column not in table:
-            table[column] = np.nan
-    extra = [c for c in table.columns if c not in TABLE1_COLUMNS]
-    table = table[TABLE1_COLUMNS + extra]
-    for config in configs:
+def evaluate(configs: list[tuple[str, ExperimentConfig]] | list[ExperimentConfig],
+             solvers: list[str] | None = None, sim: str | None = None, executor=None,
+             out_dir: Path | None = None, resume: bool = False,
+             progress: Callable[[dict, int, int], None] | None = None) -> EvaluationResult:
+    """Run every trajectory x solver x seed of every config.
+
+    Args:
+        configs: ``(path, config)`` pairs (or bare configs).
+        solvers: Overrides the configs' solver lists.
+        sim: Overrides the configs' plant.
+        executor: :class:`~wbmpc.batch.LocalExecutor` (default, one worker) or
+            :class:`~wbmpc.batch.DaskExecutor`.
+        out_dir: Where ``trials.jsonl`` goes (records appended as trials finish); None: memory only.
+        resume: Keep the records already in ``out_dir/trials.jsonl`` whose task is part of this
+            run (same config hash, trajectory, solver, seed, plant) and run only the others.
+        progress: Called with (record, done, total) after each trial.
+    """
+    pairs = [c if isinstance(c, tuple) else ("<memory>", c) for c in configs]
+    tasks = make_tasks(pairs, solvers, sim)
+    by_key = {t.key: t for t in tasks}
+    done: dict[str, dict] = {}
+    store = RecordStore(Path(out_dir) / "trials.jsonl") if out_dir is not None else None
+    if store is not None:
+        previous = store.read() if resume else []
+        kept = [r for r in previous if r.get("key") in by_key]
+        done = {r["key"]: r for r in kept}
+        store.reset(list(done.values()))
+    todo = [t for t in tasks if t.key not in done]
+    executor = executor or LocalExecutor(1)
+    finished = len(done)
+    for record in executor.run(todo):
+        done[record["key"]] = record
+        if store is not None:
+            store.append(record)
+        finished += 1
+        if progress is not None:
+            progress(record, finished, len(tasks))
+    records = [done[t.key] for t in tasks]
+    for record, task in zip(records, tasks):
+        record["index"] = task.index
+    table = table_from_records(records)
+    gate_failures = []
+    for _, config in pairs:
         gate_failures += check_gates(config, table)
-    return EvaluationResult(table, trials, gate_failures)
+    return EvaluationResult(table, records, gate_failures)
 
 
 SOLVERS_COLUMNS = ["solver", "usable", "trials", "failed_trials", "failures", "worst_mu_pos_m",
@@ -113,17 +123,18 @@ SOLVERS_COLUMNS = ["solver", "usable", "trials", "failed_trials", "failures", "w
                    "reason"]
 
 
-def compare(configs: list[ExperimentConfig], solvers: list[str], progress=None) -> tuple[pd.DataFrame, EvaluationResult]:
+def compare(configs, solvers: list[str], **evaluate_kwargs) -> tuple[pd.DataFrame, EvaluationResult]:
     """Run the same trials with each solver; one summary row per solver.
 
     ``failures`` counts failed QP solves over all trials (the MPC kept its previous plan),
     ``failed_trials`` trials whose status is not ``ok``. Timings pool every MPC update of the
     solver's trials. An unusable solver gets a row with ``usable = False`` and the reason.
     """
-    from .solvers import check_solver
     from .errors import WbmpcError
+    from .solvers import check_solver
 
-    needs_ineq = any(c.limits.any_hard for c in configs)
+    pairs = [c if isinstance(c, tuple) else ("<memory>", c) for c in configs]
+    needs_ineq = any(c.limits.any_hard for _, c in pairs)
     usable, reasons = [], {}
     for name in solvers:
         try:
@@ -131,8 +142,8 @@ def compare(configs: list[ExperimentConfig], solvers: list[str], progress=None) 
             usable.append(name)
         except WbmpcError as err:
             reasons[name] = str(err)
-    result = evaluate(configs, usable, progress=progress) if usable else \
-        EvaluationResult(pd.DataFrame(columns=TABLE1_COLUMNS), [], [])
+    result = evaluate(pairs, usable, **evaluate_kwargs) if usable else \
+        EvaluationResult(table_from_records([]), [], [])
     rows = []
     for name in solvers:
         if name in reasons:
@@ -140,9 +151,9 @@ def compare(configs: list[ExperimentConfig], solvers: list[str], progress=None) 
                          "failures": 0, "reason": reasons[name]})
             continue
         table = result.table[result.table["solver"] == name]
-        trials = [t for t in result.trials if t.solver == name]
-        update = np.concatenate([t.update_ms for t in trials]) if trials else np.array([np.nan])
-        qp = np.concatenate([t.qp_ms for t in trials]) if trials else np.array([np.nan])
+        series = [r["series"] for r in result.records if r["solver"] == name and r.get("series")]
+        update = np.concatenate([s["update_ms"] for s in series]) if series else np.array([np.nan])
+        qp = np.concatenate([s["qp_ms"] for s in series]) if series else np.array([np.nan])
         rows.append({
             "solver": name, "usable": True, "trials": len(table),
             "failed_trials": int((table["status"] != "ok").sum()),
@@ -158,13 +169,17 @@ def compare(configs: list[ExperimentConfig], solvers: list[str], progress=None) 
 
 def write_csv_atomic(table: pd.DataFrame, path: Path) -> None:
     """Write a CSV through a temporary file and a rename, so a reader never sees half of it."""
+    write_text_atomic(table.to_csv(index=False, float_format="%.10g"), path)
+
+
+def write_text_atomic(text: str, path: Path) -> None:
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
-    os.close(fd)
     try:
-        table.to_csv(tmp, index=False, float_format="%.10g")
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -37,6 +37,10 @@ class TrialResult:
         qp_ms: Part of solve_ms spent in the LQ subproblem solves (see :class:`~wbmpc.plan.Plan`).
         qp_failures: Updates whose solve failed (the previous plan was kept).
         sim_time_s: Simulated duration [s]; wall_time_s: wall-clock duration [s].
+        heading_frame: (4, 3) origin [m] and axes (rows: forward, left, up) of the frame the
+            trajectory was commanded in (the initial end-effector position and base heading);
+            the wall plane of the airbrush lines is spanned by its left and up axes.
+        extra_metrics: Plant-specific figures (e.g. clearance, realtime factor), JSON-able.
     """
 
     trajectory: str
@@ -54,6 +58,8 @@ class TrialResult:
     qp_failures: int
     sim_time_s: float
     wall_time_s: float
+    heading_frame: np.ndarray = field(default_factory=lambda: np.eye(4, 3))
+    extra_metrics: dict = field(default_factory=dict)
 
 
 def _period_us(rate_hz: float, what: str) -> int:
@@ -64,8 +70,16 @@ def _period_us(rate_hz: float, what: str) -> int:
 
 
 def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: str,
-              robot: Robot | None = None) -> TrialResult:
-    """Run one trajectory in closed loop with the kinematic plant and score it (Table I)."""
+              robot: Robot | None = None, seed: int | None = None,
+              sim: str | None = None) -> TrialResult:
+    """Run one trajectory in closed loop and score it (Table I).
+
+    ``sim`` is the plant (default: the config's engine); ``seed`` seeds its noise (default:
+    the config's first seed). The kinematic plant is exact and noise-free.
+    """
+    sim = sim or config.simulation.engine
+    if sim != "kinematic":
+        raise ValueError(f"unknown simulation engine {sim!r}; valid engines: kinematic")
     wall0 = time.perf_counter()
     robot = robot or load_robot(config.robot)
     x0 = robot.initial_configuration()
@@ -121,4 +135,12 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
         qp_ms=timing[:, 3],
         qp_failures=mpc.failures, sim_time_s=n_ticks * tick_us * 1e-6,
         wall_time_s=time.perf_counter() - wall0,
+        heading_frame=heading_frame(robot, x0),
     )
+
+
+def heading_frame(robot: Robot, x0: np.ndarray) -> np.ndarray:
+    """(4, 3): the initial end-effector position, then the heading axes as rows."""
+    from .experiment import _heading_frame
+    H = _heading_frame(x0)
+    return np.vstack((robot.end_effector_placement(x0).translation, H.T))

@@ -1,0 +1,254 @@
+"""Batch execution of independent trials: tasks, records, executors, the record store.
+
+A :class:`TrialTask` is one (config, trajectory, solver, seed). :func:`run_task` runs it and
+returns a JSON-able *record*: the Table I row plus the time series the plots need. A task
+that raises gives a record with status ``error``; this is the layer that catches broadly.
+
+Executors run tasks and yield records as they finish:
+
+- :class:`LocalExecutor`: ``workers`` trials at a time, each in its own forked process, so a
+  native crash (a segfaulting backend) becomes one ``crashed`` record and the rest complete;
+- :class:`DaskExecutor`: the same tasks on a Dask distributed cluster (``tcp://HOST:PORT``);
+  a task whose worker dies repeatedly becomes a ``crashed`` record.
+
+:class:`RecordStore` appends each record to ``trials.jsonl`` as it arrives (flushed and
+fsynced), and on ``resume`` reads back the records already there, tolerating a truncated last
+line, so a killed run loses at most the trials that were running.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import signal
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Iterator
+
+import numpy as np
+
+from .config import ExperimentConfig, config_hash
+from .metrics import table1_statistics
+
+__all__ = ["TrialTask", "make_tasks", "run_task", "LocalExecutor", "DaskExecutor", "RecordStore",
+           "task_key"]
+
+
+@dataclass(frozen=True)
+class TrialTask:
+    """One closed-loop trial to run.
+
+    Attributes:
+        config: The validated config (paths already resolved).
+        config_path: Where it came from (for reports).
+        trajectory, solver, seed, sim: What to run.
+        index: Position in the batch (tables are sorted by it, whatever the finishing order).
+    """
+
+    config: ExperimentConfig
+    config_path: str
+    trajectory: str
+    solver: str
+    seed: int
+    sim: str
+    index: int
+
+    @property
+    def config_hash(self) -> str:
+        return config_hash(self.config)
+
+    @property
+    def key(self) -> str:
+        return task_key(self.config_hash, self.trajectory, self.solver, self.seed, self.sim)
+
+
+def task_key(config_hash_: str, trajectory: str, solver: str, seed: int, sim: str) -> str:
+    """Identity of a trial for ``--resume``: same config hash, trajectory, solver, seed, plant."""
+    return f"{config_hash_}/{trajectory}/{solver}/{seed}/{sim}"
+
+
+def make_tasks(configs: list[tuple[str, ExperimentConfig]], solvers: list[str] | None = None,
+               sim: str | None = None) -> list[TrialTask]:
+    """Every trajectory x solver x seed of every config (``solvers`` overrides the configs')."""
+    tasks = []
+    for path, config in configs:
+        engine = sim or config.simulation.engine
+        for trajectory in config.trajectories:
+            for solver in solvers or config.solvers:
+                for seed in config.simulation.seeds:
+                    tasks.append(TrialTask(config, str(path), trajectory.name, solver, int(seed),
+                                           engine, len(tasks)))
+    return tasks
+
+
+def _base_record(task: TrialTask) -> dict:
+    return {"key": task.key, "index": task.index, "config": task.config.name,
+            "config_path": task.config_path, "config_hash": task.config_hash,
+            "robot": task.config.robot, "trajectory": task.trajectory, "solver": task.solver,
+            "seed": task.seed, "sim": task.sim}
+
+
+def failed_record(task: TrialTask, status: str, error: str) -> dict:
+    """Record of a trial that produced no result (``error``, ``crashed``)."""
+    record = _base_record(task)
+    record.update({"status": status, "error": error, "qp_failures": 0,
+                   **table1_statistics(np.array([]), np.array([])), "series": None})
+    return record
+
+
+def _stats(values: np.ndarray) -> tuple[float, float]:
+    if len(values) == 0:
+        return float("nan"), float("nan")
+    return float(np.median(values)), float(np.percentile(values, 95))
+
+
+def run_task(task: TrialTask) -> dict:
+    """Run one trial and return its record (never raises)."""
+    from .simulation import run_trial
+
+    try:
+        config = task.config
+        trajectory = next(t for t in config.trajectories if t.name == task.trajectory)
+        trial = run_trial(config, trajectory, task.solver, seed=task.seed, sim=task.sim)
+    except Exception as err:  # the batch layer: a failed trial is a record, not a crash
+        return failed_record(task, "error", f"{type(err).__name__}: {err}\n{traceback.format_exc()}")
+    record = _base_record(task)
+    step_median, step_p95 = _stats(trial.update_ms)
+    qp_median, _ = _stats(trial.qp_ms)
+    record.update({
+        "status": trial.status, "error": "",
+        **table1_statistics(trial.position_errors, trial.rotation_errors),
+        "qp_failures": int(trial.qp_failures),
+        "mpc_step_ms_median": step_median, "mpc_step_ms_p95": step_p95, "qp_ms_median": qp_median,
+        **trial.extra_metrics,
+        "sim_time_s": trial.sim_time_s, "wall_time_s": trial.wall_time_s,
+        "series": {
+            "time_s": trial.record_times[:len(trial.position_errors)].tolist(),
+            "position_error_m": trial.position_errors.tolist(),
+            "rotation_error_deg": trial.rotation_errors.tolist(),
+            "ee_position_m": trial.ee_positions.tolist(),
+            "reference_position_m": trial.reference_positions.tolist(),
+            "heading_frame": trial.heading_frame.tolist(),
+            "update_ms": np.round(trial.update_ms, 4).tolist(),
+            "qp_ms": np.round(trial.qp_ms, 4).tolist(),
+        },
+    })
+    return record
+
+
+# ----------------------------------------------------------------------------- executors
+def _child(task: TrialTask, conn) -> None:
+    try:
+        conn.send(run_task(task))
+    finally:
+        conn.close()
+
+
+class LocalExecutor:
+    """Runs ``workers`` trials at a time, each in a forked child process.
+
+    A child that dies without a result (a signal such as SIGSEGV, or a non-zero exit) gives a
+    ``crashed`` record naming the signal or exit code; the other trials are unaffected.
+    """
+
+    def __init__(self, workers: int = 1):
+        if workers < 1:
+            raise ValueError("workers must be at least 1")
+        self.workers = workers
+
+    def run(self, tasks: Iterable[TrialTask]) -> Iterator[dict]:
+        from multiprocessing.connection import wait
+
+        ctx = mp.get_context("fork")
+        pending = list(tasks)
+        running: dict = {}  # connection -> (process, task)
+        try:
+            while pending or running:
+                while pending and len(running) < self.workers:
+                    task = pending.pop(0)
+                    parent, child = ctx.Pipe(duplex=False)
+                    proc = ctx.Process(target=_child, args=(task, child), daemon=True)
+                    proc.start()
+                    child.close()
+                    running[parent] = (proc, task)
+                for conn in wait(list(running)):
+                    proc, task = running.pop(conn)
+                    try:
+                        record = conn.recv()
+                    except (EOFError, OSError):
+                        record = None
+                    conn.close()
+                    proc.join()
+                    if record is None:
+                        code = proc.exitcode
+                        why = (f"killed by signal {signal.Signals(-code).name}" if code and code < 0
+                               else f"exited with code {code}")
+                        record = failed_record(task, "crashed", f"trial process {why}")
+                    yield record
+        finally:
+            for proc, _ in running.values():
+                proc.kill()
+
+
+class DaskExecutor:
+    """Sends the tasks to a Dask distributed scheduler and yields records as they complete."""
+
+    def __init__(self, scheduler: str):
+        self.scheduler = scheduler
+
+    def run(self, tasks: Iterable[TrialTask]) -> Iterator[dict]:
+        from distributed import Client, as_completed
+
+        tasks = list(tasks)
+        with Client(self.scheduler, timeout="30s") as client:
+            futures = {client.submit(run_task, t, pure=False, key=f"wbmpc-{t.index}-{os.getpid()}"): t
+                       for t in tasks}
+            for future in as_completed(futures):
+                task = futures[future]
+                try:
+                    yield future.result()
+                except Exception as err:  # a worker died (KilledWorker) or the task was lost
+                    yield failed_record(task, "crashed", f"{type(err).__name__}: {err}")
+
+
+# ----------------------------------------------------------------------------- record store
+class RecordStore:
+    """``trials.jsonl``: one JSON record per line, appended and flushed as trials finish."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+
+    def read(self) -> list[dict]:
+        """Records on file; a truncated or corrupt line (a run killed mid-write) is skipped."""
+        if not self.path.exists():
+            return []
+        records = []
+        with open(self.path, encoding="utf-8") as f:
+            for line in f:
+                line = line.strip()
+                if not line:
+                    continue
+                try:
+                    records.append(json.loads(line))
+                except json.JSONDecodeError:
+                    continue
+        return records
+
+    def reset(self, keep: list[dict]) -> None:
+        """Rewrite the file with only ``keep`` (atomically), dropping any truncated tail."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_suffix(".jsonl.tmp")
+        with open(tmp, "w", encoding="utf-8") as f:
+            for record in keep:
+                f.write(json.dumps(record) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.path)
+
+    def append(self, record: dict) -> None:
+        with open(self.path, "a", encoding="utf-8") as f:
+            f.write(json.dumps(record) + "\n")
+            f.flush()
+            os.fsync(f.fileno())

@@ -1,0 +1,185 @@
+"""Outputs of a run: table1.csv, report.md (Table I, timing, provenance), plots/, configs.json.
+
+Everything is derived from the trial records, so ``wbmpc report DIR`` rebuilds it from
+``DIR/trials.jsonl`` and ``DIR/configs.json`` alone.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import importlib.metadata
+import json
+import platform
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .batch import RecordStore
+from .config import ExperimentConfig, config_hash
+from .runner import check_gates, table_from_records, write_csv_atomic, write_text_atomic
+
+__all__ = ["write_outputs", "rebuild_report", "provenance"]
+
+_PACKAGES = ["wbmpc", "pin", "coal", "pybullet", "qpsolvers", "numpy", "scipy", "pandas", "pydantic"]
+
+
+def _version(dist: str) -> str | None:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+def _git_commit() -> str:
+    """Commit of the source checkout wbmpc runs from, else of the working directory."""
+    for where in (Path(__file__).resolve().parent.parent, Path.cwd()):
+        try:
+            out = subprocess.run(["git", "-C", str(where), "rev-parse", "HEAD"], capture_output=True,
+                                 text=True, timeout=5)
+        except (OSError, subprocess.SubprocessError):
+            continue
+        if out.returncode == 0:
+            dirty = subprocess.run(["git", "-C", str(where), "status", "--porcelain", "--untracked-files=no"],
+                                   capture_output=True, text=True, timeout=5).stdout.strip()
+            return out.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
+    return "unknown (not run from a git checkout)"
+
+
+def provenance(command: list[str] | None = None) -> dict:
+    """Versions, machine, date and command line of this run."""
+    from .bench import machine_description
+    from .solvers.backends import BACKEND_INFO
+
+    versions = {p: _version(p) for p in _PACKAGES}
+    backends = {}
+    for name, (_, package, _) in sorted(BACKEND_INFO.items()):
+        if package and _version(package):
+            backends[name] = f"{package} {_version(package)}"
+    return {
+        "wbmpc": versions.pop("wbmpc") or "0+unknown (source tree)",
+        "git_commit": _git_commit(),
+        "versions": versions,
+        "backends": backends,
+        "python": platform.python_version(),
+        "machine": machine_description(),
+        "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC"),
+        "command": " ".join(command if command is not None else sys.argv),
+    }
+
+
+def _fmt(value, scale=1.0, digits=3) -> str:
+    if value is None or (isinstance(value, float) and not np.isfinite(value)):
+        return "–"
+    return f"{value * scale:.{digits}f}"
+
+
+def _table1_markdown(table: pd.DataFrame) -> str:
+    lines = ["| trajectory | solver | seed | μ pos [mm] | σ pos [mm] | μ rot [°] | σ rot [°] | max pos [mm] | status |",
+             "|---|---|---|---:|---:|---:|---:|---:|---|"]
+    for _, r in table.iterrows():
+        lines.append(f"| {r['trajectory']} | {r['solver']} | {r['seed']} | {_fmt(r['mu_pos_m'], 1e3)} | "
+                     f"{_fmt(r['sigma_pos_m'], 1e3)} | {_fmt(r['mu_rot_deg'])} | {_fmt(r['sigma_rot_deg'])} | "
+                     f"{_fmt(r['max_pos_m'], 1e3)} | {r['status']} |")
+    return "\n".join(lines)
+
+
+def _timing_markdown(records: list[dict]) -> str:
+    lines = ["| solver | trials | MPC step median [ms] | MPC step p95 [ms] | QP median [ms] | QP failures |",
+             "|---|---:|---:|---:|---:|---:|"]
+    by_solver: dict[str, list[dict]] = {}
+    for r in records:
+        by_solver.setdefault(r["solver"], []).append(r)
+    for solver, group in by_solver.items():
+        series = [r["series"] for r in group if r.get("series")]
+        update = np.concatenate([s["update_ms"] for s in series]) if series else np.array([np.nan])
+        qp = np.concatenate([s["qp_ms"] for s in series]) if series else np.array([np.nan])
+        failures = sum(int(r.get("qp_failures") or 0) for r in group)
+        lines.append(f"| {solver} | {len(group)} | {_fmt(float(np.median(update)))} | "
+                     f"{_fmt(float(np.percentile(update, 95)))} | {_fmt(float(np.median(qp)))} | {failures} |")
+    return "\n".join(lines)
+
+
+def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failures: list[str],
+                     prov: dict) -> str:
+    table = table_from_records(records)
+    out = ["# wbmpc evaluation report", ""]
+    for name in dict.fromkeys(table["config"]):
+        rows = table[table["config"] == name]
+        out += [f"## Table I: {name}", "",
+                "Mean (μ) and standard deviation (σ) of the end-effector position and rotation "
+                "errors over the recorded poses of each trajectory (the paper's Table I).", "",
+                _table1_markdown(rows), ""]
+    bad = table[table["status"] != "ok"]
+    if len(bad):
+        out += ["## Trials that did not complete", ""]
+        for _, r in bad.iterrows():
+            record = next(x for x in records if x["trajectory"] == r["trajectory"]
+                          and x["solver"] == r["solver"] and x["seed"] == r["seed"]
+                          and x["config"] == r["config"])
+            first = (record.get("error") or "").strip().splitlines()
+            out.append(f"- {r['config']}/{r['trajectory']}/{r['solver']}/seed {r['seed']}: "
+                       f"**{r['status']}** {first[0] if first else ''}")
+        out.append("")
+    out += ["## Gates", ""]
+    out += [f"- FAILED: {m}" for m in gate_failures] or ["- all gates passed"]
+    out += ["", "## Solver timing", "",
+            "Wall-clock time of each MPC update on the machine below (medians and 95th "
+            "percentiles over every update of the solver's trials).", "", _timing_markdown(records), ""]
+    out += ["## Provenance", "",
+            f"- wbmpc {prov['wbmpc']}, git commit {prov['git_commit']}",
+            "- " + ", ".join(f"{k} {v}" for k, v in prov["versions"].items() if v),
+            "- QP backends: " + (", ".join(f"{k} ({v})" for k, v in prov["backends"].items()) or "none"),
+            f"- Python {prov['python']}; machine: {prov['machine']}",
+            f"- date: {prov['date']}",
+            f"- command: `{prov['command']}`", ""]
+    out += ["| config | file | config hash | seeds | solvers | plant |", "|---|---|---|---|---|---|"]
+    for h, c in configs.items():
+        paths = sorted({r["config_path"] for r in records if r["config_hash"] == h})
+        solvers = sorted({r["solver"] for r in records if r["config_hash"] == h})
+        sims = sorted({r["sim"] for r in records if r["config_hash"] == h})
+        out.append(f"| {c['name']} | {', '.join(paths)} | `{h}` | {list(c['simulation']['seeds'])} | "
+                   f"{', '.join(solvers)} | {', '.join(sims)} |")
+    return "\n".join(out) + "\n"
+
+
+def write_outputs(out_dir: Path, records: list[dict], configs: list[ExperimentConfig],
+                  command: list[str] | None = None, plots: bool = True) -> dict:
+    """Write table1.csv, configs.json, report.md and plots/ for ``records``; returns the paths."""
+    out_dir = Path(out_dir)
+    table = table_from_records(records)
+    write_csv_atomic(table, out_dir / "table1.csv")
+    config_map = {config_hash(c): c.model_dump(mode="json") for c in configs}
+    write_text_atomic(json.dumps(config_map, indent=1, sort_keys=True), out_dir / "configs.json")
+    gate_failures = []
+    for c in configs:
+        gate_failures += check_gates(c, table)
+    prov = provenance(command)
+    write_text_atomic(_report_markdown(records, config_map, gate_failures, prov), out_dir / "report.md")
+    written = {"table1": out_dir / "table1.csv", "report": out_dir / "report.md", "plots": []}
+    if plots:
+        from .plots import plot_base_collision, plot_records
+        written["plots"] = plot_records(records, out_dir / "plots")
+        for c in configs:
+            written["plots"].append(plot_base_collision(c, out_dir / "plots"))
+    return written
+
+
+def rebuild_report(out_dir: Path, command: list[str] | None = None, plots: bool = True):
+    """Rebuild every output of ``out_dir`` from its trials.jsonl and configs.json.
+
+    Returns ``(records, configs, gate_failures)``.
+    """
+    out_dir = Path(out_dir)
+    records = RecordStore(out_dir / "trials.jsonl").read()
+    config_map = json.loads((out_dir / "configs.json").read_text()) if (out_dir / "configs.json").exists() else {}
+    configs = [ExperimentConfig.model_validate(c) for c in config_map.values()]
+    known = {config_hash(c) for c in configs}
+    records = [r for r in records if r.get("config_hash") in known]
+    records.sort(key=lambda r: r.get("index", 0))
+    write_outputs(out_dir, records, configs, command, plots=plots)
+    table = table_from_records(records)
+    gate_failures = [m for c in configs for m in check_gates(c, table)]
+    return records, configs, gate_failures
