@@ -66,8 +66,10 @@ def _robot_copy(tmp_path, urdf_edit=None, spec_edit=None) -> Path:
 
 
 def _swap_first_limit(text: str) -> str:
-    # the first arm joint's limits, lower > upper
-    return re.sub(r'lower="(-?[\d.]+)" upper="(-?[\d.]+)"', r'lower="\2" upper="\1"', text, count=1)
+    # SH_FLE's limits swapped: lower > upper
+    swapped = text.replace('lower="-3.14159" upper="0"', 'lower="0" upper="-3.14159"')
+    assert swapped != text
+    return swapped
 
 
 BAD_CASES = {

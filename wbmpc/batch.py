@@ -18,6 +18,7 @@ line, so a killed run loses at most the trials that were running.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import multiprocessing as mp
 import os
@@ -54,6 +55,7 @@ class TrialTask:
     seed: int
     sim: str
     index: int
+    gui: bool = False
 
     @property
     def config_hash(self) -> str:
@@ -111,7 +113,7 @@ def run_task(task: TrialTask) -> dict:
     try:
         config = task.config
         trajectory = next(t for t in config.trajectories if t.name == task.trajectory)
-        trial = run_trial(config, trajectory, task.solver, seed=task.seed, sim=task.sim)
+        trial = run_trial(config, trajectory, task.solver, seed=task.seed, sim=task.sim, gui=task.gui)
     except Exception as err:  # the batch layer: a failed trial is a record, not a crash
         return failed_record(task, "error", f"{type(err).__name__}: {err}\n{traceback.format_exc()}")
     record = _base_record(task)
@@ -153,10 +155,11 @@ class LocalExecutor:
     ``crashed`` record naming the signal or exit code; the other trials are unaffected.
     """
 
-    def __init__(self, workers: int = 1):
+    def __init__(self, workers: int = 1, gui: bool = False):
         if workers < 1:
             raise ValueError("workers must be at least 1")
         self.workers = workers
+        self.gui = gui
 
     def run(self, tasks: Iterable[TrialTask]) -> Iterator[dict]:
         from multiprocessing.connection import wait
@@ -168,6 +171,8 @@ class LocalExecutor:
             while pending or running:
                 while pending and len(running) < self.workers:
                     task = pending.pop(0)
+                    if self.gui:
+                        task = dataclasses.replace(task, gui=True)
                     parent, child = ctx.Pipe(duplex=False)
                     proc = ctx.Process(target=_child, args=(task, child), daemon=True)
                     proc.start()

@@ -90,7 +90,19 @@ class _Progress:
             self.bar.stop()
 
 
-def _executor(executor: str, workers: int, scheduler: str | None):
+def _check_gui(gui: bool, workers: int, executor: str) -> None:
+    from .plant_pybullet import gui_available
+
+    if not gui:
+        return
+    if not gui_available():
+        _fail_input("--gui: no display (DISPLAY is not set); PyBullet's GUI would end the "
+                    "process. Run without --gui (DIRECT mode).")
+    if workers != 1 or executor != "local":
+        _fail_input("--gui: only with --workers 1 and the local executor")
+
+
+def _executor(executor: str, workers: int, scheduler: str | None, gui: bool = False):
     from .batch import DaskExecutor, LocalExecutor
 
     if executor == "dask":
@@ -99,7 +111,7 @@ def _executor(executor: str, workers: int, scheduler: str | None):
         return DaskExecutor(scheduler)
     if scheduler:
         _fail_input("--scheduler is only used with --executor dask")
-    return LocalExecutor(workers)
+    return LocalExecutor(workers, gui=gui)
 
 
 @click.group()
@@ -113,7 +125,7 @@ def main() -> None:
 
 
 _run_options = [
-    click.option("--sim", type=click.Choice(["kinematic"]), default=None,
+    click.option("--sim", type=click.Choice(["kinematic", "pybullet"]), default=None,
                  help="Plant of the closed-loop trials [default: each config's simulation.engine]."),
     click.option("--out", "out_dir", type=click.Path(path_type=Path), default=Path("out"),
                  show_default=True, help="Output folder."),
@@ -126,6 +138,8 @@ _run_options = [
                  help="Where trials run: local processes, or a Dask distributed cluster."),
     click.option("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://127.0.0.1:8786."),
     click.option("--plots/--no-plots", default=True, show_default=True, help="Write OUT/plots/*.png."),
+    click.option("--gui", is_flag=True,
+                 help="Show the PyBullet window (needs a display; with --workers 1 only)."),
 ]
 
 
@@ -140,7 +154,7 @@ def _with_run_options(func):
 @click.option("--solver", "solvers", multiple=True,
               help="Solver to run (repeatable); default: each config's `solvers` list.")
 @_with_run_options
-def evaluate(configs, solvers, sim, out_dir, workers, resume, executor, scheduler, plots):
+def evaluate(configs, solvers, sim, out_dir, workers, resume, executor, scheduler, plots, gui):
     """Run every trajectory x solver x seed of CONFIGS and write a Table I report.
 
     Without CONFIGS, runs the bundled paper experiment (airbrush.yaml). Writes
@@ -152,8 +166,9 @@ def evaluate(configs, solvers, sim, out_dir, workers, resume, executor, schedule
     from .runner import evaluate as run_evaluation
 
     loaded = _load_all(_default_paths(configs), solvers)
+    _check_gui(gui, workers, executor)
     _prepare_out_dir(out_dir)
-    engine = _executor(executor, workers, scheduler)
+    engine = _executor(executor, workers, scheduler, gui)
     pairs = [(str(cf.path), cf.config) for cf in loaded]
     from .batch import make_tasks
     progress = _Progress(len(make_tasks(pairs, list(solvers) or None, sim)), "trials")
@@ -301,7 +316,7 @@ def solvers(fmt):
 @click.option("--solvers", "solver_list", required=True,
               help="Comma-separated solver names, or 'all' (every usable solver).")
 @_with_run_options
-def compare(configs, solver_list, sim, out_dir, workers, resume, executor, scheduler, plots):
+def compare(configs, solver_list, sim, out_dir, workers, resume, executor, scheduler, plots, gui):
     """Run the same trials of CONFIGS with each solver and write OUT/solvers.csv.
 
     One row per solver: usable, trials, failed trials, QP failures, worst mu_pos_m and
@@ -325,8 +340,9 @@ def compare(configs, solver_list, sim, out_dir, workers, resume, executor, sched
                 solver_entry(name)  # unknown names are bad input; unusable ones become rows
         except WbmpcError as err:
             _fail_input(f"--solvers: {err}")
+    _check_gui(gui, workers, executor)
     _prepare_out_dir(out_dir)
-    engine = _executor(executor, workers, scheduler)
+    engine = _executor(executor, workers, scheduler, gui)
     progress = _Progress(0, "trials")
     summary, result = run_compare(pairs, names, sim=sim, executor=engine, out_dir=out_dir,
                                   resume=resume, progress=progress)

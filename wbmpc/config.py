@@ -98,8 +98,33 @@ class BaseCollisionConfig(_Strict):
 
 
 class SimulationConfig(_Strict):
-    engine: Literal["kinematic"] = Field("kinematic", description="plant of the closed-loop trials")
+    """The plant of the closed-loop trials and, for PyBullet, its physics and estimation."""
+
+    engine: Literal["kinematic", "pybullet"] = Field(
+        "kinematic", description="kinematic: the MPC's own model, exact; pybullet: physics")
     seeds: tuple[int, ...] = Field((0,), min_length=1, description="one trial per seed")
+    physics_hz: PositiveFloat = Field(1000.0, description="PyBullet physics rate [Hz]")
+    noise: Literal["ideal", "default"] = Field(
+        "default", description="state-estimation profile (see wbmpc.estimation)")
+    latency_s: float | None = Field(None, ge=0, description="override of the profile's latency [s]")
+    apply_after_compute: bool = Field(
+        False, description="apply each plan only after its measured compute time (wall clock: "
+                           "results then depend on the machine)")
+    settle_time: float = Field(1.0, ge=0, description="suspension settling before t = 0 [s]")
+    suspension_stiffness: PositiveFloat = Field(50000.0, description="castor spring [N/m]")
+    suspension_damping: float = Field(4000.0, ge=0, description="castor damper [N s/m]")
+    arm_effort_scale: PositiveFloat = Field(
+        2.0, description="peak / rated torque of the arm drives (the URDF's efforts are rated)")
+
+    @model_validator(mode="after")
+    def _physics_rate(self):
+        if self.physics_hz < 1000.0:
+            raise ValueError("physics_hz must be at least 1000 Hz")
+        return self
+
+
+class ValidationConfig(_Strict):
+    collision: bool = Field(True, description="coal arm-base / arm-arm distance every policy step")
 
 
 class LineConfig(_Strict):
@@ -190,6 +215,7 @@ class ExperimentConfig(_Strict):
     limits: LimitsConfig = LimitsConfig()
     base_collision: BaseCollisionConfig = BaseCollisionConfig()
     simulation: SimulationConfig = SimulationConfig()
+    validation: ValidationConfig = ValidationConfig()
     recording: RecordingConfig = RecordingConfig()
     trajectories: list[TrajectoryConfig] = Field(min_length=1)
     gates: GatesConfig = GatesConfig()

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+import pinocchio as pin
 
 from .config import ExperimentConfig, TrajectoryConfig
 from .experiment import build_controller, build_reference
@@ -71,22 +72,91 @@ def _period_us(rate_hz: float, what: str) -> int:
 
 def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: str,
               robot: Robot | None = None, seed: int | None = None,
-              sim: str | None = None) -> TrialResult:
+              sim: str | None = None, gui: bool = False) -> TrialResult:
     """Run one trajectory in closed loop and score it (Table I).
 
-    ``sim`` is the plant (default: the config's engine); ``seed`` seeds its noise (default:
-    the config's first seed). The kinematic plant is exact and noise-free.
+    ``sim`` is the plant, ``kinematic`` (exact integration of the MPC's own model, no noise)
+    or ``pybullet`` (physics, state estimation with the config's noise profile); default:
+    the config's engine. ``seed`` seeds the noise (default: the config's first seed).
     """
     sim = sim or config.simulation.engine
-    if sim != "kinematic":
-        raise ValueError(f"unknown simulation engine {sim!r}; valid engines: kinematic")
-    wall0 = time.perf_counter()
+    seed = config.simulation.seeds[0] if seed is None else seed
     robot = robot or load_robot(config.robot)
+    if sim == "kinematic":
+        return _run_kinematic(config, trajectory, solver, robot)
+    if sim == "pybullet":
+        return _run_pybullet(config, trajectory, solver, robot, seed, gui)
+    raise ValueError(f"unknown simulation engine {sim!r}; valid engines: kinematic, pybullet")
+
+
+class _Validation:
+    """Per-step checks of the true state: arm-base collisions (coal) and joint limits."""
+
+    def __init__(self, robot: Robot, enabled: bool):
+        self.checker = None
+        if enabled:
+            from .collision import CollisionChecker
+            from .errors import RobotModelError
+            try:
+                self.checker = CollisionChecker(robot)
+            except RobotModelError:
+                self.checker = None  # e.g. an arm attached from another URDF: not checked
+        self.lower, self.upper = robot.arm_q_lower, robot.arm_q_upper
+        self.min_clearance = float("inf")
+        self.collision_steps = 0
+        self.max_violation = 0.0
+
+    def check(self, q: np.ndarray) -> None:
+        arm = q[7:]
+        self.max_violation = max(self.max_violation, float(np.max(self.lower - arm)),
+                                 float(np.max(arm - self.upper)))
+        if self.checker is not None:
+            clearance = self.checker.clearance(q)
+            self.min_clearance = min(self.min_clearance, clearance)
+            self.collision_steps += clearance <= 0.0
+
+    def metrics(self) -> dict:
+        checked = self.checker is not None
+        return {"min_clearance_m": self.min_clearance if checked else float("nan"),
+                "collision_steps": int(self.collision_steps) if checked else -1,
+                "max_joint_limit_violation_rad": max(self.max_violation, 0.0)}
+
+
+def _finish(robot, reference, record_times, true_states, est_states, n_recorded, status, mpc,
+            updates, sim_time, wall0, x0, validation: _Validation, trajectory, solver,
+            extra=None) -> TrialResult:
+    if status == "ok" and validation.collision_steps > 0:
+        status = "collision"
+    pos_err, rot_err, ee_pos, ref_pos = tracking_errors(robot, reference, record_times,
+                                                        true_states[:n_recorded])
+    est_pos, est_rot, _, _ = tracking_errors(robot, reference, record_times, est_states[:n_recorded])
+    timing = np.array(updates) * 1e3 if updates else np.zeros((0, 4))
+    wall = time.perf_counter() - wall0
+    metrics = {
+        "mu_pos_est_m": float(np.mean(est_pos)) if len(est_pos) else float("nan"),
+        "mu_rot_est_deg": float(np.mean(est_rot)) if len(est_rot) else float("nan"),
+        **validation.metrics(),
+        "realtime_factor": sim_time / wall if wall > 0 else float("nan"),
+        **(extra or {}),
+    }
+    return TrialResult(
+        trajectory=trajectory.name, solver=solver, status=status,
+        record_times=record_times, position_errors=pos_err, rotation_errors=rot_err,
+        ee_positions=ee_pos, reference_positions=ref_pos,
+        update_ms=timing[:, 0], linearize_ms=timing[:, 1], solve_ms=timing[:, 2],
+        qp_ms=timing[:, 3], qp_failures=mpc.failures, sim_time_s=sim_time, wall_time_s=wall,
+        heading_frame=heading_frame(robot, x0), extra_metrics=metrics,
+    )
+
+
+def _run_kinematic(config, trajectory, solver, robot) -> TrialResult:
+    wall0 = time.perf_counter()
     x0 = robot.initial_configuration()
     reference = build_reference(trajectory, robot, x0)
     mpc = build_controller(config, robot, reference, solver)
     model = mpc.ocp.model
     plant = KinematicPlant(model, x0)
+    validation = _Validation(robot, config.validation.collision)
 
     mpc_us = _period_us(config.mpc.rate_hz, "mpc.rate_hz")
     policy_us = _period_us(config.mpc.policy_rate_hz, "mpc.policy_rate_hz")
@@ -116,6 +186,7 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
             policy.plan = mpc.plan
         if t_us % policy_us == 0:
             u = policy(t, x)
+            validation.check(x)
         dt = tick_us * 1e-6
         while next_record < len(record_times) and record_times[next_record] < t + dt:
             record_states[next_record] = plant.peek(u, max(record_times[next_record] - t, 0.0))
@@ -124,19 +195,122 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
         if not np.all(np.isfinite(plant.state)):
             break
     status = "ok" if next_record == len(record_times) and np.all(np.isfinite(record_states)) else "diverged"
-    pos_err, rot_err, ee_pos, ref_pos = tracking_errors(robot, reference, record_times,
-                                                        record_states[:next_record])
-    timing = np.array(updates) * 1e3 if updates else np.zeros((0, 4))
-    return TrialResult(
-        trajectory=trajectory.name, solver=solver, status=status,
-        record_times=record_times, position_errors=pos_err, rotation_errors=rot_err,
-        ee_positions=ee_pos, reference_positions=ref_pos,
-        update_ms=timing[:, 0], linearize_ms=timing[:, 1], solve_ms=timing[:, 2],
-        qp_ms=timing[:, 3],
-        qp_failures=mpc.failures, sim_time_s=n_ticks * tick_us * 1e-6,
-        wall_time_s=time.perf_counter() - wall0,
-        heading_frame=heading_frame(robot, x0),
-    )
+    return _finish(robot, reference, record_times, record_states, record_states, next_record,
+                   status, mpc, updates, n_ticks * tick_us * 1e-6, wall0, x0, validation,
+                   trajectory, solver)
+
+
+def _run_pybullet(config, trajectory, solver, robot, seed, gui) -> TrialResult:
+    """Physics at ``simulation.physics_hz``, policy and MPC at their rates, estimated state."""
+    from .estimation import PROFILES, StateEstimator
+    from .plant_pybullet import PyBulletPlant
+
+    wall0 = time.perf_counter()
+    sim = config.simulation
+    plant = PyBulletPlant(robot, physics_hz=sim.physics_hz, gui=gui,
+                          suspension_stiffness=sim.suspension_stiffness,
+                          suspension_damping=sim.suspension_damping,
+                          arm_effort_scale=sim.arm_effort_scale)
+    try:
+        # stand the robot on its wheels and let the suspension settle (before t = 0)
+        q_start = robot.initial_configuration()
+        wheel = robot.spec.base.wheel_joints[0]
+        wheel_z = robot.frame_placement(q_start, _child_frame(robot, wheel)).translation[2]
+        q_start[2] = robot.spec.base.wheel_radius - wheel_z
+        plant.reset(q_start)
+        plant.command(np.zeros(robot.nu))
+        for _ in range(int(round(sim.settle_time * sim.physics_hz))):
+            plant.step()
+        x0 = plant.state()
+        reference = build_reference(trajectory, robot, x0)
+        mpc = build_controller(config, robot, reference, solver)
+        model = mpc.ocp.model
+        profile = PROFILES[sim.noise]
+        if sim.latency_s is not None:
+            profile = replace(profile, latency_s=sim.latency_s)
+        estimator = StateEstimator(profile, seed, 1.0 / sim.physics_hz, robot.n_arm)
+        validation = _Validation(robot, config.validation.collision)
+
+        physics_us = _period_us(sim.physics_hz, "simulation.physics_hz")
+        mpc_us = _period_us(config.mpc.rate_hz, "mpc.rate_hz")
+        policy_us = _period_us(config.mpc.policy_rate_hz, "mpc.policy_rate_hz")
+        if mpc_us % physics_us or policy_us % physics_us:
+            raise ValueError("mpc.rate_hz and mpc.policy_rate_hz must divide simulation.physics_hz")
+        n_ticks = int(math.ceil(reference.t_end * 1e6 / physics_us))
+
+        t_a, t_b = reference.recorded_interval
+        targets = np.linspace(t_a, t_b, config.recording.poses)
+        record_times = np.empty(len(targets))
+        true_states = np.empty((len(targets), robot.nq))
+        est_states = np.empty((len(targets), robot.nq))
+        next_record = 0
+
+        estimator.observe(x0)
+        x_est = estimator.estimate()
+        plan = mpc.reset(0.0, x_est)
+        hard = mpc.ocp.hard_bounds
+        policy = AffinePolicy(model, plan, hard.input_lower, hard.input_upper)
+        updates = []
+        pending: list[tuple[int, object]] = []  # (activation tick, plan) with apply_after_compute
+        max_pitch = 0.0
+        status = "ok"
+        for tick in range(n_ticks + 1):
+            t_us = tick * physics_us
+            t = t_us * 1e-6
+            x_true = plant.state()
+            if not np.all(np.isfinite(x_true)):
+                status = "diverged"
+                break
+            if tick > 0:
+                estimator.observe(x_true)
+            if t_us % mpc_us == 0 and tick > 0:
+                x_est = estimator.estimate()
+                tic = time.perf_counter()
+                new_plan = mpc.update(t, x_est)
+                elapsed = time.perf_counter() - tic
+                updates.append((elapsed, new_plan.linearize_s, new_plan.solve_s, new_plan.qp_s))
+                if sim.apply_after_compute:
+                    delay = int(math.ceil(elapsed * 1e6 / physics_us))
+                    pending.append((tick + delay, mpc.plan))
+                else:
+                    policy.plan = mpc.plan
+            while pending and pending[0][0] <= tick:
+                policy.plan = pending.pop(0)[1]
+            if t_us % policy_us == 0:
+                x_est = estimator.estimate()
+                plant.command(policy(t, x_est))
+                validation.check(x_true)
+                max_pitch = max(max_pitch, abs(_pitch_deg(x_true)))
+            while next_record < len(targets) and targets[next_record] <= t + 1e-9:
+                record_times[next_record] = t
+                true_states[next_record] = x_true
+                est_states[next_record] = estimator.estimate()
+                next_record += 1
+            plant.step()
+        if status == "ok" and next_record < len(targets):
+            status = "diverged"
+        return _finish(robot, reference, record_times[:next_record], true_states, est_states,
+                       next_record, status, mpc, updates, n_ticks * physics_us * 1e-6, wall0, x0,
+                       validation, trajectory, solver,
+                       extra={"max_base_pitch_deg": max_pitch, "noise": sim.noise})
+    finally:
+        plant.close()
+
+
+def _child_frame(robot: Robot, joint: str) -> str:
+    """Name of the link a (locked) joint of the URDF moves (its child frame)."""
+    for frame in robot.model.frames:
+        if frame.name == joint and frame.type == pin.FrameType.FIXED_JOINT:
+            idx = robot.model.getFrameId(joint)
+            for child in robot.model.frames:
+                if child.parentFrame == idx and child.type == pin.FrameType.BODY:
+                    return child.name
+    raise ValueError(f"no link found below joint {joint!r}")
+
+
+def _pitch_deg(q: np.ndarray) -> float:
+    R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+    return float(np.rad2deg(pin.rpy.matrixToRpy(R)[1]))
 
 
 def heading_frame(robot: Robot, x0: np.ndarray) -> np.ndarray:

@@ -3,6 +3,10 @@
      Written for wbmpc from the public kinematic facts (link frames, limits, collision
      cylinders); masses of the arm links are the published ones, base, wheel and castor
      masses and every inertia are plausible estimates (uniform cylinders and boxes).
+     The four castors sit on vertical prismatic joints (CASTOR_*_SUSPENSION, +-0.03 m): the
+     physics plant puts a spring-damper on them (the real robot's castor suspension, which
+     lets the base pitch as the arm moves the centre of mass); the MPC's model locks them at 0,
+     where the castor spheres touch the ground level with the driven wheels.
      Units: metres, kilograms, radians. -->
 <robot name="mabi_mobile">
   <link name="base_link">
@@ -67,8 +71,8 @@
   <link name="CASTOR_FL">
     <inertial>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <mass value="0.5"/>
-      <inertia ixx="0.0005" ixy="0" ixz="0" iyy="0.0005" iyz="0" izz="0.0005"/>
+      <mass value="2.5"/>
+      <inertia ixx="0.0025" ixy="0" ixz="0" iyy="0.0025" iyz="0" izz="0.0025"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -79,16 +83,18 @@
       <geometry><sphere radius="0.05"/></geometry>
     </collision>
   </link>
-  <joint name="CASTOR_FL_MOUNT" type="fixed">
+  <joint name="CASTOR_FL_SUSPENSION" type="prismatic">
     <parent link="base_link"/>
     <child link="CASTOR_FL"/>
-    <origin xyz="0.25 0.185 0.005" rpy="0 0 0"/>
+    <origin xyz="0.25 0.185 0.0" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-0.03" upper="0.03" effort="2000" velocity="1"/>
   </joint>
   <link name="CASTOR_FR">
     <inertial>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <mass value="0.5"/>
-      <inertia ixx="0.0005" ixy="0" ixz="0" iyy="0.0005" iyz="0" izz="0.0005"/>
+      <mass value="2.5"/>
+      <inertia ixx="0.0025" ixy="0" ixz="0" iyy="0.0025" iyz="0" izz="0.0025"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -99,16 +105,18 @@
       <geometry><sphere radius="0.05"/></geometry>
     </collision>
   </link>
-  <joint name="CASTOR_FR_MOUNT" type="fixed">
+  <joint name="CASTOR_FR_SUSPENSION" type="prismatic">
     <parent link="base_link"/>
     <child link="CASTOR_FR"/>
-    <origin xyz="0.25 -0.185 0.005" rpy="0 0 0"/>
+    <origin xyz="0.25 -0.185 0.0" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-0.03" upper="0.03" effort="2000" velocity="1"/>
   </joint>
   <link name="CASTOR_RL">
     <inertial>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <mass value="0.5"/>
-      <inertia ixx="0.0005" ixy="0" ixz="0" iyy="0.0005" iyz="0" izz="0.0005"/>
+      <mass value="2.5"/>
+      <inertia ixx="0.0025" ixy="0" ixz="0" iyy="0.0025" iyz="0" izz="0.0025"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -119,16 +127,18 @@
       <geometry><sphere radius="0.05"/></geometry>
     </collision>
   </link>
-  <joint name="CASTOR_RL_MOUNT" type="fixed">
+  <joint name="CASTOR_RL_SUSPENSION" type="prismatic">
     <parent link="base_link"/>
     <child link="CASTOR_RL"/>
-    <origin xyz="-0.25 0.185 0.005" rpy="0 0 0"/>
+    <origin xyz="-0.25 0.185 0.0" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-0.03" upper="0.03" effort="2000" velocity="1"/>
   </joint>
   <link name="CASTOR_RR">
     <inertial>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <mass value="0.5"/>
-      <inertia ixx="0.0005" ixy="0" ixz="0" iyy="0.0005" iyz="0" izz="0.0005"/>
+      <mass value="2.5"/>
+      <inertia ixx="0.0025" ixy="0" ixz="0" iyy="0.0025" iyz="0" izz="0.0025"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -139,10 +149,12 @@
       <geometry><sphere radius="0.05"/></geometry>
     </collision>
   </link>
-  <joint name="CASTOR_RR_MOUNT" type="fixed">
+  <joint name="CASTOR_RR_SUSPENSION" type="prismatic">
     <parent link="base_link"/>
     <child link="CASTOR_RR"/>
-    <origin xyz="-0.25 -0.185 0.005" rpy="0 0 0"/>
+    <origin xyz="-0.25 -0.185 0.0" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-0.03" upper="0.03" effort="2000" velocity="1"/>
   </joint>
   <link name="arm_base">
     <inertial>
