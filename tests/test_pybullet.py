@@ -113,15 +113,21 @@ def test_coal_cylinder_distances_match_a_sampled_surface_oracle(mabi, checker):
         assert abs(sampled.min() - d) < 2e-5, (a, b)
 
 
-def test_suspension_pitches_the_base_as_the_arm_moves(mabi):
+def _standing_plant(mabi, settle_steps):
+    """A fresh plant, the robot on its wheels (base frame 5 cm up), settled at rest."""
     p = PyBulletPlant(mabi)
+    q = mabi.initial_configuration()
+    q[2] = 0.05
+    p.reset(q)
+    p.command(np.zeros(mabi.nu))
+    for _ in range(settle_steps):
+        p.step()
+    return p
+
+
+def test_suspension_pitches_the_base_as_the_arm_moves(mabi):
+    p = _standing_plant(mabi, 1500)
     try:
-        q = mabi.initial_configuration()
-        q[2] = 0.05
-        p.reset(q)
-        p.command(np.zeros(mabi.nu))
-        for _ in range(1500):
-            p.step()
         pitch0 = _pitch(p.state())
         u = np.zeros(mabi.nu)
         u[3] = 0.4  # lift the upper arm (SH_FLE) for 2 s
@@ -140,14 +146,8 @@ def test_suspension_pitches_the_base_as_the_arm_moves(mabi):
 
 
 def test_wheels_drive_the_commanded_twist(mabi):
-    p = PyBulletPlant(mabi)
+    p = _standing_plant(mabi, 500)
     try:
-        q = mabi.initial_configuration()
-        q[2] = 0.05
-        p.reset(q)
-        p.command(np.zeros(mabi.nu))
-        for _ in range(500):
-            p.step()
         start = p.state()
         u = np.zeros(mabi.nu)
         u[0], u[1] = 0.1, 0.2
@@ -212,12 +212,15 @@ SHORT_PB = {
 def short_trials(mabi):
     cfg = ExperimentConfig.model_validate(SHORT_PB)
     noisy = ExperimentConfig.model_validate({**SHORT_PB, "simulation": {**SHORT_PB["simulation"], "noise": "default"}})
+    delayed = ExperimentConfig.model_validate(
+        {**SHORT_PB, "simulation": {**SHORT_PB["simulation"], "apply_after_compute": True}})
     return {
         "ideal": run_trial(cfg, cfg.trajectories[0], "riccati", robot=mabi),
         "kinematic": run_trial(cfg, cfg.trajectories[0], "riccati", robot=mabi, sim="kinematic"),
         "default_0": run_trial(noisy, noisy.trajectories[0], "riccati", robot=mabi, seed=0),
         "default_0_again": run_trial(noisy, noisy.trajectories[0], "riccati", robot=mabi, seed=0),
         "default_1": run_trial(noisy, noisy.trajectories[0], "riccati", robot=mabi, seed=1),
+        "delayed": run_trial(delayed, delayed.trajectories[0], "riccati", robot=mabi),
     }
 
 
@@ -245,6 +248,15 @@ def test_pybullet_trials_are_deterministic_per_seed(short_trials):
     assert not np.array_equal(a.position_errors, c.position_errors)  # another seed, other noise
     # the estimate is noisier than the truth it is built from
     assert a.extra_metrics["mu_pos_est_m"] > a.position_errors.mean()
+
+
+def test_plans_applied_after_their_compute_time(short_trials):
+    """apply_after_compute: each plan waits for its measured solve (>= 1 physics step here),
+    so the closed loop differs from the immediate one, and still tracks."""
+    now, later = short_trials["ideal"], short_trials["delayed"]
+    assert later.status == "ok"
+    assert not np.array_equal(now.position_errors, later.position_errors)
+    assert later.position_errors.mean() < now.position_errors.mean() + 1e-3
 
 
 OVER_BASE = {

@@ -90,6 +90,16 @@ class _Progress:
             self.bar.stop()
 
 
+def _solver_names(arg: str, needs_inequalities: bool) -> list[str]:
+    """``all`` (every usable solver that fits the configs) or a comma-separated list."""
+    from .solvers import registered_solvers
+
+    if arg == "all":
+        return [e.name for e in registered_solvers()
+                if e.usable and (e.inequalities or not needs_inequalities)]
+    return [s.strip() for s in arg.split(",") if s.strip()]
+
+
 def _check_gui(gui: bool, workers: int, executor: str) -> None:
     from .plant_pybullet import gui_available
 
@@ -253,7 +263,7 @@ def bench(config, solver_arg, steps_list, updates, fmt):
     update_ms_p95, linearize_ms_median/p95, solve_ms_median/p95, qp_ms_median/p95.
     """
     from .bench import benchmark, machine_description
-    from .solvers import check_solver, registered_solvers
+    from .solvers import check_solver
 
     cf = _load_all(_default_paths([config] if config else []), check_models=False)[0]
     cfg = cf.config
@@ -261,15 +271,10 @@ def bench(config, solver_arg, steps_list, updates, fmt):
         steps = [int(s) for s in steps_list.split(",") if s.strip()]
     except ValueError:
         _fail_input(f"--steps: expected comma-separated integers, got {steps_list!r}")
-    needs_ineq = cfg.limits.any_hard
+    names = _solver_names(solver_arg, cfg.limits.any_hard)
     try:
-        if solver_arg == "all":
-            names = [e.name for e in registered_solvers()
-                     if e.usable and (e.inequalities or not needs_ineq)]
-        else:
-            names = [s.strip() for s in solver_arg.split(",") if s.strip()]
-            for name in names:
-                check_solver(name, needs_inequalities=needs_ineq)
+        for name in names:
+            check_solver(name, needs_inequalities=cfg.limits.any_hard)
     except WbmpcError as err:
         _fail_input(f"--solver: {err}")
     results = []
@@ -326,20 +331,16 @@ def compare(configs, solver_list, sim, out_dir, workers, resume, executor, sched
     """
     from .report import write_outputs
     from .runner import compare as run_compare, write_csv_atomic
-    from .solvers import registered_solvers, solver_entry
+    from .solvers import solver_entry
 
     loaded = _load_all(_default_paths(configs))
     pairs = [(str(cf.path), cf.config) for cf in loaded]
-    if solver_list == "all":
-        hard = any(c.limits.any_hard for _, c in pairs)
-        names = [e.name for e in registered_solvers() if e.usable and (e.inequalities or not hard)]
-    else:
-        names = [s.strip() for s in solver_list.split(",") if s.strip()]
-        try:
-            for name in names:
-                solver_entry(name)  # unknown names are bad input; unusable ones become rows
-        except WbmpcError as err:
-            _fail_input(f"--solvers: {err}")
+    names = _solver_names(solver_list, any(c.limits.any_hard for _, c in pairs))
+    try:
+        for name in names:
+            solver_entry(name)  # unknown names are bad input; unusable ones become rows
+    except WbmpcError as err:
+        _fail_input(f"--solvers: {err}")
     _check_gui(gui, workers, executor)
     _prepare_out_dir(out_dir)
     engine = _executor(executor, workers, scheduler, gui)

@@ -266,50 +266,53 @@ class ConfigFile:
         path: The YAML file.
         config: The validated config (relative paths resolved against the file's folder).
         positions: ``(line, column)`` (1-based) of each value, by its path of keys / indices.
+        mappings: The paths whose values are mappings.
     """
 
     path: Path
     config: ExperimentConfig
     positions: dict[tuple, tuple[int, int]]
+    mappings: frozenset = frozenset()
 
     def location(self, loc: tuple) -> str:
         """``FILE:LINE:COL: dotted.path`` of the longest known prefix of ``loc``."""
-        return _location(self.path, self.positions, loc)
+        return _location(self.path, self.positions, loc, self.mappings)
 
 
-def _node_positions(node, path=(), out=None, keys=None):
-    """Positions of every value node (and, in ``keys``, of every mapping key)."""
+def _node_positions(node, path=(), out=None, keys=None, mappings=None):
+    """Positions of every value node, of every mapping key (``keys``), and the mapping paths."""
     out = {} if out is None else out
     keys = {} if keys is None else keys
+    mappings = set() if mappings is None else mappings
     out[path] = (node.start_mark.line + 1, node.start_mark.column + 1)
     if isinstance(node, yaml.MappingNode):
+        mappings.add(path)
         for key_node, value_node in node.value:
             sub = path + (key_node.value,)
             keys[sub] = (key_node.start_mark.line + 1, key_node.start_mark.column + 1)
-            _node_positions(value_node, sub, out, keys)
+            _node_positions(value_node, sub, out, keys, mappings)
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
-            _node_positions(item, path + (i,), out, keys)
-    return out, keys
+            _node_positions(item, path + (i,), out, keys, mappings)
+    return out, keys, mappings
 
 
-def _location(path: Path, positions: dict, loc: tuple) -> str:
-    """``FILE:LINE:COL: dotted.path`` for a pydantic error location (or any key path)."""
-    # keep the elements that are real keys / indices (pydantic adds union tags such as 'int')
+def _location(path: Path, positions: dict, loc: tuple, mappings: frozenset = frozenset()) -> str:
+    """``FILE:LINE:COL: dotted.path`` for a pydantic error location (or any key path).
+
+    The dotted path keeps the elements of ``loc`` that exist in the file, plus one missing
+    key of a mapping (a required field that is absent); pydantic's union tags (``int``,
+    ``function-after[...]``) after a scalar are dropped.
+    """
     real: list = []
     for part in loc:
         candidate = tuple(real) + (part,)
         if candidate in positions:
             real.append(part)
-        elif isinstance(part, str) and not real and part not in positions:
-            real.append(part)  # a missing top-level key: name it anyway
-            break
-        elif isinstance(part, (str, int)) and tuple(real) in positions and part not in ("function-after",):
-            # a key that is absent from the file (missing field) or a union tag: stop here,
-            # naming the missing key when it is a plain field name
-            if isinstance(part, str) and part.isidentifier():
-                real.append(part)
-            break
+            continue
+        if isinstance(part, str) and (tuple(real) in mappings or not real):
+            real.append(part)  # a key absent from a mapping of the file
+        break
     dotted = ".".join(str(p) for p in real) or "(top level)"
     prefix = tuple(real)
     while prefix and prefix not in positions:
@@ -359,7 +362,7 @@ def load_config_file(path: str | Path) -> ConfigFile:
     if not isinstance(raw, dict):
         raise ConfigError([(f"{path}:1:1: (top level)",
                             f"the top level must be a mapping, not {type(raw).__name__}")])
-    values, keys = _node_positions(node)
+    values, keys, mappings = _node_positions(node)
     raw = _resolve_paths(raw, path.parent)
     try:
         config = ExperimentConfig.model_validate(raw)
@@ -368,10 +371,10 @@ def load_config_file(path: str | Path) -> ConfigFile:
         for e in err.errors():
             loc = tuple(e["loc"])
             positions = keys if e["type"] == "extra_forbidden" else values
-            where = _location(path, {**values, **positions}, loc)
+            where = _location(path, {**values, **positions}, loc, frozenset(mappings))
             issues.append((where, _message(e)))
         raise ConfigError(issues) from err
-    return ConfigFile(path, config, values)
+    return ConfigFile(path, config, values, frozenset(mappings))
 
 
 def _message(error: dict) -> str:

@@ -2,7 +2,7 @@
 
 - ``{config}_{solver}_wall.png``: end-effector path against the reference projected on the
   wall plane (the paper's Fig. 1b), axes in the commanded frame (left / up of the initial
-  heading) [m];
+  heading) [m], and below it the error in the wall plane [mm] along each line;
 - ``{config}_{solver}_errors.png``: position [mm] and rotation [deg] error over time per
   trajectory, during the recorded (scored) part;
 - ``{config}_base_collision.png``: the base-collision cost over the planar end-effector
@@ -41,7 +41,7 @@ def plot_records(records: list[dict], folder: Path) -> list[Path]:
     written = []
     for (config, solver, seed), group in groups.items():
         tag = _safe(f"{config}_{solver}" + (f"_seed{seed}" if seed else ""))
-        fig, ax = plt.subplots(figsize=(8, 5))
+        fig, (ax, ax_d) = plt.subplots(2, 1, figsize=(9, 8), height_ratios=[3, 2])
         for i, r in enumerate(group):
             s = r["series"]
             frame = np.asarray(s["heading_frame"])
@@ -49,17 +49,28 @@ def plot_records(records: list[dict], folder: Path) -> list[Path]:
             ee = np.asarray(s["ee_position_m"]) - origin
             ref = np.asarray(s["reference_position_m"]) - origin
             color = f"C{i}"
-            ax.plot(ref @ left, ref @ up, "--", color=color, lw=1.0)
-            ax.plot(ee @ left, ee @ up, "-", color=color, lw=2.0, alpha=0.7,
+            # later lines thinner, so that coinciding paths (a line and its reverse) both show
+            width = 5.0 - 3.5 * i / max(len(group) - 1, 1)
+            ax.plot(ref @ left, ref @ up, "--", color="k", lw=0.8)
+            ax.plot(ee @ left, ee @ up, "-", color=color, lw=width, alpha=0.8,
                     label=f"{r['trajectory']} (mean error {1e3 * r['mu_pos_m']:.2f} mm)")
-        ax.plot([], [], "k--", lw=1.0, label="reference")
+            # the error vector in the wall plane, along the path: what a sprayed line would show
+            wall_ref = np.stack((ref @ left, ref @ up), 1)
+            along = np.linalg.norm(wall_ref - wall_ref[0], axis=1)
+            wall_error = np.stack(((ee - ref) @ left, (ee - ref) @ up), 1)
+            ax_d.plot(along, 1e3 * np.linalg.norm(wall_error, axis=1), color=color, lw=1.2)
+        ax.plot([], [], "k--", lw=0.8, label="reference")
         ax.set_xlabel("wall horizontal, left of the initial heading [m]")
-        ax.set_ylabel("height relative to the initial end effector [m]")
-        ax.set_title(f"{config}: end-effector paths on the wall ({solver})")
+        ax.set_ylabel("height above the initial end effector [m]")
+        ax.set_title(f"{config}: end-effector paths on the wall ({solver}, seed {seed})")
         ax.set_aspect("equal", adjustable="datalim")
         ax.invert_xaxis()  # seen from behind the robot, facing the wall: left is left
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
+        ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
+        ax_d.set_xlabel("distance along the reference from its start [m]")
+        ax_d.set_ylabel("error in the wall plane [mm]")
+        ax_d.set_ylim(bottom=0)
+        ax_d.grid(alpha=0.3)
         path = folder / f"{tag}_wall.png"
         fig.tight_layout()
         fig.savefig(path, dpi=120)
