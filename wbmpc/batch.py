@@ -132,6 +132,7 @@ def run_task(task: TrialTask) -> dict:
             "rotation_error_deg": trial.rotation_errors.tolist(),
             "ee_position_m": trial.ee_positions.tolist(),
             "reference_position_m": trial.reference_positions.tolist(),
+            "ee_position_est_m": trial.ee_positions_est.tolist(),
             "heading_frame": trial.heading_frame.tolist(),
             "update_ms": np.round(trial.update_ms, 4).tolist(),
             "qp_ms": np.round(trial.qp_ms, 4).tolist(),

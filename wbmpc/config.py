@@ -66,6 +66,7 @@ class MPCConfig(_Strict):
 
     horizon: PositiveFloat = Field(2.0, description="prediction horizon T [s]")
     steps: int = Field(20, ge=1, description="number of shooting stages N over the horizon")
+    dt: PositiveFloat | None = Field(None, description="stage length [s]: sets steps = horizon / dt")
     rate_hz: PositiveFloat = Field(100.0, description="MPC replanning rate [Hz]")
     policy_rate_hz: PositiveFloat = Field(250.0, description="affine policy evaluation rate [Hz]")
     twist_frame: Literal["world", "base"] = "world"
@@ -74,6 +75,25 @@ class MPCConfig(_Strict):
     tolerance: PositiveFloat = 1e-6
     line_search: bool = False
     qp: QPConfig = QPConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _steps_from_dt(cls, data):
+        if isinstance(data, dict) and data.get("dt") is not None and "steps" not in data:
+            horizon, dt = data.get("horizon", 2.0), data["dt"]
+            if isinstance(horizon, (int, float)) and isinstance(dt, (int, float)) and dt > 0:
+                steps = horizon / dt
+                if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
+                    raise ValueError(f"horizon {horizon} s is not a whole number of dt = {dt} s")
+                data = dict(data, steps=int(round(steps)))
+        return data
+
+    @model_validator(mode="after")
+    def _dt_matches(self):
+        if self.dt is not None and abs(self.horizon / self.steps - self.dt) > 1e-9:
+            raise ValueError(f"dt = {self.dt} s disagrees with horizon / steps = "
+                             f"{self.horizon / self.steps:g} s (give one of steps, dt)")
+        return self
 
 
 class WeightsConfig(_Strict):

@@ -1,4 +1,5 @@
-"""Outputs of a run: table1.csv, report.md (Table I, timing, provenance), plots/, configs.json.
+"""Outputs of a run: table1.csv, report.md (Table I, timing, provenance), plots/, configs.json,
+provenance.json.
 
 Everything is derived from the trial records, so ``wbmpc report DIR`` rebuilds it from
 ``DIR/trials.jsonl`` and ``DIR/configs.json`` alone.
@@ -146,8 +147,12 @@ def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failure
 
 
 def write_outputs(out_dir: Path, records: list[dict], configs: list[ExperimentConfig],
-                  command: list[str] | None = None, plots: bool = True) -> dict:
-    """Write table1.csv, configs.json, report.md and plots/ for ``records``; returns the paths."""
+                  command: list[str] | None = None, plots: bool = True,
+                  prov: dict | None = None) -> dict:
+    """Write table1.csv, configs.json, provenance.json, report.md and plots/ for ``records``.
+
+    ``prov``: the provenance of the run (default: this process's, see :func:`provenance`).
+    """
     out_dir = Path(out_dir)
     table = table_from_records(records)
     write_csv_atomic(table, out_dir / "table1.csv")
@@ -156,7 +161,8 @@ def write_outputs(out_dir: Path, records: list[dict], configs: list[ExperimentCo
     gate_failures = []
     for c in configs:
         gate_failures += check_gates(c, table)
-    prov = provenance(command)
+    prov = prov or provenance(command)
+    write_text_atomic(json.dumps(prov, indent=1), out_dir / "provenance.json")
     write_text_atomic(_report_markdown(records, config_map, gate_failures, prov), out_dir / "report.md")
     written = {"table1": out_dir / "table1.csv", "report": out_dir / "report.md", "plots": []}
     if plots:
@@ -179,7 +185,12 @@ def rebuild_report(out_dir: Path, command: list[str] | None = None, plots: bool 
     known = {config_hash(c) for c in configs}
     records = [r for r in records if r.get("config_hash") in known]
     records.sort(key=lambda r: r.get("index", 0))
-    write_outputs(out_dir, records, configs, command, plots=plots)
+    prov = None
+    if (out_dir / "provenance.json").exists():  # keep the run's own provenance
+        prov = json.loads((out_dir / "provenance.json").read_text())
+        rebuilt = provenance(command)
+        prov["date"] = prov["date"].split(" (report rebuilt")[0] + f" (report rebuilt {rebuilt['date']})"
+    write_outputs(out_dir, records, configs, command, plots=plots, prov=prov)
     table = table_from_records(records)
     gate_failures = [m for c in configs for m in check_gates(c, table)]
     return records, configs, gate_failures

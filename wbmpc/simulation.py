@@ -33,7 +33,8 @@ class TrialResult:
         status: ``ok`` or the reason it did not complete.
         record_times: (M,) times of the recorded poses [s].
         position_errors: (M,) [m]; rotation_errors: (M,) [deg].
-        ee_positions, reference_positions: (M, 3) recorded and desired positions [m].
+        ee_positions, reference_positions: (M, 3) recorded (true) and desired positions [m].
+        ee_positions_est: (M, 3) end-effector positions of the state estimate the MPC had [m].
         update_ms, linearize_ms, solve_ms: Wall time of each MPC update [ms].
         qp_ms: Part of solve_ms spent in the LQ subproblem solves (see :class:`~wbmpc.plan.Plan`).
         qp_failures: Updates whose solve failed (the previous plan was kept).
@@ -60,6 +61,7 @@ class TrialResult:
     sim_time_s: float
     wall_time_s: float
     heading_frame: np.ndarray = field(default_factory=lambda: np.eye(4, 3))
+    ee_positions_est: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     extra_metrics: dict = field(default_factory=dict)
 
 
@@ -129,7 +131,7 @@ def _finish(robot, reference, record_times, true_states, est_states, n_recorded,
         status = "collision"
     pos_err, rot_err, ee_pos, ref_pos = tracking_errors(robot, reference, record_times,
                                                         true_states[:n_recorded])
-    est_pos, est_rot, _, _ = tracking_errors(robot, reference, record_times, est_states[:n_recorded])
+    est_pos, est_rot, ee_est, _ = tracking_errors(robot, reference, record_times, est_states[:n_recorded])
     timing = np.array(updates) * 1e3 if updates else np.zeros((0, 4))
     wall = time.perf_counter() - wall0
     metrics = {
@@ -145,7 +147,7 @@ def _finish(robot, reference, record_times, true_states, est_states, n_recorded,
         ee_positions=ee_pos, reference_positions=ref_pos,
         update_ms=timing[:, 0], linearize_ms=timing[:, 1], solve_ms=timing[:, 2],
         qp_ms=timing[:, 3], qp_failures=mpc.failures, sim_time_s=sim_time, wall_time_s=wall,
-        heading_frame=heading_frame(robot, x0), extra_metrics=metrics,
+        heading_frame=heading_frame(robot, x0), ee_positions_est=ee_est, extra_metrics=metrics,
     )
 
 
