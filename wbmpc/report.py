@@ -156,7 +156,8 @@ def write_outputs(out_dir: Path, records: list[dict], configs: list[ExperimentCo
     out_dir = Path(out_dir)
     table = table_from_records(records)
     write_csv_atomic(table, out_dir / "table1.csv")
-    config_map = {config_hash(c): c.model_dump(mode="json") for c in configs}
+    recorded = {r["config"]: r["config_hash"] for r in records}  # keep the run's own hashes
+    config_map = {recorded.get(c.name, config_hash(c)): c.model_dump(mode="json") for c in configs}
     write_text_atomic(json.dumps(config_map, indent=1, sort_keys=True), out_dir / "configs.json")
     gate_failures = []
     for c in configs:
@@ -182,7 +183,7 @@ def rebuild_report(out_dir: Path, command: list[str] | None = None, plots: bool 
     records = RecordStore(out_dir / "trials.jsonl").read()
     config_map = json.loads((out_dir / "configs.json").read_text()) if (out_dir / "configs.json").exists() else {}
     configs = [ExperimentConfig.model_validate(c) for c in config_map.values()]
-    known = {config_hash(c) for c in configs}
+    known = set(config_map)  # the hashes the run wrote (robust to later schema additions)
     records = [r for r in records if r.get("config_hash") in known]
     records.sort(key=lambda r: r.get("index", 0))
     prov = None
