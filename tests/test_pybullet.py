@@ -82,8 +82,7 @@ def test_coal_and_pybullet_agree_on_distances(mabi, plant, checker):
 
     PyBullet's GJK on (implicit) cylinders reads 0.4-1 mm long here (median 0.36 mm over
     1500 pairs), so the pairs agree to 1.5e-3 m; coal itself is held to 2e-5 m against an
-    exact sampled-surface oracle in the next test, and pairs without a cylinder (the base box
-    against the castor spheres is not a checked pair) are exact in both.
+    exact sampled-surface oracle in the next test.
     """
     differences = []
     for q in _configurations(mabi, n=6, seed=1):

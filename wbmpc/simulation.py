@@ -301,12 +301,12 @@ def _run_pybullet(config, trajectory, solver, robot, seed, gui) -> TrialResult:
 
 def _child_frame(robot: Robot, joint: str) -> str:
     """Name of the link a (locked) joint of the URDF moves (its child frame)."""
-    for frame in robot.model.frames:
-        if frame.name == joint and frame.type == pin.FrameType.FIXED_JOINT:
-            idx = robot.model.getFrameId(joint)
-            for child in robot.model.frames:
-                if child.parentFrame == idx and child.type == pin.FrameType.BODY:
-                    return child.name
+    model = robot.model
+    if model.existFrame(joint, pin.FrameType.FIXED_JOINT):
+        idx = model.getFrameId(joint, pin.FrameType.FIXED_JOINT)
+        for child in model.frames:
+            if child.parentFrame == idx and child.type == pin.FrameType.BODY:
+                return child.name
     raise ValueError(f"no link found below joint {joint!r}")
 
 

@@ -198,6 +198,7 @@ class QpsolversBackend(QPBackend):
         self._kwargs = backend_settings(backend, settings)
         import qpsolvers
         self._sparse_only = backend not in qpsolvers.dense_solvers
+        self._initvals: np.ndarray | None = None
 
     def solve(self, qp: QPData) -> QPResult:
         import qpsolvers
@@ -210,7 +211,9 @@ class QpsolversBackend(QPBackend):
             A = None if A is None else spa.csc_matrix(A)
         problem = qpsolvers.Problem(P, qp.q, G, qp.h, A, qp.b, qp.lb, qp.ub)
         try:
-            initvals = None if self.name in _NO_INITVALS else np.zeros(qp.n)
+            if self._initvals is None or self._initvals.shape[0] != qp.n:
+                self._initvals = np.zeros(qp.n)  # the zero step (see the class docstring)
+            initvals = None if self.name in _NO_INITVALS else self._initvals
             solution = qpsolvers.solve_problem(problem, solver=self.name, initvals=initvals,
                                                **self._kwargs)
         except Exception as err:  # noqa: BLE001 - the adapter boundary, see module docstring

@@ -147,6 +147,7 @@ class SparseTranscription:
         self._cost_keep = np.ones(len(rows), bool) if not upper_triangular_cost else rows <= cols
         P, self._P_order = _pattern_csc(rows[self._cost_keep], cols[self._cost_keep], (n, n))
         self._H = np.zeros((N, ns, ns))
+        self._cost_values = np.zeros(len(rows))  # H blocks then Q_N, in pattern-entry order
 
         # dynamics: dx_0 = dx0; dx_{k+1} - A_k dx_k - B_k du_k = c_k
         rows, cols = [np.arange(nx)], [np.arange(nx)]
@@ -190,11 +191,14 @@ class SparseTranscription:
         H[:, nx:, :nx] = lq.S
         H[:, :nx, nx:] = lq.S.transpose(0, 2, 1)
         H[:, nx:, nx:] = lq.R
-        values = np.concatenate((H.ravel(), lq.Q[N].ravel()))
-        if self.upper_triangular_cost:
-            values = values[self._cost_keep]
+        values = self._cost_values
+        values[:H.size] = H.ravel()
+        values[H.size:] = lq.Q[N].ravel()
         qp = self.qp
-        qp.P.data[:] = values[self._P_order]
+        if self.upper_triangular_cost:
+            qp.P.data[:] = values[self._cost_keep][self._P_order]
+        else:
+            qp.P.data[:] = values[self._P_order]
 
         q = qp.q
         for k in range(N):  # N small slices, cheaper than fancy indexing here
