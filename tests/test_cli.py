@@ -221,6 +221,51 @@ def test_resume_after_sigkill_runs_no_trial_twice(reference_run, tmp_path):
     pd.testing.assert_frame_equal(_table(out), _table(reference_run))
 
 
+def test_resume_with_other_solvers_keeps_the_recorded_trials(reference_run, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(reference_run, out)
+    before = (out / "trials.jsonl").read_text().splitlines()
+    result = _cli("evaluate", _write(tmp_path, TINY), "--out", out, "--resume", "--solver", "slq",
+                  "--no-plots")
+    assert result.returncode == 0, result.stderr
+    after = (out / "trials.jsonl").read_text().splitlines()
+    assert after[:len(before)] == before  # riccati's trials are still on file, untouched
+    assert sorted(json.loads(line)["solver"] for line in after[len(before):]) == ["slq"] * 4
+    assert set(pd.read_csv(out / "table1.csv")["solver"]) == {"slq"}  # the table is this run's
+
+
+def test_resume_after_adding_a_trajectory_runs_only_the_new_one(reference_run, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(reference_run, out)
+    extra = dict(TINY["trajectories"][0], name="dash_new")
+    grown = dict(TINY, trajectories=TINY["trajectories"] + [extra], gates={"mu_pos_m": 0.5})
+    result = _cli("evaluate", _write(tmp_path, grown), "--out", out, "--resume", "--no-plots")
+    assert result.returncode == 0, result.stderr
+    records = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
+    assert [r["trajectory"] for r in records[4:]] == ["dash_new"]  # the only trial that ran
+    table = _table(out).drop(columns="config_hash")
+    reference = _table(reference_run).drop(columns="config_hash")
+    pd.testing.assert_frame_equal(table.iloc[:4], reference)
+    # the same trajectory under another name is the same trial
+    assert table.iloc[4].drop("trajectory").equals(reference.iloc[0].drop("trajectory"))
+
+
+def test_trial_hash_changes_only_with_what_changes_the_trial():
+    from wbmpc.batch import trial_hash
+    from wbmpc.config import ExperimentConfig
+    base = ExperimentConfig.model_validate(TINY)
+    same = [dict(TINY, trajectories=TINY["trajectories"][:2]), dict(TINY, solvers=["slq"]),
+            dict(TINY, gates={"mu_pos_m": 0.1}), dict(TINY, simulation={"seeds": [3, 4]}),
+            dict(TINY, description="another run")]
+    different = [dict(TINY, weights={"end_effector": 11.0}), dict(TINY, mpc={"terminal_weight": 5.0}),
+                 dict(TINY, recording={"poses": 21}),
+                 dict(TINY, trajectories=[dict(TINY["trajectories"][0], approach_time=0.7)])]
+    for data in same:
+        assert trial_hash(ExperimentConfig.model_validate(data), "dash_0") == trial_hash(base, "dash_0")
+    for data in different:
+        assert trial_hash(ExperimentConfig.model_validate(data), "dash_0") != trial_hash(base, "dash_0")
+
+
 SEGFAULT_MODULE = '''
 import ctypes
 from wbmpc.solvers import SQPSolver

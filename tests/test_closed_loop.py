@@ -101,11 +101,30 @@ def test_duplicate_yaml_key_is_rejected(tmp_path):
 def test_bench_json_has_the_documented_keys(tmp_path):
     result = CliRunner().invoke(main, ["bench", "--steps", "10", "--updates", "20", "--format", "json"])
     assert result.exit_code == 0, result.output
-    (row,) = json.loads(result.output)
+    (row,) = json.loads(result.stdout)
     for key in ("N", "update_ms_median", "linearize_ms_median", "solve_ms_median"):
         assert key in row
     assert row["N"] == 10 and row["updates"] == 20
     assert 0 < row["linearize_ms_median"] < row["update_ms_median"]
+
+
+def test_bench_out_keeps_measured_results_and_measures_only_the_rest(tmp_path):
+    out = tmp_path / "bench.jsonl"
+    args = ["bench", "--updates", "20", "--format", "json", "--sim", "kinematic", "--out", str(out)]
+    first = CliRunner().invoke(main, args + ["--steps", "10"])
+    assert first.exit_code == 0, first.output
+    (measured,) = json.loads(first.stdout)
+    assert [json.loads(line) for line in out.read_text().splitlines()] == [measured]
+    # a run cut while writing its next line leaves a truncated tail: it is dropped, not fatal
+    with open(out, "a") as f:
+        f.write('{"N": 12, "solver": "ric')
+    second = CliRunner().invoke(main, args + ["--steps", "10,12"])
+    assert second.exit_code == 0, second.output
+    kept, new = json.loads(second.stdout)
+    assert kept == measured  # the same numbers: read back, not timed again
+    assert new["N"] == 12 and new["solver"] == "riccati" and new["sim"] == "kinematic"
+    lines = out.read_text().splitlines()
+    assert json.loads(lines[-1]) == new and sum(1 for line in lines if '"N": 10' in line) == 1
 
 
 def test_console_script_is_installed():

@@ -99,6 +99,21 @@ def test_coal_and_pybullet_agree_on_distances(mabi, plant, checker):
     assert (np.abs(differences) < 1e-4).mean() > 0.1  # axis-aligned cases agree to 1e-4
 
 
+def test_arm_base_clearance_is_the_minimum_over_the_arm_base_pairs(mabi, checker):
+    model = checker.model
+    # coal's GJK warm-starts from the previous query: repeated queries differ by ~1e-7 m
+    on_base = {f.name for f in model.frames if f.parentJoint == 1}  # the free-flyer's body
+    assert {"base_link", "LEFT_WHEEL", "CASTOR_FL", "arm_base"} <= on_base
+    for q in _configurations(mabi, n=4, seed=3):
+        per_link = checker.link_distances(q)
+        arm_base = [d for (a, b), d in per_link.items() if (a in on_base) != (b in on_base)]
+        assert len(arm_base) < len(per_link)  # arm-arm pairs are checked too
+        overall, base_only = checker.clearances(q)
+        assert overall == pytest.approx(checker.clearance(q), abs=1e-6)
+        assert overall == pytest.approx(min(per_link.values()), abs=1e-6)
+        assert base_only == pytest.approx(min(arm_base), abs=1e-6)
+
+
 def test_coal_cylinder_distances_match_a_sampled_surface_oracle(mabi, checker):
     """Cylinder-cylinder pairs, where PyBullet's GJK is off by up to ~1 mm: coal against
     brute-force distances between densely sampled surfaces."""
@@ -264,14 +279,16 @@ OVER_BASE = {
     "weights": {"input": [1e4, 1e4, 1, 1, 1, 1, 1, 1]},
     "trajectories": [{"name": "over", "approach_time": 0.0, "settle_time": 0.2, "tail_time": 0.5,
                       "waypoints": [{"time": 0.0, "position": [0, 0, 0]},
-                                    {"time": 4.0, "position": [-0.55, 0.04, -0.62]},
-                                    {"time": 6.0, "position": [-0.55, 0.04, -0.62]}]}],
+                                    {"time": 4.0, "position": [-0.15, 0.04, -1.0]},
+                                    {"time": 6.0, "position": [-0.15, 0.04, -1.0]}]}],
 }
 
 
 def test_base_collision_cost_keeps_the_arm_off_the_base(tmp_path):
-    """A reference that dives onto the base: coal flags the collision without the cost
-    (status collision, exit 3, flagged in the report); with it, no contact."""
+    """A reference that dives down the base's front face (the end effector to 7 mm above the
+    ground at x = 0.4 m, the base held still): without the cost the wrists and forearm hit the
+    base (coal: -4 cm, status collision, exit 3, flagged in the report); with it, 5 cm of
+    clearance."""
     off = dict(OVER_BASE, weights={**OVER_BASE["weights"], "base_collision": 0.0})
     on = dict(OVER_BASE, weights={**OVER_BASE["weights"], "base_collision": 0.1})
     for data, name in ((off, "off.yaml"), (on, "on.yaml")):
@@ -282,6 +299,7 @@ def test_base_collision_cost_keeps_the_arm_off_the_base(tmp_path):
     import pandas as pd
     row = pd.read_csv(tmp_path / "off" / "table1.csv").iloc[0]
     assert row["status"] == "collision" and row["collision_steps"] > 0 and row["min_clearance_m"] < 0
+    assert row["min_arm_base_clearance_m"] == row["min_clearance_m"] < -0.02  # with the base
     assert "**collision**" in (tmp_path / "off" / "report.md").read_text()
 
     result = CliRunner().invoke(main, ["evaluate", str(tmp_path / "on.yaml"), "--out",
@@ -289,6 +307,7 @@ def test_base_collision_cost_keeps_the_arm_off_the_base(tmp_path):
     assert result.exit_code == 0, result.output
     row = pd.read_csv(tmp_path / "on" / "table1.csv").iloc[0]
     assert row["status"] == "ok" and row["collision_steps"] == 0 and row["min_clearance_m"] > 0
+    assert row["min_arm_base_clearance_m"] > 0.02
 
 
 def test_gui_is_refused_without_a_display(tmp_path, monkeypatch):

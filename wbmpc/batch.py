@@ -19,6 +19,7 @@ line, so a killed run loses at most the trials that were running.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import multiprocessing as mp
 import os
@@ -34,7 +35,7 @@ from .config import ExperimentConfig, config_hash
 from .metrics import table1_statistics
 
 __all__ = ["TrialTask", "make_tasks", "run_task", "LocalExecutor", "DaskExecutor", "RecordStore",
-           "task_key"]
+           "task_key", "trial_hash"]
 
 
 @dataclass(frozen=True)
@@ -63,12 +64,33 @@ class TrialTask:
 
     @property
     def key(self) -> str:
-        return task_key(self.config_hash, self.trajectory, self.solver, self.seed, self.sim)
+        return task_key(trial_hash(self.config, self.trajectory), self.trajectory, self.solver,
+                        self.seed, self.sim)
 
 
-def task_key(config_hash_: str, trajectory: str, solver: str, seed: int, sim: str) -> str:
-    """Identity of a trial for ``--resume``: same config hash, trajectory, solver, seed, plant."""
-    return f"{config_hash_}/{trajectory}/{solver}/{seed}/{sim}"
+def trial_hash(config: ExperimentConfig, trajectory: str) -> str:
+    """Short hash of everything in ``config`` that can change the trial of ``trajectory``.
+
+    The config's canonical JSON without what the trial key names separately or what cannot
+    change a trial: the other trajectories, the solver list, the seed list, the plant
+    (``simulation.engine``), the gates and the description. So adding a trajectory, a solver
+    or a seed to a config, or tightening a gate, keeps the recorded trials valid for
+    ``--resume``; changing a weight or the trajectory itself does not.
+    """
+    data = config.model_dump(mode="json")
+    for field in ("solvers", "gates", "description"):
+        data.pop(field, None)
+    data["simulation"].pop("seeds", None)
+    data["simulation"].pop("engine", None)
+    data["trajectories"] = [t for t in data["trajectories"] if t["name"] == trajectory]
+    blob = json.dumps(data, sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()[:12]
+
+
+def task_key(trial_hash_: str, trajectory: str, solver: str, seed: int, sim: str) -> str:
+    """Identity of a trial for ``--resume``: same trial hash (:func:`trial_hash`), trajectory,
+    solver, seed and plant."""
+    return f"{trial_hash_}/{trajectory}/{solver}/{seed}/{sim}"
 
 
 def make_tasks(configs: list[tuple[str, ExperimentConfig]], solvers: list[str] | None = None,

@@ -1,21 +1,24 @@
 """Benchmark of one MPC update: median / p95 wall time, split into linearisation and solve.
 
-Runs the closed loop of the paper's first airbrush trajectory against the kinematic plant and
-times every update (after a short warm-up), for several horizon discretisations N over the
-same 2 s horizon. Timings are wall-clock ``time.perf_counter`` on the current machine.
+Runs the closed loop of the config's first trajectory (the approach to the line, long enough for
+the requested number of updates) in the chosen plant — the kinematic one, or PyBullet with the
+config's state-estimation noise — and times every update after a short warm-up, for several
+horizon discretisations N over the same horizon. Timings are wall-clock ``time.perf_counter``
+on the current machine; only the MPC update is timed, not the plant.
 """
 
 from __future__ import annotations
 
 import os
 import platform
+from collections.abc import Iterator
 
 import numpy as np
 
-from .config import ExperimentConfig
+from .config import ExperimentConfig, config_hash
 from .simulation import run_trial
 
-__all__ = ["benchmark", "machine_description"]
+__all__ = ["benchmark", "machine_description", "result_key"]
 
 
 def machine_description() -> str:
@@ -32,25 +35,36 @@ def machine_description() -> str:
 
 
 def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str = "riccati",
-              updates: int = 300, warmup: int = 20) -> list[dict]:
-    """One result dict per N with keys N, solver, updates, update_ms_*, linearize_ms_*,
-    solve_ms_*, qp_ms_* (median and p95)."""
+              updates: int = 300, warmup: int = 20, sim: str | None = None) -> Iterator[dict]:
+    """Yield one result dict per N, as soon as it is measured.
+
+    ``sim``: the plant (default: the config's ``simulation.engine``).
+    Keys: N, solver, sim, updates, horizon_s, config_hash, machine, update_ms_*, linearize_ms_*, solve_ms_*, qp_ms_*
+    (``_median`` and ``_p95`` of each, in ms over ``updates`` MPC updates after ``warmup``).
+    """
     trajectory = config.trajectories[0]
     duration = (updates + warmup + 1) / config.mpc.rate_hz
-    # a short trajectory: approach only, long enough for the requested number of updates
+    # the approach to the line, stretched to the requested number of updates; the trial stops there
     trajectory = trajectory.model_copy(update={"approach_time": duration, "settle_time": 0.0,
                                                "tail_time": 0.0})
-    results = []
+    hash_, machine = config_hash(config), machine_description()
+    sim = sim or config.simulation.engine
     for N in steps_list:
         cfg = config.model_copy(update={"mpc": config.mpc.model_copy(update={"steps": int(N)})})
-        trial = run_trial(cfg, trajectory, solver)
+        trial = run_trial(cfg, trajectory, solver, sim=sim, until_s=duration)
         u, lin, sol, qp = (a[warmup:warmup + updates] for a in
                            (trial.update_ms, trial.linearize_ms, trial.solve_ms, trial.qp_ms))
-        results.append({
-            "N": int(N), "solver": solver, "updates": int(len(u)),
+        yield {
+            "N": int(N), "solver": solver, "sim": sim, "updates": int(len(u)), "horizon_s": float(config.mpc.horizon),
+            "config_hash": hash_, "machine": machine,
             "update_ms_median": float(np.median(u)), "update_ms_p95": float(np.percentile(u, 95)),
             "linearize_ms_median": float(np.median(lin)), "linearize_ms_p95": float(np.percentile(lin, 95)),
             "solve_ms_median": float(np.median(sol)), "solve_ms_p95": float(np.percentile(sol, 95)),
             "qp_ms_median": float(np.median(qp)), "qp_ms_p95": float(np.percentile(qp, 95)),
-        })
-    return results
+        }
+
+
+def result_key(result: dict) -> tuple:
+    """What makes two benchmark results the same measurement (for resuming a results file)."""
+    return (result.get("config_hash"), result.get("machine"), result.get("sim"), result["solver"],
+            int(result["N"]), int(result["updates"]))

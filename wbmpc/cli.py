@@ -142,8 +142,9 @@ _run_options = [
     click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
                  help="Trials run in parallel (local executor), each in its own process."),
     click.option("--resume", is_flag=True,
-                 help="Keep the trials already recorded in OUT/trials.jsonl under the same "
-                      "config hash and run only the missing ones."),
+                 help="Reuse the trials already recorded in OUT/trials.jsonl (same trajectory, "
+                      "solver, seed, plant and every setting that can change them) and run only "
+                      "the missing ones; other recorded trials stay in the file."),
     click.option("--executor", type=click.Choice(["local", "dask"]), default="local", show_default=True,
                  help="Where trials run: local processes, or a Dask distributed cluster."),
     click.option("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://127.0.0.1:8786."),
@@ -255,14 +256,24 @@ def report(out_dir, plots):
 @click.option("--steps", "steps_list", default="10,20,40,80", show_default=True,
               help="Comma-separated horizon discretisations N (over the config's horizon).")
 @click.option("--updates", default=300, show_default=True, help="Timed MPC updates per N (>= 200).")
+@click.option("--sim", type=click.Choice(["kinematic", "pybullet"]), default=None,
+              help="Plant of the timed closed loop [default: the config's simulation.engine].")
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
-def bench(config, solver_arg, steps_list, updates, fmt):
+@click.option("--out", "out_file", type=click.Path(path_type=Path, dir_okay=False), default=None,
+              help="Append each (solver, N) result to this JSON Lines file as soon as it is measured; "
+                   "results already in it (same config, machine, plant, solver, N, updates) are kept, "
+                   "not re-measured.")
+def bench(config, solver_arg, steps_list, updates, sim, fmt, out_file):
     """Time one MPC update (median, p95; linearisation vs solve vs QP) for several N.
 
-    JSON output: one object per (solver, N) with keys N, solver, updates, update_ms_median,
-    update_ms_p95, linearize_ms_median/p95, solve_ms_median/p95, qp_ms_median/p95.
+    JSON output: one object per (solver, N) with keys N, solver, sim, updates, horizon_s,
+    config_hash, machine, update_ms_median, update_ms_p95, linearize_ms_median/p95,
+    solve_ms_median/p95, qp_ms_median/p95. With --out FILE a run that is cut keeps what it
+    measured; run the same command again to measure only the rest.
     """
-    from .bench import benchmark, machine_description
+    from .batch import RecordStore
+    from .bench import benchmark, machine_description, result_key
+    from .config import config_hash
     from .solvers import check_solver
 
     cf = _load_all(_default_paths([config] if config else []), check_models=False)[0]
@@ -271,20 +282,41 @@ def bench(config, solver_arg, steps_list, updates, fmt):
         steps = [int(s) for s in steps_list.split(",") if s.strip()]
     except ValueError:
         _fail_input(f"--steps: expected comma-separated integers, got {steps_list!r}")
+    if not steps or min(steps) < 1:
+        _fail_input(f"--steps: expected positive integers, got {steps_list!r}")
     names = _solver_names(solver_arg, cfg.limits.any_hard)
     try:
         for name in names:
             check_solver(name, needs_inequalities=cfg.limits.any_hard)
     except WbmpcError as err:
         _fail_input(f"--solver: {err}")
+    done, store = {}, None
+    if out_file is not None:
+        if not out_file.parent.is_dir():
+            _fail_input(f"--out: folder {out_file.parent} does not exist")
+        store = RecordStore(out_file)
+        kept = [r for r in store.read() if isinstance(r, dict) and {"solver", "N", "updates"} <= r.keys()]
+        store.reset(kept)  # drops a tail truncated by a cut run, so appends start on a fresh line
+        done = {result_key(r): r for r in kept}
+    hash_, machine = config_hash(cfg), machine_description()
+    sim = sim or cfg.simulation.engine
     results = []
     for name in names:
-        results += benchmark(cfg, steps, solver=name, updates=updates)
+        todo = [n for n in steps if (hash_, machine, sim, name, n, updates) not in done]
+        results += [done[(hash_, machine, sim, name, n, updates)] for n in steps
+                    if (hash_, machine, sim, name, n, updates) in done]
+        for result in benchmark(cfg, todo, solver=name, updates=updates, sim=sim):
+            if store is not None:
+                store.append(result)
+            results.append(result)
+            click.echo(f"measured {name} N={result['N']}: {result['update_ms_median']:.3f} ms", err=True)
+    order = {key: i for i, key in enumerate((name, n) for name in names for n in steps)}
+    results.sort(key=lambda r: order[(r["solver"], r["N"])])
     if fmt == "json":
         click.echo(json.dumps(results, indent=2))
         return
-    click.echo(f"machine: {machine_description()}")
-    click.echo(f"{updates} updates per N, horizon {cfg.mpc.horizon} s; times in ms")
+    click.echo(f"machine: {machine}")
+    click.echo(f"{updates} updates per N, horizon {cfg.mpc.horizon} s, {sim} plant; times in ms")
     click.echo(f"{'solver':>14} {'N':>4} {'update':>8} {'p95':>8} {'linearize':>10} {'solve':>8} {'qp':>8}")
     for r in results:
         click.echo(f"{r['solver']:>14} {r['N']:>4} {r['update_ms_median']:>8.3f} {r['update_ms_p95']:>8.3f} "

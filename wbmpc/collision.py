@@ -9,7 +9,8 @@ configuration). Checked pairs:
 
 minus pairs already in contact at the robot's initial configuration (parts that touch by
 construction, like a joint housing and the next link's cylinder). :meth:`CollisionChecker.clearance`
-returns the minimum signed distance [m] over the pairs (negative: penetration depth).
+returns the minimum signed distance [m] over the pairs (negative: penetration depth),
+:meth:`CollisionChecker.clearances` also the minimum over the arm-base pairs alone.
 """
 
 from __future__ import annotations
@@ -87,6 +88,9 @@ class CollisionChecker:
                     geom.addCollisionPair(pair)
             self.geom_data = pin.GeometryData(geom)
         self.pairs = [(objects[p.first].name, objects[p.second].name) for p in geom.collisionPairs]
+        #: per checked pair: True when it is an arm link against a base part
+        self.arm_base = np.array([(chain_index(objects[p.first]) == 0) != (chain_index(objects[p.second]) == 0)
+                                  for p in geom.collisionPairs], dtype=bool)
 
     def _distances(self, q: np.ndarray) -> np.ndarray:
         pin.computeDistances(self.model, self.data, self.geom, self.geom_data, np.asarray(q, float))
@@ -105,6 +109,11 @@ class CollisionChecker:
             b = self.model.frames[objects[pair.second].parentFrame].name
             out[(a, b)] = min(out.get((a, b), np.inf), float(d))
         return out
+
+    def clearances(self, q: np.ndarray) -> tuple[float, float]:
+        """``(all pairs, arm-base pairs only)``: minimum signed distances [m] at configuration q."""
+        distances = self._distances(q)
+        return float(distances.min()), float(distances[self.arm_base].min())
 
     def clearance(self, q: np.ndarray) -> float:
         """Minimum signed distance [m] over the checked pairs at configuration q."""

@@ -21,7 +21,7 @@ from .batch import LocalExecutor, RecordStore, TrialTask, make_tasks
 from .config import ExperimentConfig
 
 __all__ = ["TABLE1_COLUMNS", "TIMING_COLUMNS", "SOLVERS_COLUMNS", "EvaluationResult", "evaluate",
-           "compare", "table_from_records", "write_csv_atomic", "check_gates"]
+           "compare", "solver_summary", "table_from_records", "write_csv_atomic", "check_gates"]
 
 TABLE1_COLUMNS = [
     "config", "robot", "trajectory", "solver", "seed", "sim",
@@ -84,8 +84,11 @@ def evaluate(configs: list[tuple[str, ExperimentConfig]] | list[ExperimentConfig
         executor: :class:`~wbmpc.batch.LocalExecutor` (default, one worker) or
             :class:`~wbmpc.batch.DaskExecutor`.
         out_dir: Where ``trials.jsonl`` goes (records appended as trials finish); None: memory only.
-        resume: Keep the records already in ``out_dir/trials.jsonl`` whose task is part of this
-            run (same config hash, trajectory, solver, seed, plant) and run only the others.
+        resume: Reuse the records already in ``out_dir/trials.jsonl`` whose task is part of this
+            run (same trial hash, trajectory, solver, seed, plant; see
+            :func:`~wbmpc.batch.trial_hash`) and run only the others.
+            Records of other tasks stay in the file (not in this run's table); only a truncated
+            tail is dropped. Without ``resume`` the file is started afresh.
         progress: Called with (record, done, total) after each trial.
     """
     pairs = [c if isinstance(c, tuple) else ("<memory>", c) for c in configs]
@@ -95,9 +98,11 @@ def evaluate(configs: list[tuple[str, ExperimentConfig]] | list[ExperimentConfig
     store = RecordStore(Path(out_dir) / "trials.jsonl") if out_dir is not None else None
     if store is not None:
         previous = store.read() if resume else []
-        kept = [r for r in previous if r.get("key") in by_key]
-        done = {r["key"]: r for r in kept}
-        store.reset(list(done.values()))
+        done = {r["key"]: r for r in previous if r.get("key") in by_key}
+        for key, record in done.items():  # valid for this run's config (same trial hash)
+            task = by_key[key]
+            record.update(config_hash=task.config_hash, config_path=task.config_path)
+        store.reset(previous)  # never discard a computed trial; drops only a truncated tail
     todo = [t for t in tasks if t.key not in done]
     executor = executor or LocalExecutor(1)
     finished = len(done)
@@ -144,27 +149,39 @@ def compare(configs, solvers: list[str], **evaluate_kwargs) -> tuple[pd.DataFram
             reasons[name] = str(err)
     result = evaluate(pairs, usable, **evaluate_kwargs) if usable else \
         EvaluationResult(table_from_records([]), [], [])
+    return solver_summary(result.records, solvers, reasons), result
+
+
+def solver_summary(records: list[dict], solvers: list[str], reasons: dict[str, str] | None = None
+                   ) -> pd.DataFrame:
+    """One ``SOLVERS_COLUMNS`` row per solver from trial records (as in ``trials.jsonl``).
+
+    ``reasons`` maps unusable solvers to why (their rows get ``usable = False``). Worst errors
+    are maxima over the solver's trials; timings pool every MPC update of its trials [ms].
+    """
+    reasons = reasons or {}
+    table = table_from_records(records)
     rows = []
     for name in solvers:
         if name in reasons:
             rows.append({"solver": name, "usable": False, "trials": 0, "failed_trials": 0,
                          "failures": 0, "reason": reasons[name]})
             continue
-        table = result.table[result.table["solver"] == name]
-        series = [r["series"] for r in result.records if r["solver"] == name and r.get("series")]
+        mine = table[table["solver"] == name]
+        series = [r["series"] for r in records if r["solver"] == name and r.get("series")]
         update = np.concatenate([s["update_ms"] for s in series]) if series else np.array([np.nan])
         qp = np.concatenate([s["qp_ms"] for s in series]) if series else np.array([np.nan])
         rows.append({
-            "solver": name, "usable": True, "trials": len(table),
-            "failed_trials": int((table["status"] != "ok").sum()),
-            "failures": int(table["qp_failures"].fillna(0).sum()),
-            "worst_mu_pos_m": float(table["mu_pos_m"].max()),
-            "worst_mu_rot_deg": float(table["mu_rot_deg"].max()),
+            "solver": name, "usable": True, "trials": len(mine),
+            "failed_trials": int((mine["status"] != "ok").sum()),
+            "failures": int(mine["qp_failures"].fillna(0).sum()),
+            "worst_mu_pos_m": float(mine["mu_pos_m"].max()),
+            "worst_mu_rot_deg": float(mine["mu_rot_deg"].max()),
             "mpc_step_ms_median": float(np.median(update)),
             "mpc_step_ms_p95": float(np.percentile(update, 95)),
             "qp_ms_median": float(np.median(qp)), "reason": "",
         })
-    return pd.DataFrame(rows, columns=SOLVERS_COLUMNS), result
+    return pd.DataFrame(rows, columns=SOLVERS_COLUMNS)
 
 
 def write_csv_atomic(table: pd.DataFrame, path: Path) -> None:

@@ -74,20 +74,22 @@ def _period_us(rate_hz: float, what: str) -> int:
 
 def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: str,
               robot: Robot | None = None, seed: int | None = None,
-              sim: str | None = None, gui: bool = False) -> TrialResult:
+              sim: str | None = None, gui: bool = False, until_s: float | None = None) -> TrialResult:
     """Run one trajectory in closed loop and score it (Table I).
 
     ``sim`` is the plant, ``kinematic`` (exact integration of the MPC's own model, no noise)
     or ``pybullet`` (physics, state estimation with the config's noise profile); default:
     the config's engine. ``seed`` seeds the noise (default: the config's first seed).
+    ``until_s``: stop after this much simulated time [s] (benchmarks); a trial cut before
+    its last recorded pose has status ``truncated`` and is scored over the poses it reached.
     """
     sim = sim or config.simulation.engine
     seed = config.simulation.seeds[0] if seed is None else seed
     robot = robot or load_robot(config.robot)
     if sim == "kinematic":
-        return _run_kinematic(config, trajectory, solver, robot)
+        return _run_kinematic(config, trajectory, solver, robot, until_s)
     if sim == "pybullet":
-        return _run_pybullet(config, trajectory, solver, robot, seed, gui)
+        return _run_pybullet(config, trajectory, solver, robot, seed, gui, until_s)
     raise ValueError(f"unknown simulation engine {sim!r}; valid engines: kinematic, pybullet")
 
 
@@ -105,6 +107,7 @@ class _Validation:
                 self.checker = None  # e.g. an arm attached from another URDF: not checked
         self.lower, self.upper = robot.arm_q_lower, robot.arm_q_upper
         self.min_clearance = float("inf")
+        self.min_arm_base_clearance = float("inf")
         self.collision_steps = 0
         self.max_violation = 0.0
 
@@ -113,13 +116,15 @@ class _Validation:
         self.max_violation = max(self.max_violation, float(np.max(self.lower - arm)),
                                  float(np.max(arm - self.upper)))
         if self.checker is not None:
-            clearance = self.checker.clearance(q)
+            clearance, arm_base = self.checker.clearances(q)
             self.min_clearance = min(self.min_clearance, clearance)
+            self.min_arm_base_clearance = min(self.min_arm_base_clearance, arm_base)
             self.collision_steps += clearance <= 0.0
 
     def metrics(self) -> dict:
         checked = self.checker is not None
         return {"min_clearance_m": self.min_clearance if checked else float("nan"),
+                "min_arm_base_clearance_m": self.min_arm_base_clearance if checked else float("nan"),
                 "collision_steps": int(self.collision_steps) if checked else -1,
                 "max_joint_limit_violation_rad": max(self.max_violation, 0.0)}
 
@@ -151,7 +156,7 @@ def _finish(robot, reference, record_times, true_states, est_states, n_recorded,
     )
 
 
-def _run_kinematic(config, trajectory, solver, robot) -> TrialResult:
+def _run_kinematic(config, trajectory, solver, robot, until_s=None) -> TrialResult:
     wall0 = time.perf_counter()
     x0 = robot.initial_configuration()
     reference = build_reference(trajectory, robot, x0)
@@ -163,7 +168,7 @@ def _run_kinematic(config, trajectory, solver, robot) -> TrialResult:
     mpc_us = _period_us(config.mpc.rate_hz, "mpc.rate_hz")
     policy_us = _period_us(config.mpc.policy_rate_hz, "mpc.policy_rate_hz")
     tick_us = math.gcd(mpc_us, policy_us)
-    t_end = reference.t_end
+    t_end = reference.t_end if until_s is None else min(reference.t_end, until_s)
     n_ticks = int(math.ceil(t_end * 1e6 / tick_us))
 
     t_a, t_b = reference.recorded_interval
@@ -196,13 +201,19 @@ def _run_kinematic(config, trajectory, solver, robot) -> TrialResult:
         plant.step(u, dt)
         if not np.all(np.isfinite(plant.state)):
             break
-    status = "ok" if next_record == len(record_times) and np.all(np.isfinite(record_states)) else "diverged"
-    return _finish(robot, reference, record_times, record_states, record_states, next_record,
+    finite = bool(np.all(np.isfinite(record_states[:next_record]))) and np.all(np.isfinite(plant.state))
+    if not finite:
+        status = "diverged"
+    elif next_record == len(record_times):
+        status = "ok"
+    else:
+        status = "truncated" if t_end < reference.t_end else "diverged"
+    return _finish(robot, reference, record_times[:next_record], record_states, record_states, next_record,
                    status, mpc, updates, n_ticks * tick_us * 1e-6, wall0, x0, validation,
                    trajectory, solver)
 
 
-def _run_pybullet(config, trajectory, solver, robot, seed, gui) -> TrialResult:
+def _run_pybullet(config, trajectory, solver, robot, seed, gui, until_s=None) -> TrialResult:
     """Physics at ``simulation.physics_hz``, policy and MPC at their rates, estimated state."""
     from .estimation import PROFILES, StateEstimator
     from .plant_pybullet import PyBulletPlant
@@ -238,7 +249,8 @@ def _run_pybullet(config, trajectory, solver, robot, seed, gui) -> TrialResult:
         policy_us = _period_us(config.mpc.policy_rate_hz, "mpc.policy_rate_hz")
         if mpc_us % physics_us or policy_us % physics_us:
             raise ValueError("mpc.rate_hz and mpc.policy_rate_hz must divide simulation.physics_hz")
-        n_ticks = int(math.ceil(reference.t_end * 1e6 / physics_us))
+        t_end = reference.t_end if until_s is None else min(reference.t_end, until_s)
+        n_ticks = int(math.ceil(t_end * 1e6 / physics_us))
 
         t_a, t_b = reference.recorded_interval
         targets = np.linspace(t_a, t_b, config.recording.poses)
@@ -265,8 +277,12 @@ def _run_pybullet(config, trajectory, solver, robot, seed, gui) -> TrialResult:
                 break
             if tick > 0:
                 estimator.observe(x_true)
-            if t_us % mpc_us == 0 and tick > 0:
-                x_est = estimator.estimate()
+            mpc_tick = t_us % mpc_us == 0 and tick > 0
+            policy_tick = t_us % policy_us == 0
+            record_tick = next_record < len(targets) and targets[next_record] <= t + 1e-9
+            if mpc_tick or policy_tick or record_tick:
+                x_est = estimator.estimate()  # one estimate per tick, shared by its consumers
+            if mpc_tick:
                 tic = time.perf_counter()
                 new_plan = mpc.update(t, x_est)
                 elapsed = time.perf_counter() - tic
@@ -278,19 +294,18 @@ def _run_pybullet(config, trajectory, solver, robot, seed, gui) -> TrialResult:
                     policy.plan = mpc.plan
             while pending and pending[0][0] <= tick:
                 policy.plan = pending.pop(0)[1]
-            if t_us % policy_us == 0:
-                x_est = estimator.estimate()
+            if policy_tick:
                 plant.command(policy(t, x_est))
                 validation.check(x_true)
                 max_pitch = max(max_pitch, abs(_pitch_deg(x_true)))
             while next_record < len(targets) and targets[next_record] <= t + 1e-9:
                 record_times[next_record] = t
                 true_states[next_record] = x_true
-                est_states[next_record] = estimator.estimate()
+                est_states[next_record] = x_est
                 next_record += 1
             plant.step()
         if status == "ok" and next_record < len(targets):
-            status = "diverged"
+            status = "truncated" if t_end < reference.t_end else "diverged"
         return _finish(robot, reference, record_times[:next_record], true_states, est_states,
                        next_record, status, mpc, updates, n_ticks * physics_us * 1e-6, wall0, x0,
                        validation, trajectory, solver,
