@@ -172,6 +172,7 @@ def test_outputs_of_evaluate(reference_run):
     records = [json.loads(line) for line in lines]
     assert sorted(r["trajectory"] for r in records) == [f"dash_{i}" for i in range(4)]
     assert all(len(r["series"]["position_error_m"]) == 20 for r in records)
+    assert all(r["blas_threads"] == 1 for r in records)  # trials are the unit of parallelism
     table = pd.read_csv(reference_run / "table1.csv")
     assert list(table["trajectory"]) == [f"dash_{i}" for i in range(4)]  # task order
     for column in ("config", "robot", "seed", "max_pos_m", "mpc_step_ms_p95", "qp_failures"):

@@ -129,13 +129,25 @@ def _stats(values: np.ndarray) -> tuple[float, float]:
 
 
 def run_task(task: TrialTask) -> dict:
-    """Run one trial and return its record (never raises)."""
+    """Run one trial and return its record (never raises).
+
+    BLAS runs single-threaded inside a trial: trials are the unit of parallelism, and two
+    trials whose dense QP backends each spread OpenBLAS over every core slow each other down
+    about 2x (daqp at N = 20: 9.5 ms per update with two trials at once, 4.9 ms with one BLAS
+    thread each, 4.9 ms alone). The record's ``blas_threads`` says what the trial ran with.
+    """
+    from threadpoolctl import threadpool_info, threadpool_limits
+
     from .simulation import run_trial
 
     try:
         config = task.config
         trajectory = next(t for t in config.trajectories if t.name == task.trajectory)
-        trial = run_trial(config, trajectory, task.solver, seed=task.seed, sim=task.sim, gui=task.gui)
+        with threadpool_limits(limits=1, user_api="blas"):
+            blas_threads = max((pool["num_threads"] for pool in threadpool_info()
+                                if pool["user_api"] == "blas"), default=1)
+            trial = run_trial(config, trajectory, task.solver, seed=task.seed, sim=task.sim,
+                              gui=task.gui)
     except Exception as err:  # the batch layer: a failed trial is a record, not a crash
         return failed_record(task, "error", f"{type(err).__name__}: {err}\n{traceback.format_exc()}")
     record = _base_record(task)
@@ -148,6 +160,7 @@ def run_task(task: TrialTask) -> dict:
         "mpc_step_ms_median": step_median, "mpc_step_ms_p95": step_p95, "qp_ms_median": qp_median,
         **trial.extra_metrics,
         "sim_time_s": trial.sim_time_s, "wall_time_s": trial.wall_time_s,
+        "blas_threads": int(blas_threads),
         "series": {
             "time_s": trial.record_times[:len(trial.position_errors)].tolist(),
             "position_error_m": trial.position_errors.tolist(),
