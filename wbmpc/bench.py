@@ -11,14 +11,15 @@ from __future__ import annotations
 
 import os
 import platform
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import numpy as np
 
 from .config import ExperimentConfig, config_hash
 from .simulation import run_trial
 
-__all__ = ["benchmark", "machine_description", "result_key"]
+__all__ = ["benchmark", "machine_description", "result_key", "run_benchmarks"]
 
 
 def machine_description() -> str:
@@ -38,9 +39,10 @@ def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str
               updates: int = 300, warmup: int = 20, sim: str | None = None) -> Iterator[dict]:
     """Yield one result dict per N, as soon as it is measured.
 
-    ``sim``: the plant (default: the config's ``simulation.engine``).
-    Keys: N, solver, sim, updates, horizon_s, config_hash, machine, update_ms_*, linearize_ms_*, solve_ms_*, qp_ms_*
-    (``_median`` and ``_p95`` of each, in ms over ``updates`` MPC updates after ``warmup``).
+    ``sim``: the plant (default: the config's ``simulation.engine``). Keys: N, solver, sim,
+    updates, horizon_s, config_hash, machine, update_ms_*, linearize_ms_*, solve_ms_*,
+    qp_ms_* (``_median`` and ``_p95`` of each, in ms over ``updates`` MPC updates after
+    ``warmup``).
     """
     trajectory = config.trajectories[0]
     duration = (updates + warmup + 1) / config.mpc.rate_hz
@@ -55,8 +57,8 @@ def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str
         u, lin, sol, qp = (a[warmup:warmup + updates] for a in
                            (trial.update_ms, trial.linearize_ms, trial.solve_ms, trial.qp_ms))
         yield {
-            "N": int(N), "solver": solver, "sim": sim, "updates": int(len(u)), "horizon_s": float(config.mpc.horizon),
-            "config_hash": hash_, "machine": machine,
+            "N": int(N), "solver": solver, "sim": sim, "updates": int(len(u)),
+            "horizon_s": float(config.mpc.horizon), "config_hash": hash_, "machine": machine,
             "update_ms_median": float(np.median(u)), "update_ms_p95": float(np.percentile(u, 95)),
             "linearize_ms_median": float(np.median(lin)), "linearize_ms_p95": float(np.percentile(lin, 95)),
             "solve_ms_median": float(np.median(sol)), "solve_ms_p95": float(np.percentile(sol, 95)),
@@ -68,3 +70,38 @@ def result_key(result: dict) -> tuple:
     """What makes two benchmark results the same measurement (for resuming a results file)."""
     return (result.get("config_hash"), result.get("machine"), result.get("sim"), result["solver"],
             int(result["N"]), int(result["updates"]))
+
+
+def run_benchmarks(config: ExperimentConfig, solvers: list[str], steps_list, updates: int,
+                   sim: str | None = None, results_file: Path | None = None,
+                   on_result: Callable[[dict], None] | None = None) -> list[dict]:
+    """:func:`benchmark` for each solver; results in (solver, N) order.
+
+    With ``results_file`` (JSON Lines), each new result is appended as soon as it is measured
+    (flushed and fsynced, so a cut run keeps it), and results already in the file for the same
+    config, machine, plant, solver, N and updates are reused instead of measured again.
+    ``on_result`` is called with each newly measured result.
+    """
+    from .batch import RecordStore
+
+    store, done = None, {}
+    if results_file is not None:
+        store = RecordStore(results_file)
+        kept = [r for r in store.read() if isinstance(r, dict) and {"solver", "N", "updates"} <= r.keys()]
+        store.reset(kept)  # drops a tail truncated by a cut run, so appends start on a fresh line
+        done = {result_key(r): r for r in kept}
+    wanted = {"config_hash": config_hash(config), "machine": machine_description(),
+              "sim": sim or config.simulation.engine, "updates": updates}
+    results = []
+    for solver in solvers:
+        keys = {n: result_key(dict(wanted, solver=solver, N=n)) for n in steps_list}
+        measured = benchmark(config, [n for n in steps_list if keys[n] not in done], solver=solver,
+                             updates=updates, sim=wanted["sim"])
+        for result in measured:
+            if store is not None:
+                store.append(result)
+            if on_result is not None:
+                on_result(result)
+            done[keys[result["N"]]] = result
+        results += [done[keys[n]] for n in steps_list]
+    return results

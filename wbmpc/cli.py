@@ -271,9 +271,7 @@ def bench(config, solver_arg, steps_list, updates, sim, fmt, out_file):
     solve_ms_median/p95, qp_ms_median/p95. With --out FILE a run that is cut keeps what it
     measured; run the same command again to measure only the rest.
     """
-    from .batch import RecordStore
-    from .bench import benchmark, machine_description, result_key
-    from .config import config_hash
+    from .bench import machine_description, run_benchmarks
     from .solvers import check_solver
 
     cf = _load_all(_default_paths([config] if config else []), check_models=False)[0]
@@ -290,32 +288,17 @@ def bench(config, solver_arg, steps_list, updates, sim, fmt, out_file):
             check_solver(name, needs_inequalities=cfg.limits.any_hard)
     except WbmpcError as err:
         _fail_input(f"--solver: {err}")
-    done, store = {}, None
-    if out_file is not None:
-        if not out_file.parent.is_dir():
-            _fail_input(f"--out: folder {out_file.parent} does not exist")
-        store = RecordStore(out_file)
-        kept = [r for r in store.read() if isinstance(r, dict) and {"solver", "N", "updates"} <= r.keys()]
-        store.reset(kept)  # drops a tail truncated by a cut run, so appends start on a fresh line
-        done = {result_key(r): r for r in kept}
-    hash_, machine = config_hash(cfg), machine_description()
+    if out_file is not None and not out_file.parent.is_dir():
+        _fail_input(f"--out: folder {out_file.parent} does not exist")
     sim = sim or cfg.simulation.engine
-    results = []
-    for name in names:
-        todo = [n for n in steps if (hash_, machine, sim, name, n, updates) not in done]
-        results += [done[(hash_, machine, sim, name, n, updates)] for n in steps
-                    if (hash_, machine, sim, name, n, updates) in done]
-        for result in benchmark(cfg, todo, solver=name, updates=updates, sim=sim):
-            if store is not None:
-                store.append(result)
-            results.append(result)
-            click.echo(f"measured {name} N={result['N']}: {result['update_ms_median']:.3f} ms", err=True)
-    order = {key: i for i, key in enumerate((name, n) for name in names for n in steps)}
-    results.sort(key=lambda r: order[(r["solver"], r["N"])])
+    results = run_benchmarks(
+        cfg, names, steps, updates, sim=sim, results_file=out_file,
+        on_result=lambda r: click.echo(f"measured {r['solver']} N={r['N']}: "
+                                       f"{r['update_ms_median']:.3f} ms", err=True))
     if fmt == "json":
         click.echo(json.dumps(results, indent=2))
         return
-    click.echo(f"machine: {machine}")
+    click.echo(f"machine: {machine_description()}")
     click.echo(f"{updates} updates per N, horizon {cfg.mpc.horizon} s, {sim} plant; times in ms")
     click.echo(f"{'solver':>14} {'N':>4} {'update':>8} {'p95':>8} {'linearize':>10} {'solve':>8} {'qp':>8}")
     for r in results:

@@ -89,8 +89,9 @@ class CollisionChecker:
             self.geom_data = pin.GeometryData(geom)
         self.pairs = [(objects[p.first].name, objects[p.second].name) for p in geom.collisionPairs]
         #: per checked pair: True when it is an arm link against a base part
-        self.arm_base = np.array([(chain_index(objects[p.first]) == 0) != (chain_index(objects[p.second]) == 0)
-                                  for p in geom.collisionPairs], dtype=bool)
+        on_base = [chain_index(obj) == 0 for obj in objects]
+        self.arm_base = np.array([on_base[p.first] != on_base[p.second] for p in geom.collisionPairs],
+                                 dtype=bool)
 
     def _distances(self, q: np.ndarray) -> np.ndarray:
         pin.computeDistances(self.model, self.data, self.geom, self.geom_data, np.asarray(q, float))

@@ -201,15 +201,14 @@ def _run_kinematic(config, trajectory, solver, robot, until_s=None) -> TrialResu
         plant.step(u, dt)
         if not np.all(np.isfinite(plant.state)):
             break
-    finite = bool(np.all(np.isfinite(record_states[:next_record]))) and np.all(np.isfinite(plant.state))
-    if not finite:
+    if not (np.all(np.isfinite(record_states[:next_record])) and np.all(np.isfinite(plant.state))):
         status = "diverged"
     elif next_record == len(record_times):
         status = "ok"
     else:
         status = "truncated" if t_end < reference.t_end else "diverged"
-    return _finish(robot, reference, record_times[:next_record], record_states, record_states, next_record,
-                   status, mpc, updates, n_ticks * tick_us * 1e-6, wall0, x0, validation,
+    return _finish(robot, reference, record_times[:next_record], record_states, record_states,
+                   next_record, status, mpc, updates, n_ticks * tick_us * 1e-6, wall0, x0, validation,
                    trajectory, solver)
 
 
