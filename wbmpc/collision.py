@@ -92,6 +92,16 @@ class CollisionChecker:
         on_base = [chain_index(obj) == 0 for obj in objects]
         self.arm_base = np.array([on_base[p.first] != on_base[p.second] for p in geom.collisionPairs],
                                  dtype=bool)
+        # the same pairs split in two models, so that each query returns its own closest pair
+        # (reading all 84 distance results back from Python costs 3x the queries themselves)
+        self._split = []
+        for keep in (self.arm_base, ~self.arm_base):
+            part = geom.copy()
+            part.removeAllCollisionPairs()
+            for pair, kept in zip(geom.collisionPairs, keep):
+                if kept:
+                    part.addCollisionPair(pin.CollisionPair(pair.first, pair.second))
+            self._split.append((part, pin.GeometryData(part)))
 
     def _distances(self, q: np.ndarray) -> np.ndarray:
         pin.computeDistances(self.model, self.data, self.geom, self.geom_data, np.asarray(q, float))
@@ -113,8 +123,16 @@ class CollisionChecker:
 
     def clearances(self, q: np.ndarray) -> tuple[float, float]:
         """``(all pairs, arm-base pairs only)``: minimum signed distances [m] at configuration q."""
-        distances = self._distances(q)
-        return float(distances.min()), float(distances[self.arm_base].min())
+        q = np.asarray(q, float)
+        minima = []
+        for part, part_data in self._split:
+            if len(part.collisionPairs) == 0:
+                minima.append(np.inf)
+                continue
+            index = pin.computeDistances(self.model, self.data, part, part_data, q)
+            minima.append(float(part_data.distanceResults[index].min_distance))
+        arm_base, others = minima
+        return min(arm_base, others), arm_base
 
     def clearance(self, q: np.ndarray) -> float:
         """Minimum signed distance [m] over the checked pairs at configuration q."""
