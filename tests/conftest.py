@@ -2,7 +2,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from wbmpc.robot import load_robot
+from wbmpc.model.robot import load_robot
 
 
 @pytest.fixture(scope="session")

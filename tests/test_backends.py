@@ -12,13 +12,13 @@ import pytest
 from click.testing import CliRunner
 
 from wbmpc.cli import main
-from wbmpc.config import ExperimentConfig
+from wbmpc.evaluation.config import ExperimentConfig
 from wbmpc.errors import SolverNotFoundError, SolverUnavailableError
-from wbmpc.experiment import build_ocp, build_reference, solver_settings
+from wbmpc.evaluation.builders import build_ocp, build_reference, solver_settings
 from wbmpc.solvers import (RiccatiSolver, QPSettings, SolverSettings,
                            check_solver, make_solver, registered_solvers)
-from wbmpc.solvers.transcription import QPData, SparseTranscription, validate_qp
-from wbmpc.simulation import run_trial
+from wbmpc.solvers.qp.transcription import QPData, SparseTranscription, validate_qp
+from wbmpc.evaluation.trial import run_trial
 
 QP_BACKENDS = [e.name for e in registered_solvers() if e.usable and e.inequalities]
 

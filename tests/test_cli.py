@@ -18,7 +18,7 @@ from click.testing import CliRunner
 
 from wbmpc.cli import main
 from wbmpc.resources import robots_dir
-from wbmpc.runner import TIMING_COLUMNS
+from wbmpc.evaluation.evaluate import TIMING_COLUMNS
 
 from test_backends import _wheel
 
@@ -252,8 +252,8 @@ def test_resume_after_adding_a_trajectory_runs_only_the_new_one(reference_run, t
 
 
 def test_trial_hash_changes_only_with_what_changes_the_trial():
-    from wbmpc.batch import trial_hash
-    from wbmpc.config import ExperimentConfig
+    from wbmpc.evaluation.trial_tasks import trial_hash
+    from wbmpc.evaluation.config import ExperimentConfig
     base = ExperimentConfig.model_validate(TINY)
     same = [dict(TINY, trajectories=TINY["trajectories"][:2]), dict(TINY, solvers=["slq"]),
             dict(TINY, gates={"mu_pos_m": 0.1}), dict(TINY, simulation={"seeds": [3, 4]}),

@@ -9,9 +9,9 @@ import yaml
 from click.testing import CliRunner
 
 from wbmpc.cli import main
-from wbmpc.config import ExperimentConfig
-from wbmpc.runner import TABLE1_COLUMNS, TIMING_COLUMNS
-from wbmpc.simulation import run_trial
+from wbmpc.evaluation.config import ExperimentConfig
+from wbmpc.evaluation.evaluate import TABLE1_COLUMNS, TIMING_COLUMNS
+from wbmpc.evaluation.trial import run_trial
 
 SHORT = {
     "name": "short",

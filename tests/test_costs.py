@@ -4,8 +4,8 @@ import pytest
 
 from wbmpc.costs import (BaseCollision, EndEffectorTracking, InputLimits, InputRegularization,
                          JointPositionLimits, RelaxedBarrier)
-from wbmpc.kinematics import NodeKinematics
-from wbmpc.reference import LineSegment, Trajectory
+from wbmpc.model.node_kinematics import NodeKinematics
+from wbmpc.tasks.reference import LineSegment, Trajectory
 
 from helpers import assert_close_relative, random_configuration
 

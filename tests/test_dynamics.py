@@ -2,7 +2,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from wbmpc.dynamics import KinematicModel
+from wbmpc.model.kinematic_model import KinematicModel
 
 from helpers import assert_close_relative, random_configuration
 

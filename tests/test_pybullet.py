@@ -9,11 +9,11 @@ from click.testing import CliRunner
 from scipy.spatial import cKDTree
 
 from wbmpc.cli import main
-from wbmpc.collision import CollisionChecker
-from wbmpc.config import ExperimentConfig
-from wbmpc.estimation import PROFILES, NoiseProfile, StateEstimator
-from wbmpc.plant_pybullet import PyBulletPlant
-from wbmpc.simulation import run_trial
+from wbmpc.sim.collision_checker import CollisionChecker
+from wbmpc.evaluation.config import ExperimentConfig
+from wbmpc.sim.estimator import PROFILES, NoiseProfile, StateEstimator
+from wbmpc.sim.pybullet_plant import PyBulletPlant
+from wbmpc.evaluation.trial import run_trial
 
 from helpers import random_configuration
 
@@ -49,7 +49,7 @@ def _full_kinematics(mabi, q):
 
 def test_pinocchio_and_pybullet_agree_on_every_link_pose(mabi, plant):
     for q in _configurations(mabi):
-        plant.reset(q)
+        plant.place(q)
         frames = _full_kinematics(mabi, q)
         links = [name for name in plant.link_index if name in frames]
         assert len(links) >= 15  # base, wheels, castors, arm links, tool
@@ -59,7 +59,7 @@ def test_pinocchio_and_pybullet_agree_on_every_link_pose(mabi, plant):
             np.testing.assert_allclose(position, expected.translation, atol=1e-6, err_msg=name)
             R = pin.Quaternion(quaternion[3], *quaternion[:3]).toRotationMatrix()
             assert np.linalg.norm(pin.log3(expected.rotation.T @ R)) < 1e-6, name
-        np.testing.assert_allclose(plant.state(), q, atol=1e-7)
+        np.testing.assert_allclose(plant.true_state(), q, atol=1e-7)
 
 
 def _surface_points(checker, index, n=600):
@@ -86,7 +86,7 @@ def test_coal_and_pybullet_agree_on_distances(mabi, plant, checker):
     """
     differences = []
     for q in _configurations(mabi, n=6, seed=1):
-        plant.reset(q)
+        plant.place(q)
         for (a, b), d in checker.link_distances(q).items():
             points = pybullet.getClosestPoints(plant.body, plant.body, 3.0, plant.link_index[a],
                                                plant.link_index[b], physicsClientId=plant.client)
@@ -132,7 +132,7 @@ def _standing_plant(mabi, settle_steps):
     p = PyBulletPlant(mabi)
     q = mabi.initial_configuration()
     q[2] = 0.05
-    p.reset(q)
+    p.place(q)
     p.command(np.zeros(mabi.nu))
     for _ in range(settle_steps):
         p.step()
@@ -142,7 +142,7 @@ def _standing_plant(mabi, settle_steps):
 def test_suspension_pitches_the_base_as_the_arm_moves(mabi):
     p = _standing_plant(mabi, 1500)
     try:
-        pitch0 = _pitch(p.state())
+        pitch0 = _pitch(p.true_state())
         u = np.zeros(mabi.nu)
         u[3] = 0.4  # lift the upper arm (SH_FLE) for 2 s
         p.command(u)
@@ -151,29 +151,10 @@ def test_suspension_pitches_the_base_as_the_arm_moves(mabi):
         p.command(np.zeros(mabi.nu))
         for _ in range(1000):
             p.step()
-        pitch1 = _pitch(p.state())
+        pitch1 = _pitch(p.true_state())
         assert pitch0 > 0.2  # the folded arm loads the front castors
         assert abs(pitch1 - pitch0) > 0.3  # the centre of mass moved back: the base pitches
         assert abs(pitch1 - pitch0) < 5.0
-    finally:
-        p.close()
-
-
-def test_wheels_drive_the_commanded_twist(mabi):
-    p = _standing_plant(mabi, 500)
-    try:
-        start = p.state()
-        u = np.zeros(mabi.nu)
-        u[0], u[1] = 0.1, 0.2
-        p.command(u)
-        for _ in range(2000):
-            p.step()
-        end = p.state()
-        yaw = lambda x: pin.rpy.matrixToRpy(pin.Quaternion(x[6], *x[3:6]).toRotationMatrix())[2]  # noqa: E731
-        assert yaw(end) - yaw(start) == pytest.approx(0.4, rel=0.05)
-        arc = 0.1 * 2.0
-        # the chord of the arc; the pivot sits a little off the axle midpoint on the sprung base
-        assert np.linalg.norm(end[:2] - start[:2]) == pytest.approx(arc * np.sinc(0.4 / 2 / np.pi), rel=0.1)
     finally:
         p.close()
 

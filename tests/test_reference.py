@@ -3,10 +3,10 @@ import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
-from wbmpc.config import ExperimentConfig, load_config
-from wbmpc.experiment import build_reference
+from wbmpc.evaluation import ExperimentConfig, load_config
+from wbmpc.evaluation.builders import build_reference
 from wbmpc.resources import default_config_path
-from wbmpc.reference import CircleSegment, LineSegment, Trajectory, WaypointSegment
+from wbmpc.tasks.reference import CircleSegment, LineSegment, Trajectory, WaypointSegment
 
 
 def test_cruise_line_with_run_up_scores_the_constant_speed_part():

@@ -7,7 +7,7 @@ import pytest
 
 from wbmpc.errors import RobotModelError
 from wbmpc.resources import robots_dir
-from wbmpc.robot import load_robot
+from wbmpc.model.robot import load_robot
 
 
 def _arm_chain_pose(robot, q_arm, frame="WRIST_2"):

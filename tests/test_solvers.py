@@ -2,9 +2,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from wbmpc.config import ExperimentConfig
+from wbmpc.evaluation.config import ExperimentConfig
 from wbmpc.errors import SolverNotFoundError
-from wbmpc.experiment import build_ocp, build_reference
+from wbmpc.evaluation.builders import build_ocp, build_reference
 from wbmpc.solvers import RiccatiSolver, SolverSettings, make_solver
 
 from helpers import random_configuration

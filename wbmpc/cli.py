@@ -14,6 +14,20 @@ from pathlib import Path
 import click
 
 from .errors import ConfigError, WbmpcError
+from .evaluation.bench import run_benchmarks
+from .evaluation.config_checks import validate_config_file
+from .evaluation.evaluate import compare as run_compare
+from .evaluation.evaluate import evaluate as run_evaluation
+from .evaluation.evaluate import table_from_records
+from .evaluation.executors import DaskExecutor, LocalExecutor
+from .evaluation.provenance import machine_description
+from .evaluation.record_store import write_csv_atomic
+from .evaluation.report import rebuild_report, write_outputs
+from .evaluation.trial_tasks import make_tasks
+from .evaluation.yaml_loader import load_config_file
+from .resources import default_config_path
+from .sim import PLANT_NAMES
+from .solvers import check_solver, registered_solvers, solver_entry
 
 EXIT_OK, EXIT_GATE, EXIT_INPUT, EXIT_TRIALS = 0, 1, 2, 3
 
@@ -26,9 +40,6 @@ def _fail_input(messages: list[str] | str) -> None:
 
 def _load_all(paths, solvers=None, check_models=True):
     """Load and validate every config; exit 2 listing every problem of every file."""
-    from .config import load_config_file
-    from .validation import validate_config_file
-
     loaded, problems = [], []
     for path in paths:
         try:
@@ -55,13 +66,11 @@ def _prepare_out_dir(out_dir: Path) -> None:
 
 
 def _default_paths(configs):
-    from .resources import default_config_path
     return list(configs) or [default_config_path()]
 
 
 class _Progress:
     """A progress bar with ETA on a terminal; one plain line per finished trial otherwise."""
-
     def __init__(self, total: int, label: str):
         self.total, self.bar, self.task = total, None, None
         if sys.stderr.isatty() and total:
@@ -92,8 +101,6 @@ class _Progress:
 
 def _solver_names(arg: str, needs_inequalities: bool) -> list[str]:
     """``all`` (every usable solver that fits the configs) or a comma-separated list."""
-    from .solvers import registered_solvers
-
     if arg == "all":
         return [e.name for e in registered_solvers()
                 if e.usable and (e.inequalities or not needs_inequalities)]
@@ -101,7 +108,7 @@ def _solver_names(arg: str, needs_inequalities: bool) -> list[str]:
 
 
 def _check_gui(gui: bool, workers: int, executor: str) -> None:
-    from .plant_pybullet import gui_available
+    from .sim.pybullet_plant import gui_available
 
     if not gui:
         return
@@ -113,7 +120,6 @@ def _check_gui(gui: bool, workers: int, executor: str) -> None:
 
 
 def _executor(executor: str, workers: int, scheduler: str | None, gui: bool = False):
-    from .batch import DaskExecutor, LocalExecutor
 
     if executor == "dask":
         if not scheduler:
@@ -135,7 +141,7 @@ def main() -> None:
 
 
 _run_options = [
-    click.option("--sim", type=click.Choice(["kinematic", "pybullet"]), default=None,
+    click.option("--sim", type=click.Choice(PLANT_NAMES), default=None,
                  help="Plant of the closed-loop trials [default: each config's simulation.engine]."),
     click.option("--out", "out_dir", type=click.Path(path_type=Path), default=Path("out"),
                  show_default=True, help="Output folder."),
@@ -173,15 +179,11 @@ def evaluate(configs, solvers, sim, out_dir, workers, resume, executor, schedule
     OUT/plots/. Exit codes: 0 all trials ran and all gates passed, 1 a gate failed, 2 bad
     input, 3 some trials failed or crashed.
     """
-    from .report import write_outputs
-    from .runner import evaluate as run_evaluation
-
     loaded = _load_all(_default_paths(configs), solvers)
     _check_gui(gui, workers, executor)
     _prepare_out_dir(out_dir)
     engine = _executor(executor, workers, scheduler, gui)
     pairs = [(str(cf.path), cf.config) for cf in loaded]
-    from .batch import make_tasks
     progress = _Progress(len(make_tasks(pairs, list(solvers) or None, sim)), "trials")
     try:
         result = run_evaluation(pairs, list(solvers) or None, sim=sim, executor=engine,
@@ -222,8 +224,6 @@ def validate(configs):
     Prints every problem of every file as FILE:LINE:COL: dotted.path: message and exits 2 if
     there is any, else prints one line per valid config and exits 0.
     """
-    from .batch import make_tasks
-
     for cf in _load_all(configs):
         n = len(make_tasks([(str(cf.path), cf.config)]))
         click.echo(f"{cf.path}: ok ({cf.config.name}: {len(cf.config.trajectories)} trajectories, "
@@ -238,9 +238,6 @@ def report(out_dir, plots):
 
     Exit codes as for evaluate (for the recorded trials).
     """
-    from .report import rebuild_report
-    from .runner import table_from_records
-
     if not (out_dir / "trials.jsonl").exists():
         _fail_input(f"{out_dir}: no trials.jsonl (not an output folder of wbmpc evaluate)")
     if not (out_dir / "configs.json").exists():
@@ -256,7 +253,7 @@ def report(out_dir, plots):
 @click.option("--steps", "steps_list", default="10,20,40,80", show_default=True,
               help="Comma-separated horizon discretisations N (over the config's horizon).")
 @click.option("--updates", default=300, show_default=True, help="Timed MPC updates per N (>= 200).")
-@click.option("--sim", type=click.Choice(["kinematic", "pybullet"]), default=None,
+@click.option("--sim", type=click.Choice(PLANT_NAMES), default=None,
               help="Plant of the timed closed loop [default: the config's simulation.engine].")
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
 @click.option("--out", "out_file", type=click.Path(path_type=Path, dir_okay=False), default=None,
@@ -271,9 +268,6 @@ def bench(config, solver_arg, steps_list, updates, sim, fmt, out_file):
     solve_ms_median/p95, qp_ms_median/p95. With --out FILE a run that is cut keeps what it
     measured; run the same command again to measure only the rest.
     """
-    from .bench import machine_description, run_benchmarks
-    from .solvers import check_solver
-
     cf = _load_all(_default_paths([config] if config else []), check_models=False)[0]
     cfg = cf.config
     try:
@@ -315,8 +309,6 @@ def solvers(fmt):
     proxsuite / piqp backends (NAME-native) and plugins of the entry-point group
     `wbmpc.solvers`. An unusable backend shows the `pip install 'wbmpc[EXTRA]'` that fixes it.
     """
-    from .solvers import registered_solvers
-
     entries = registered_solvers()
     if fmt == "json":
         click.echo(json.dumps([{"name": e.name, "kind": e.kind, "usable": e.usable,
@@ -344,10 +336,6 @@ def compare(configs, solver_list, sim, out_dir, workers, resume, executor, sched
     OUT/table1.csv and OUT/report.md. Without CONFIGS, the bundled paper experiment. Exit
     codes as for evaluate (3 also when a named solver is not usable here).
     """
-    from .report import write_outputs
-    from .runner import compare as run_compare, write_csv_atomic
-    from .solvers import solver_entry
-
     loaded = _load_all(_default_paths(configs))
     pairs = [(str(cf.path), cf.config) for cf in loaded]
     names = _solver_names(solver_list, any(c.limits.any_hard for _, c in pairs))

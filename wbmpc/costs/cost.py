@@ -1,7 +1,7 @@
 """Base classes of the MPC cost terms.
 
 Every term is evaluated over a whole horizon at once. A state term sees the
-:class:`~wbmpc.kinematics.NodeKinematics` of the nodes and their times; an input term sees the
+:class:`~wbmpc.model.NodeKinematics` of the nodes and their times; an input term sees the
 stage inputs. With ``derivatives=True`` a term *adds* its gradient and Gauss-Newton Hessian
 (with respect to the tangent state or the input) into the accumulators it is given, and
 returns its per-node values either way. Conventions: ``value = weight * c(x)``,
@@ -15,25 +15,32 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from ..kinematics import NodeKinematics
+from ..model.node_kinematics import NodeKinematics
 
-__all__ = ["StateCost", "InputCost"]
+__all__ = ["CostTerm", "StateCost", "InputCost"]
 
 
-class StateCost(ABC):
-    """A cost term on the state at each node.
+class CostTerm(ABC):
+    """A weighted cost term.
 
     Attributes:
-        name: Short identifier used in configs and reports.
+        name: Short identifier of the term's kind (a :class:`~wbmpc.costs.CostSum` names its
+            entries itself).
         weight: Non-negative multiplier (the paper's lambda_i), dimensionless.
     """
 
-    name: str = "state_cost"
+    name: str = "cost"
 
     def __init__(self, weight: float):
         if not weight >= 0:
             raise ValueError(f"{self.name}: weight must be >= 0, got {weight}")
         self.weight = float(weight)
+
+
+class StateCost(CostTerm):
+    """A cost term on the state at each node."""
+
+    name = "state_cost"
 
     @abstractmethod
     def evaluate(
@@ -47,15 +54,10 @@ class StateCost(ABC):
         """Per-node values (K,); adds into ``grad`` (K, nx) and ``hess`` (K, nx, nx) if given."""
 
 
-class InputCost(ABC):
+class InputCost(CostTerm):
     """A cost term on the input of each stage."""
 
-    name: str = "input_cost"
-
-    def __init__(self, weight: float):
-        if not weight >= 0:
-            raise ValueError(f"{self.name}: weight must be >= 0, got {weight}")
-        self.weight = float(weight)
+    name = "input_cost"
 
     @abstractmethod
     def evaluate(

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..kinematics import NodeKinematics
-from ..reference import Reference
+from ..model.node_kinematics import NodeKinematics
+from ..tasks.reference import Reference
 from .cost import StateCost
 
 __all__ = ["EndEffectorTracking"]

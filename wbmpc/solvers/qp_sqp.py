@@ -17,11 +17,11 @@ merit line search); only the subproblem solve differs:
 from __future__ import annotations
 
 from ..errors import NoSolutionError
-from .backends import QPBackend, QPResult
+from .ocp_solver import SolverSettings
+from .qp.backends import QPBackend, QPResult
+from .qp.transcription import CondensedTranscription, SparseTranscription, validate_qp
 from .riccati import LQSolution
-from .solver import SolverSettings
 from .sqp import SQPSolver
-from .transcription import CondensedTranscription, SparseTranscription, validate_qp
 
 __all__ = ["QPSQPSolver"]
 
@@ -32,7 +32,7 @@ class QPSQPSolver(SQPSolver):
     Attributes:
         backend: The QP backend.
         transcription: The QP form it is given (built once, refreshed in place).
-        last_result: The last :class:`~wbmpc.solvers.backends.QPResult`.
+        last_result: The last :class:`~wbmpc.solvers.qp.backends.QPResult`.
     """
 
     supports_inequalities = True

@@ -9,7 +9,7 @@ Names:
 - ``proxqp-native``, ``piqp-native``: the same backends through their own update / warm-start
   APIs (set up once, updated in place);
 - third-party solvers from the entry-point group ``wbmpc.solvers``: each entry point names an
-  :class:`~wbmpc.solvers.solver.OCPSolver` subclass, constructed as ``cls(ocp, settings)``.
+  :class:`~wbmpc.solvers.ocp_solver.OCPSolver` subclass, constructed as ``cls(ocp, settings)``.
 
 :func:`registered_solvers` lists them all with whether each is usable here; a known but
 uninstalled backend names the ``pip install 'wbmpc[EXTRA]'`` that fixes it.
@@ -25,10 +25,10 @@ from dataclasses import dataclass
 from typing import Callable
 
 from ..errors import SolverNotFoundError, SolverUnavailableError
-from .backends import BACKEND_INFO, PiqpNativeBackend, ProxqpNativeBackend, QpsolversBackend
+from .ocp_solver import OCPSolver, SolverSettings
+from .qp.backends import BACKEND_INFO, PiqpNativeBackend, ProxqpNativeBackend, QpsolversBackend
 from .qp_sqp import QPSQPSolver
 from .slq import SLQSolver
-from .solver import OCPSolver, SolverSettings
 from .sqp import SQPSolver
 
 __all__ = ["SolverEntry", "ENTRY_POINT_GROUP", "registered_solvers", "solver_entry",

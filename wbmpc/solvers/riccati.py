@@ -20,7 +20,7 @@ import numpy as np
 from scipy.linalg.lapack import dposv
 
 from ..errors import NoSolutionError
-from ..ocp import LQProblem
+from ..control.lq_problem import LQProblem
 
 __all__ = ["LQSolution", "RiccatiSolver"]
 

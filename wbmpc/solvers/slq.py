@@ -14,9 +14,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import NoSolutionError
-from ..plan import Plan
+from .ocp_solver import OCPSolver, SolverSettings, SolveTimes
 from .riccati import RiccatiSolver
-from .solver import OCPSolver, SolverSettings
 
 __all__ = ["SLQSolver"]
 
@@ -47,8 +46,7 @@ class SLQSolver(OCPSolver):
         U = np.array(U, dtype=float)
         tic = time.perf_counter()
         X = ocp.rollout(x0, U)
-        t_solve = time.perf_counter() - tic
-        t_lin = t_qp = 0.0
+        times = SolveTimes(solve_s=time.perf_counter() - tic)
         status, step_norm, cost = "max_iterations", float("nan"), float("nan")
         gains = np.zeros((ocp.horizon_steps, ocp.nu, ocp.nx))
         iterations = 0
@@ -56,15 +54,15 @@ class SLQSolver(OCPSolver):
             tic = time.perf_counter()
             lq = ocp.linearize(X, U, x0)
             toc = time.perf_counter()
-            t_lin += toc - tic
+            times.linearize_s += toc - tic
             try:
                 self.riccati.backward(lq)
             except NoSolutionError as err:
-                t_solve += time.perf_counter() - toc
-                return Plan(ocp.t0, ocp.dt, X, U, gains, status=err.status, iterations=iterations,
-                            cost=lq.cost, linearize_s=t_lin, solve_s=t_solve,
-                            qp_s=t_qp + time.perf_counter() - toc, backend=self.name)
-            t_qp += time.perf_counter() - toc
+                elapsed = time.perf_counter() - toc
+                times.solve_s += elapsed
+                times.qp_s += elapsed
+                return self._plan(X, U, gains, err.status, iterations, times, cost=lq.cost)
+            times.qp_s += time.perf_counter() - toc
             K, kff = self.riccati.K, self.riccati.kff
             gains[:] = K
             # predicted first-order decrease of the cost along the feedforward
@@ -83,13 +81,11 @@ class SLQSolver(OCPSolver):
                 X, U = X_try, U_try
             else:
                 cost, step_norm = lq.cost, 0.0
-            t_solve += time.perf_counter() - toc
+            times.solve_s += time.perf_counter() - toc
             if not (np.all(np.isfinite(U)) and np.all(np.isfinite(X))):
-                return Plan(ocp.t0, ocp.dt, X, U, gains, status="non_finite", iterations=iterations,
-                            linearize_s=t_lin, solve_s=t_solve, qp_s=t_qp, backend=self.name)
+                return self._plan(X, U, gains, "non_finite", iterations, times)
             if step_norm < settings.tolerance:
                 status = "solved"
                 break
-        return Plan(ocp.t0, ocp.dt, X, U, gains, status=status, iterations=iterations,
-                    cost=cost, defect_norm=0.0, step_norm=step_norm,
-                    linearize_s=t_lin, solve_s=t_solve, qp_s=t_qp, backend=self.name)
+        return self._plan(X, U, gains, status, iterations, times,
+                          cost=cost, defect_norm=0.0, step_norm=step_norm)

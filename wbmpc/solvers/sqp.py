@@ -11,16 +11,15 @@ largest dynamics multiplier ``lambda_{k+1} = P_{k+1} dX_{k+1} + p_{k+1}``. With
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
 import pinocchio as pin
 
 from ..errors import NoSolutionError
-from ..plan import Plan
+from ..model.lie import normalize_base_quaternion
+from .ocp_solver import OCPSolver, SolverSettings, SolveTimes
 from .riccati import LQSolution, RiccatiSolver
-from .solver import OCPSolver, SolverSettings
 
 __all__ = ["SQPSolver"]
 
@@ -43,15 +42,14 @@ class SQPSolver(OCPSolver):
         model = self.ocp.model.model
         out = np.empty_like(X)
         for k in range(len(X)):
-            out[k] = pin.integrate(model, X[k], alpha * dX[k])
-            out[k, 3:7] /= math.sqrt(out[k, 3:7] @ out[k, 3:7])
+            out[k] = normalize_base_quaternion(pin.integrate(model, X[k], alpha * dX[k]))
         return out
 
     def solve(self, x0, X, U):
         ocp, settings = self.ocp, self.settings
         X = np.array(X, dtype=float)
         U = np.array(U, dtype=float)
-        t_lin = t_solve = t_qp = 0.0
+        times = SolveTimes()
         status, step_norm, cost, defect = "max_iterations", float("nan"), float("nan"), float("nan")
         gains = np.zeros((ocp.horizon_steps, ocp.nu, ocp.nx))
         iterations = 0
@@ -59,16 +57,16 @@ class SQPSolver(OCPSolver):
             tic = time.perf_counter()
             lq = ocp.linearize(X, U, x0)
             toc = time.perf_counter()
-            t_lin += toc - tic
+            times.linearize_s += toc - tic
             try:
                 sol = self._solve_lq(lq)
             except NoSolutionError as err:
-                t_solve += time.perf_counter() - toc
-                return Plan(ocp.t0, ocp.dt, X, U, gains, status=err.status, iterations=iterations,
-                            cost=lq.cost, defect_norm=lq.defect_norm, linearize_s=t_lin,
-                            solve_s=t_solve, qp_s=t_qp + time.perf_counter() - toc,
-                            backend=self.name)
-            t_qp += time.perf_counter() - toc
+                elapsed = time.perf_counter() - toc
+                times.solve_s += elapsed
+                times.qp_s += elapsed
+                return self._plan(X, U, gains, err.status, iterations, times,
+                                  cost=lq.cost, defect_norm=lq.defect_norm)
+            times.qp_s += time.perf_counter() - toc
             gains[:] = sol.K
             cost, defect = lq.cost, lq.defect_norm
             alpha = 1.0
@@ -80,16 +78,14 @@ class SQPSolver(OCPSolver):
             step_norm = alpha * float(np.abs(sol.dU).max(initial=0.0))
             dx_norm = alpha * float(np.abs(sol.dX).max(initial=0.0))
             X, U = X_new, U_new
-            t_solve += time.perf_counter() - toc
+            times.solve_s += time.perf_counter() - toc
             if not (np.all(np.isfinite(U)) and np.all(np.isfinite(X))):
-                return Plan(ocp.t0, ocp.dt, X, U, gains, status="non_finite", iterations=iterations,
-                            linearize_s=t_lin, solve_s=t_solve, qp_s=t_qp, backend=self.name)
+                return self._plan(X, U, gains, "non_finite", iterations, times)
             if max(step_norm, dx_norm) < settings.tolerance and lq.defect_norm < settings.tolerance:
                 status = "solved"
                 break
-        return Plan(ocp.t0, ocp.dt, X, U, gains, status=status, iterations=iterations,
-                    cost=cost, defect_norm=defect, step_norm=step_norm,
-                    linearize_s=t_lin, solve_s=t_solve, qp_s=t_qp, backend=self.name)
+        return self._plan(X, U, gains, status, iterations, times,
+                          cost=cost, defect_norm=defect, step_norm=step_norm)
 
     def _line_search(self, lq, sol, X, U):
         ocp, settings = self.ocp, self.settings

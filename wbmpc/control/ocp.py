@@ -1,0 +1,190 @@
+"""The optimal control problem of the MPC and its linear-quadratic approximation.
+
+Discretisation of paper eq. (3) with N stages of ``dt = T / N`` [s] and zero-order-hold inputs:
+
+    J = sum_{k<N} dt * (L_x(x_k, t_k) + L_u(u_k)) + dt * w_N * L_x(x_N, t_N),
+    x_{k+1} = F(x_k, u_k)        (exact integration of eq. 1, see :mod:`wbmpc.model.kinematic_model`)
+
+where ``L_x`` collects the state terms of the :class:`~wbmpc.costs.CostSum` (end-effector
+tracking, joint position limits, base collision) and ``L_u`` its input terms (u^T R u and input
+limits). ``w_N`` weights the end of the horizon (1: the integral's right end, 0: the authors'
+public code).
+
+:meth:`OptimalControlProblem.linearize` builds, at a trajectory guess (X, U), the multiple-shooting
+LQ subproblem (:class:`~wbmpc.control.lq_problem.LQProblem`) in the tangent spaces of the nodes,
+with ``c_k = F(X_k, U_k) (-) X_{k+1}`` the shooting defects. It only builds; solving is the job
+of :mod:`wbmpc.solvers`. All arrays are preallocated once and refreshed in place.
+
+Hard limits (:class:`HardBounds`, instead of the relaxed barriers) add box constraints to the
+subproblem. Both are exact in the tangent space: inputs are Euclidean, and the arm joints are
+the last ``n`` components of both the configuration and its tangent, so
+
+    u_min - U_k <= du_k <= u_max - U_k                 (k = 0 .. N-1),
+    q_min - q(X_k) <= dx_k[-n:] <= q_max - q(X_k)      (k = 1 .. N; dx_0 is fixed by x0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ..costs import CostSum
+from ..model.kinematic_model import KinematicModel
+from ..model.node_kinematics import NodeKinematics
+from .lq_problem import LQProblem
+
+__all__ = ["HardBounds", "OptimalControlProblem"]
+
+
+@dataclass(frozen=True)
+class HardBounds:
+    """Box limits enforced as QP inequalities (``None``: that limit is soft or absent).
+
+    Attributes:
+        input_lower, input_upper: (nu,) input bounds [m/s, rad/s, rad/s ...].
+        joint_lower, joint_upper: (n,) bounds [rad] on the last n configuration entries (the arm).
+    """
+
+    input_lower: np.ndarray | None = None
+    input_upper: np.ndarray | None = None
+    joint_lower: np.ndarray | None = None
+    joint_upper: np.ndarray | None = None
+
+    def __post_init__(self):
+        for lo, up, what in ((self.input_lower, self.input_upper, "input"),
+                             (self.joint_lower, self.joint_upper, "joint")):
+            if (lo is None) != (up is None):
+                raise ValueError(f"hard {what} bounds need both a lower and an upper bound")
+            if lo is not None and np.any(np.asarray(lo) > np.asarray(up)):
+                raise ValueError(f"hard {what} bounds: lower > upper")
+
+    @property
+    def has_inputs(self) -> bool:
+        return self.input_lower is not None
+
+    @property
+    def has_joints(self) -> bool:
+        return self.joint_lower is not None
+
+    @property
+    def any(self) -> bool:
+        return self.has_inputs or self.has_joints
+
+
+class OptimalControlProblem:
+    """Kinematic whole-body OCP over a fixed horizon.
+
+    Attributes:
+        model: Discrete kinematic model.
+        costs: The named, weighted cost terms.
+        horizon_steps: N.
+        dt: Stage duration [s].
+        terminal_weight: w_N (see module docstring).
+        t0: Start time [s] of the horizon currently set by :meth:`set_time`.
+    """
+
+    def __init__(self, model: KinematicModel, costs: CostSum, horizon_steps: int, dt: float,
+                 terminal_weight: float = 1.0, hard_bounds: HardBounds = HardBounds()):
+        if horizon_steps < 1 or not dt > 0:
+            raise ValueError("horizon needs at least one step of positive duration")
+        self.model = model
+        self.robot = model.robot
+        self.costs = costs
+        self.horizon_steps = N = horizon_steps
+        self.dt = float(dt)
+        self.terminal_weight = float(terminal_weight)
+        nx, nu = model.nx, model.nu
+        self.nx, self.nu = nx, nu
+        self.kinematics = NodeKinematics(self.robot, N + 1)
+        self._kin_trial = NodeKinematics(self.robot, N + 1)
+        self._node_weights = np.full(N + 1, self.dt)
+        self._node_weights[-1] *= self.terminal_weight
+        self.lq = LQProblem(
+            A=np.zeros((N, nx, nx)), B=np.zeros((N, nx, nu)), c=np.zeros((N, nx)),
+            Q=np.zeros((N + 1, nx, nx)), q=np.zeros((N + 1, nx)),
+            R=np.zeros((N, nu, nu)), r=np.zeros((N, nu)), S=np.zeros((N, nu, nx)),
+            dx0=np.zeros(nx),
+        )
+        self.hard_bounds = hard_bounds
+        if hard_bounds.has_inputs:
+            self.lq.du_lower = np.zeros((N, nu))
+            self.lq.du_upper = np.zeros((N, nu))
+        if hard_bounds.has_joints:
+            n = len(hard_bounds.joint_lower)
+            self.lq.dq_lower = np.zeros((N + 1, n))
+            self.lq.dq_upper = np.zeros((N + 1, n))
+        self.t0 = 0.0
+        self.times = np.arange(N + 1) * self.dt
+
+    # ------------------------------------------------------------------ setup
+    def set_time(self, t0: float) -> None:
+        """Place the horizon at ``[t0, t0 + N dt]`` [s]."""
+        self.t0 = float(t0)
+        self.times = self.t0 + np.arange(self.horizon_steps + 1) * self.dt
+
+    # ------------------------------------------------------------------ evaluation
+    def rollout(self, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """States (N+1, nq) of the model driven by U from x0."""
+        X = np.empty((self.horizon_steps + 1, self.robot.nq))
+        X[0] = x0
+        for k in range(self.horizon_steps):
+            X[k + 1] = self.model.step(X[k], U[k], self.dt)
+        return X
+
+    def cost(self, X: np.ndarray, U: np.ndarray) -> float:
+        """Nonlinear cost J of (X, U) on the current horizon."""
+        kin = self._kin_trial.compute(X, jacobians=False)
+        node = self.costs.evaluate_state(X, kin, self.times)
+        stage = self.costs.evaluate_input(U)
+        return float(self._node_weights @ node + self.dt * stage.sum())
+
+    def defects(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """Shooting defects ``F(X_k, U_k) (-) X_{k+1}`` (N, nx)."""
+        out = np.empty((self.horizon_steps, self.nx))
+        for k in range(self.horizon_steps):
+            out[k] = pin.difference(self.model.model, X[k + 1], self.model.step(X[k], U[k], self.dt))
+        return out
+
+    # ------------------------------------------------------------------ linearisation
+    def linearize(self, X: np.ndarray, U: np.ndarray, x0: np.ndarray) -> LQProblem:
+        """Refresh and return the LQ subproblem at (X, U) for initial state x0."""
+        lq = self.lq
+        N, dt, pmodel = self.horizon_steps, self.dt, self.model.model
+        for k in range(N):
+            x_next, A, B = self.model.linearize(X[k], U[k], dt)
+            defect = pin.difference(pmodel, X[k + 1], x_next)
+            lq.c[k] = defect
+            if np.abs(defect).max() > 1e-12:
+                jac = pin.dDifference(pmodel, X[k + 1], x_next, pin.ArgumentPosition.ARG1)
+                np.matmul(jac, A, out=lq.A[k])
+                np.matmul(jac, B, out=lq.B[k])
+            else:
+                lq.A[k] = A
+                lq.B[k] = B
+        lq.defect_norm = float(np.abs(lq.c).max())
+        lq.dx0[:] = pin.difference(pmodel, X[0], x0)
+
+        kin = self.kinematics.compute(X, jacobians=True)
+        lq.Q.fill(0.0)
+        lq.q.fill(0.0)
+        node = self.costs.evaluate_state(X, kin, self.times, lq.q, lq.Q)
+        w = self._node_weights
+        lq.q *= w[:, None]
+        lq.Q *= w[:, None, None]
+        lq.R.fill(0.0)
+        lq.r.fill(0.0)
+        stage = self.costs.evaluate_input(U, lq.r, lq.R)
+        lq.r *= dt
+        lq.R *= dt
+        lq.cost = float(w @ node + dt * stage.sum())
+        hb = self.hard_bounds
+        if hb.has_inputs:
+            np.subtract(hb.input_lower, U, out=lq.du_lower)
+            np.subtract(hb.input_upper, U, out=lq.du_upper)
+        if hb.has_joints:
+            n = lq.dq_lower.shape[1]
+            np.subtract(hb.joint_lower, X[:, -n:], out=lq.dq_lower)
+            np.subtract(hb.joint_upper, X[:, -n:], out=lq.dq_upper)
+        return lq

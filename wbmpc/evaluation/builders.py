@@ -1,0 +1,274 @@
+"""Everything built from a config, in one place: references, cost terms, OCP, solvers,
+controller, plant, monitor and recorder. The layers below never see a config.
+
+A cost term is a class of :mod:`wbmpc.costs` plus one entry of :data:`COST_TERMS` (its key, the
+name under which the config weighs it).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from ..control.mpc import ModelPredictiveController
+from ..control.ocp import HardBounds, OptimalControlProblem
+from ..costs import (BaseCollision, CostSum, EndEffectorTracking, InputCost, InputLimits,
+                     InputRegularization, JointPositionLimits, RelaxedBarrier, StateCost)
+from ..errors import ConfigError, RobotModelError
+from ..model.kinematic_model import KinematicModel
+from ..model.lie import heading_rotation
+from ..model.robot import Robot
+from ..sim import PLANT_NAMES, KinematicPlant, Plant, Recorder, TrialMonitor, period_us
+from ..sim.estimator import PROFILES, StateEstimator
+from ..solvers import QPSettings, SolverSettings, make_solver
+from ..tasks.reference import CircleSegment, LineSegment, Segment, Trajectory, WaypointSegment
+from .config import ExperimentConfig, TrajectoryConfig
+
+__all__ = ["build_reference", "CostContext", "COST_TERMS", "build_costs", "build_ocp",
+           "solver_settings", "build_controller", "build_plant", "build_monitor", "build_recorder"]
+
+
+def build_reference(traj: TrajectoryConfig, robot: Robot, q0: np.ndarray) -> Trajectory:
+    """The end-effector reference of one trajectory for a robot starting at q0.
+
+    Approach (minimum jerk, ``approach_time``) from the initial end-effector pose to the start
+    of the path, hold ``settle_time``, the recorded path, hold ``tail_time``.
+    """
+    ee0 = robot.end_effector_placement(q0)
+    p0, R0 = ee0.translation.copy(), ee0.rotation.copy()
+    if traj.frame == "relative":
+        H = heading_rotation(q0)
+        to_world = lambda v: p0 + H @ np.asarray(v, float)  # noqa: E731
+        axis = lambda v: H @ np.asarray(v, float)  # noqa: E731
+    else:
+        to_world = lambda v: np.asarray(v, float)  # noqa: E731
+        axis = lambda v: np.asarray(v, float)  # noqa: E731
+
+    main: Segment
+    if traj.line is not None:
+        start, end = to_world(traj.line.start), to_world(traj.line.end)
+        main = LineSegment(start, end, R0, speed=traj.line.speed, ramp_time=traj.line.ramp_time,
+                           recorded=True, label="line", run_up=traj.line.run_up)
+        start = main.start  # where the stroke begins (before the scored part with a run-up)
+        start_rotation = R0
+    elif traj.circle is not None:
+        c = traj.circle
+        main = CircleSegment(to_world(c.center), c.radius, axis(c.axis_1), axis(c.axis_2), R0,
+                             speed=c.speed, ramp_time=c.ramp_time, turns=c.turns,
+                             recorded=True, label="circle")
+        start = main.positions(np.zeros(1))[0]
+        start_rotation = R0
+    else:
+        wps = traj.waypoints
+        quat0 = pin.Quaternion(R0).coeffs()
+        quats = []
+        for w in wps:
+            if w.quaternion is None:
+                quats.append(quat0)
+            else:
+                qv = np.asarray(w.quaternion, float)
+                norm = np.linalg.norm(qv)
+                if not norm > 0:
+                    raise ConfigError(f"trajectory {traj.name!r}: waypoint quaternion is zero")
+                qv = qv / norm
+                if traj.frame == "relative":
+                    # relative orientation: applied on top of the initial end-effector orientation
+                    Rw = R0 @ pin.Quaternion(qv[3], qv[0], qv[1], qv[2]).toRotationMatrix()
+                    qv = pin.Quaternion(Rw).coeffs()
+                quats.append(qv)
+        main = WaypointSegment([w.time for w in wps], [to_world(w.position) for w in wps],
+                               np.array(quats), recorded=True, label="waypoints")
+        start = main.positions(np.zeros(1))[0]
+        start_rotation = main.rotations(np.zeros(1))[0]
+
+    segments: list[Segment] = []
+    if traj.approach_time > 0:
+        if not np.allclose(start_rotation, R0):
+            raise ConfigError(
+                f"trajectory {traj.name!r}: the approach keeps the initial orientation; "
+                "the first waypoint must have it too")
+        segments.append(LineSegment(p0, start, R0, profile="min_jerk",
+                                    duration=traj.approach_time, label="approach"))
+    if traj.settle_time > 0:
+        segments.append(LineSegment(start, start, start_rotation, profile="min_jerk",
+                                    duration=traj.settle_time, label="settle"))
+    segments.append(main)
+    if traj.tail_time > 0:
+        end_p = main.positions(np.array([main.duration]))[0]
+        end_R = main.rotations(np.array([main.duration]))[0]
+        segments.append(LineSegment(end_p, end_p, end_R, profile="min_jerk",
+                                    duration=traj.tail_time, label="tail"))
+    return Trajectory(segments, name=traj.name)
+
+
+class CostContext(NamedTuple):
+    """What a cost term is built from: the config, the robot, the reference, the barrier."""
+
+    config: ExperimentConfig
+    robot: Robot
+    reference: Trajectory
+    barrier: RelaxedBarrier
+
+
+def _end_effector(c: CostContext) -> StateCost:
+    return EndEffectorTracking(c.config.weights.end_effector, c.reference)
+
+
+def _joint_position(c: CostContext) -> StateCost | None:
+    if c.config.limits.joint_position != "soft":
+        return None  # a hard limit: a QP inequality (see build_ocp)
+    return JointPositionLimits(c.config.weights.joint_position, c.robot.arm_q_lower,
+                               c.robot.arm_q_upper, c.barrier, margin=c.config.barrier.joint_margin)
+
+
+def _base_collision(c: CostContext) -> StateCost:
+    spec, settings = c.robot.spec.base, c.config.base_collision
+    return BaseCollision(c.config.weights.base_collision, spec.footprint, settings.reach or spec.reach,
+                         c.barrier, margin=settings.margin, sigma=settings.sigma)
+
+
+def _input(c: CostContext) -> InputCost:
+    return InputRegularization(1.0, np.asarray(c.config.weights.input))
+
+
+def _joint_velocity(c: CostContext) -> InputCost | None:
+    if c.config.limits.input != "soft":
+        return None
+    return InputLimits(c.config.weights.joint_velocity, c.robot.input_lower, c.robot.input_upper,
+                       c.barrier)
+
+
+#: The paper's cost terms (eq. 4) by the ``weights:`` key that scales them, in evaluation order.
+#: A builder returns None when the config enforces that limit as a hard QP constraint instead.
+COST_TERMS: dict[str, Callable[[CostContext], StateCost | InputCost | None]] = {
+    "end_effector": _end_effector,
+    "joint_position": _joint_position,
+    "base_collision": _base_collision,
+    "input": _input,
+    "joint_velocity": _joint_velocity,
+}
+
+
+def build_costs(config: ExperimentConfig, robot: Robot, reference: Trajectory) -> CostSum:
+    """The named, weighted cost terms of ``config`` (:data:`COST_TERMS`)."""
+    context = CostContext(config, robot, reference, RelaxedBarrier(config.barrier.delta))
+    costs = CostSum()
+    for name, build in COST_TERMS.items():
+        term = build(context)
+        if term is not None:
+            costs.add(name, term)
+    return costs
+
+
+def _hard_bounds(config: ExperimentConfig, robot: Robot) -> HardBounds:
+    bounds = {}
+    if config.limits.joint_position == "hard":
+        margin = config.barrier.joint_margin
+        bounds.update(joint_lower=np.asarray(robot.arm_q_lower) + margin,
+                      joint_upper=np.asarray(robot.arm_q_upper) - margin)
+    if config.limits.input == "hard":
+        bounds.update(input_lower=np.asarray(robot.input_lower, float),
+                      input_upper=np.asarray(robot.input_upper, float))
+    return HardBounds(**bounds)
+
+
+def build_ocp(config: ExperimentConfig, robot: Robot, reference: Trajectory) -> OptimalControlProblem:
+    """The paper's OCP (eq. 3-4) with the config's weights, limits and horizon."""
+    w, mpc = config.weights, config.mpc
+    if len(w.input) != robot.nu:
+        raise ConfigError([("weights.input", f"needs {robot.nu} values for robot "
+                                              f"{robot.spec.name!r}, got {len(w.input)}")])
+    return OptimalControlProblem(KinematicModel(robot, mpc.twist_frame),
+                                 build_costs(config, robot, reference), mpc.steps,
+                                 mpc.horizon / mpc.steps, terminal_weight=mpc.terminal_weight,
+                                 hard_bounds=_hard_bounds(config, robot))
+
+
+def solver_settings(config: ExperimentConfig, **overrides) -> SolverSettings:
+    """The config's solver settings (iteration control and QP backend settings)."""
+    mpc, qp = config.mpc, config.mpc.qp
+    values = dict(max_iterations=mpc.max_iterations, tolerance=mpc.tolerance,
+                  line_search=mpc.line_search,
+                  qp=QPSettings(form=qp.form, eps_abs=qp.eps_abs, eps_rel=qp.eps_rel,
+                                max_iter=qp.max_iter, time_limit_s=qp.time_limit_s,
+                                options=dict(qp.options)))
+    values.update(overrides)
+    return SolverSettings(**values)
+
+
+def build_controller(config: ExperimentConfig, robot: Robot, reference: Trajectory,
+                     solver_name: str) -> ModelPredictiveController:
+    """MPC with the named solver; the first plan is solved to convergence."""
+    ocp = build_ocp(config, robot, reference)
+    solver = make_solver(solver_name, ocp, solver_settings(config))
+    initial = make_solver(solver_name, ocp, solver_settings(
+        config, max_iterations=50, tolerance=1e-8, line_search=True))
+    return ModelPredictiveController(ocp, solver, initial)
+
+
+# ----------------------------------------------------------------------------- plants
+def _kinematic_plant(config: ExperimentConfig, robot: Robot, seed: int, gui: bool) -> Plant:
+    # the loop's tick: the gcd of the MPC and policy periods (2 ms for 100 Hz / 250 Hz)
+    step = math.gcd(period_us(config.mpc.rate_hz, "mpc.rate_hz"),
+                    period_us(config.mpc.policy_rate_hz, "mpc.policy_rate_hz"))
+    return KinematicPlant(KinematicModel(robot, config.mpc.twist_frame), step)
+
+
+def _pybullet_plant(config: ExperimentConfig, robot: Robot, seed: int, gui: bool) -> Plant:
+    from dataclasses import replace
+
+    from ..sim.pybullet_plant import PyBulletPlant
+
+    sim = config.simulation
+    profile = PROFILES[sim.noise]
+    if sim.latency_s is not None:
+        profile = replace(profile, latency_s=sim.latency_s)
+    estimator = StateEstimator(profile, seed, 1.0 / sim.physics_hz, robot.n_arm)
+    return PyBulletPlant(robot, physics_hz=sim.physics_hz, gui=gui,
+                         suspension_stiffness=sim.suspension_stiffness,
+                         suspension_damping=sim.suspension_damping,
+                         arm_effort_scale=sim.arm_effort_scale, estimator=estimator,
+                         settle_time=sim.settle_time)
+
+
+_PLANTS: dict[str, Callable[[ExperimentConfig, Robot, int, bool], Plant]] = {
+    "kinematic": _kinematic_plant,
+    "pybullet": _pybullet_plant,
+}
+
+
+def build_plant(config: ExperimentConfig, robot: Robot, sim: str | None = None, seed: int = 0,
+                gui: bool = False) -> Plant:
+    """The plant ``sim`` (default: ``simulation.engine``) for ``robot``, not yet reset.
+
+    The kinematic plant integrates the MPC's own model exactly and measures exactly; PyBullet is
+    physics with the config's state-estimation profile, seeded by ``seed``.
+    """
+    name = sim or config.simulation.engine
+    try:
+        build = _PLANTS[name]
+    except KeyError:
+        raise ValueError(f"unknown plant {name!r}; valid plants: {', '.join(PLANT_NAMES)}") from None
+    return build(config, robot, seed, gui)
+
+
+def build_monitor(config: ExperimentConfig, robot: Robot) -> TrialMonitor:
+    """Joint-limit and pitch checks, and coal collision checks if ``validation.collision``."""
+    checker = None
+    if config.validation.collision:
+        from ..sim.collision_checker import CollisionChecker
+        try:
+            checker = CollisionChecker(robot)
+        except RobotModelError:
+            checker = None  # e.g. an arm attached from another URDF: not checked
+    return TrialMonitor(robot, checker)
+
+
+def build_recorder(config: ExperimentConfig, reference: Trajectory, robot: Robot) -> Recorder:
+    """``recording.poses`` poses uniform in time over the reference's recorded interval."""
+    t_a, t_b = reference.recorded_interval
+    return Recorder(np.linspace(t_a, t_b, config.recording.poses), robot.nq)

@@ -1,0 +1,257 @@
+"""The schema of a YAML task config (pydantic v2): every key, its default, units and checks.
+
+Every model forbids unknown keys and rejects NaN / infinity (:class:`~wbmpc.strict_model.StrictModel`).
+Units are in the field descriptions; ``docs/config.md`` documents every key. Reading a file (with
+line and column positions for errors) is :mod:`wbmpc.evaluation.yaml_loader`'s job.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Annotated, Literal
+
+from pydantic import Field, field_validator, model_validator
+
+from ..sim import PLANT_NAMES
+from ..strict_model import StrictModel
+
+__all__ = [
+    "ExperimentConfig",
+    "TrajectoryConfig",
+    "SimulationConfig",
+    "MPCConfig",
+    "WeightsConfig",
+    "config_hash",
+]
+
+PositiveFloat = Annotated[float, Field(gt=0)]
+Vector3 = tuple[float, float, float]
+
+
+class QPConfig(StrictModel):
+    """Settings of the QP backends (ignored by riccati and slq); translated per backend."""
+
+    form: Literal["auto", "sparse", "condensed"] = Field(
+        "auto", description="QP transcription: the backend's natural form, or forced")
+    eps_abs: PositiveFloat = Field(1e-9, description="absolute tolerance")
+    eps_rel: float = Field(0.0, ge=0, description="relative tolerance")
+    max_iter: int | None = Field(None, ge=1, description="iteration limit (None: backend default)")
+    time_limit_s: PositiveFloat | None = Field(None, description="wall-time limit per QP [s]")
+    options: dict[str, float | int | bool | str] = Field(
+        default_factory=dict, description="backend-specific options, passed unchanged")
+
+
+class LimitsConfig(StrictModel):
+    """How each limit term is enforced: ``soft`` (the paper's relaxed barrier) or ``hard``
+    (QP inequalities: needs an inequality-capable backend)."""
+
+    joint_position: Literal["soft", "hard"] = "soft"
+    input: Literal["soft", "hard"] = "soft"
+
+    @property
+    def any_hard(self) -> bool:
+        return "hard" in (self.joint_position, self.input)
+
+
+class MPCConfig(StrictModel):
+    """Horizon, rates and solver iteration control of the MPC."""
+
+    horizon: PositiveFloat = Field(2.0, description="prediction horizon T [s]")
+    steps: int = Field(20, ge=1, description="number of shooting stages N over the horizon")
+    dt: PositiveFloat | None = Field(None, description="stage length [s]: sets steps = horizon / dt")
+    rate_hz: PositiveFloat = Field(100.0, description="MPC replanning rate [Hz]")
+    policy_rate_hz: PositiveFloat = Field(250.0, description="affine policy evaluation rate [Hz]")
+    twist_frame: Literal["world", "base"] = "world"
+    terminal_weight: float = Field(1.0, ge=0, description="weight of the last node's state cost")
+    max_iterations: int = Field(1, ge=1, description="solver iterations per MPC update (1 = RTI)")
+    tolerance: PositiveFloat = 1e-6
+    line_search: bool = False
+    qp: QPConfig = QPConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _steps_from_dt(cls, data):
+        if isinstance(data, dict) and data.get("dt") is not None and "steps" not in data:
+            horizon, dt = data.get("horizon", 2.0), data["dt"]
+            if isinstance(horizon, (int, float)) and isinstance(dt, (int, float)) and dt > 0:
+                steps = horizon / dt
+                if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
+                    raise ValueError(f"horizon {horizon} s is not a whole number of dt = {dt} s")
+                data = dict(data, steps=int(round(steps)))
+        return data
+
+    @model_validator(mode="after")
+    def _dt_matches(self):
+        if self.dt is not None and abs(self.horizon / self.steps - self.dt) > 1e-9:
+            raise ValueError(f"dt = {self.dt} s disagrees with horizon / steps = "
+                             f"{self.horizon / self.steps:g} s (give one of steps, dt)")
+        return self
+
+
+class WeightsConfig(StrictModel):
+    """The paper's lambda_0..3 and R (eq. 4); defaults are the paper's."""
+
+    end_effector: float = Field(10.0, ge=0)
+    joint_position: float = Field(1e-3, ge=0)
+    joint_velocity: float = Field(1e-3, ge=0)
+    base_collision: float = Field(1e-3, ge=0)
+    input: tuple[float, ...] = Field((1.0,) * 8, description="diagonal of R")
+
+
+class BarrierConfig(StrictModel):
+    delta: PositiveFloat = Field(0.1, description="relaxed-barrier threshold delta")
+    joint_margin: float = Field(0.0, ge=0, description="joint position limit margin [rad]")
+
+
+class BaseCollisionConfig(StrictModel):
+    margin: float = Field(0.05, ge=0, description="clearance added to the footprint [m]")
+    sigma: PositiveFloat = Field(10.0, description="scale of the constraint functions")
+    reach: PositiveFloat | None = Field(None, description="override of the robot's reach [m]")
+
+
+class SimulationConfig(StrictModel):
+    """The plant of the closed-loop trials and, for PyBullet, its physics and estimation."""
+
+    engine: str = Field(
+        "kinematic", description="kinematic: the MPC's own model, exact; pybullet: physics")
+    seeds: tuple[int, ...] = Field((0,), min_length=1, description="one trial per seed")
+    physics_hz: PositiveFloat = Field(1000.0, description="PyBullet physics rate [Hz]")
+    noise: Literal["ideal", "default"] = Field(
+        "default", description="state-estimation profile (see wbmpc.sim.estimator)")
+    latency_s: float | None = Field(None, ge=0, description="override of the profile's latency [s]")
+    apply_after_compute: bool = Field(
+        False, description="apply each plan only after its measured compute time (wall clock: "
+                           "results then depend on the machine)")
+    settle_time: float = Field(1.0, ge=0, description="suspension settling before t = 0 [s]")
+    suspension_stiffness: PositiveFloat = Field(50000.0, description="castor spring [N/m]")
+    suspension_damping: float = Field(4000.0, ge=0, description="castor damper [N s/m]")
+    arm_effort_scale: PositiveFloat = Field(
+        2.0, description="peak / rated torque of the arm drives (the URDF's efforts are rated)")
+
+    @field_validator("engine")
+    @classmethod
+    def _known_plant(cls, value: str) -> str:
+        if value not in PLANT_NAMES:
+            raise ValueError(f"unknown plant {value!r}; valid plants: {', '.join(PLANT_NAMES)}")
+        return value
+
+    @model_validator(mode="after")
+    def _physics_rate(self):
+        if self.physics_hz < 1000.0:
+            raise ValueError("physics_hz must be at least 1000 Hz")
+        return self
+
+
+class ValidationConfig(StrictModel):
+    collision: bool = Field(True, description="coal arm-base / arm-arm distance every policy step")
+
+
+class LineConfig(StrictModel):
+    start: Vector3
+    end: Vector3
+    speed: PositiveFloat = Field(0.1, description="cruise speed [m/s]")
+    ramp_time: float = Field(1.5, ge=0, description="speed ramp-up / ramp-down time [s]")
+    run_up: bool = Field(True, description="ramp the speed outside the scored line")
+
+    @model_validator(mode="after")
+    def _nonzero(self):
+        if sum((a - b) ** 2 for a, b in zip(self.start, self.end)) == 0:
+            raise ValueError("line start and end coincide (zero-length trajectory)")
+        return self
+
+
+class CircleConfig(StrictModel):
+    center: Vector3
+    radius: PositiveFloat
+    axis_1: Vector3 = (0.0, 1.0, 0.0)
+    axis_2: Vector3 = (0.0, 0.0, 1.0)
+    speed: PositiveFloat = 0.1
+    ramp_time: float = Field(1.5, ge=0)
+    turns: PositiveFloat = 1.0
+
+
+class WaypointConfig(StrictModel):
+    time: float = Field(ge=0, description="[s] from the start of the waypoint segment")
+    position: Vector3
+    quaternion: tuple[float, float, float, float] | None = Field(
+        None, description="(x, y, z, w); default: the initial end-effector orientation")
+
+
+class TrajectoryConfig(StrictModel):
+    """One task: an approach from the initial pose, then the recorded path, then a hold.
+
+    Positions are offsets [m] from the initial end-effector position along the initial base
+    heading axes (x forward, y left, z up) when ``frame`` is ``relative`` (the paper's
+    experiment), or world coordinates when ``world``. Orientation: the initial end-effector
+    orientation unless a waypoint gives one.
+    """
+
+    name: str = Field(min_length=1)
+    frame: Literal["relative", "world"] = "relative"
+    approach_time: float = Field(4.0, ge=0, description="minimum-jerk approach to the start [s]")
+    settle_time: float = Field(0.5, ge=0, description="hold at the start before recording [s]")
+    tail_time: float = Field(1.0, ge=0, description="hold at the end [s]")
+    line: LineConfig | None = None
+    circle: CircleConfig | None = None
+    waypoints: list[WaypointConfig] | None = None
+
+    @model_validator(mode="after")
+    def _exactly_one(self):
+        given = [k for k in ("line", "circle", "waypoints") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(f"give exactly one of line, circle, waypoints (got {given or 'none'})")
+        if self.waypoints is not None:
+            if len(self.waypoints) < 2:
+                raise ValueError("waypoints needs at least two entries")
+            times = [w.time for w in self.waypoints]
+            if times[0] != 0 or any(b <= a for a, b in zip(times, times[1:])):
+                raise ValueError("waypoint times must start at 0 and increase strictly")
+        return self
+
+
+class RecordingConfig(StrictModel):
+    poses: int = Field(200, ge=2, description="end-effector poses recorded per trajectory")
+
+
+class GatesConfig(StrictModel):
+    """CI thresholds on every Table I row (None: no gate); a miss makes ``evaluate`` exit 1."""
+
+    mu_pos_m: PositiveFloat | None = Field(None, description="mean position error [m]")
+    mu_rot_deg: PositiveFloat | None = Field(None, description="mean rotation error [deg]")
+    qp_failures: int | None = Field(None, ge=0, description="failed QP solves per trial")
+
+
+class ExperimentConfig(StrictModel):
+    """A whole experiment: robot, controller, trajectories, recording and gates."""
+
+    name: str = Field(min_length=1)
+    description: str = ""
+    robot: str = "mabi_mobile"
+    solvers: tuple[str, ...] = ("riccati",)
+    mpc: MPCConfig = MPCConfig()
+    weights: WeightsConfig = WeightsConfig()
+    barrier: BarrierConfig = BarrierConfig()
+    limits: LimitsConfig = LimitsConfig()
+    base_collision: BaseCollisionConfig = BaseCollisionConfig()
+    simulation: SimulationConfig = SimulationConfig()
+    validation: ValidationConfig = ValidationConfig()
+    recording: RecordingConfig = RecordingConfig()
+    trajectories: list[TrajectoryConfig] = Field(min_length=1)
+    gates: GatesConfig = GatesConfig()
+
+    @model_validator(mode="after")
+    def _unique_names(self):
+        names = [t.name for t in self.trajectories]
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        if dupes:
+            raise ValueError(f"trajectory names must be unique: {dupes}")
+        if self.mpc.policy_rate_hz < self.mpc.rate_hz:
+            raise ValueError("mpc.policy_rate_hz must be at least mpc.rate_hz")
+        return self
+
+
+def config_hash(config: ExperimentConfig) -> str:
+    """Stable short hash of a validated config (its canonical JSON)."""
+    blob = json.dumps(config.model_dump(mode="json"), sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()[:12]

@@ -1,0 +1,67 @@
+"""Model checks of a schema-valid config: everything that needs the robot or the registry.
+
+:func:`validate_config_file` collects every problem of one file (never stops at the first)
+and raises one :class:`~wbmpc.errors.ConfigError` with ``FILE:LINE:COL: dotted.path: message``
+lines: an unknown or unusable solver, a robot that does not load (unknown name, missing
+file, a frame not in the model, lower > upper limits), weights that do not fit the robot, a
+rate without a whole-microsecond period, a trajectory that cannot be built.
+"""
+
+from __future__ import annotations
+
+from ..errors import ConfigError, WbmpcError
+from ..model.robot import load_robot
+from ..sim import period_us
+from ..solvers import check_solver
+from .builders import build_reference
+from .yaml_loader import ConfigFile
+
+__all__ = ["validate_config_file"]
+
+
+def validate_config_file(cf: ConfigFile, solvers: list[str] | None = None) -> None:
+    """Check ``cf`` against the robot model and the solver registry (all problems at once)."""
+    config, issues = cf.config, []
+    hard = config.limits.any_hard
+    if solvers is None:
+        for i, name in enumerate(config.solvers):
+            try:
+                check_solver(name, needs_inequalities=hard)
+            except WbmpcError as err:
+                issues.append((cf.location(("solvers", i)), str(err)))
+    else:
+        for name in solvers:
+            try:
+                check_solver(name, needs_inequalities=hard)
+            except WbmpcError as err:
+                issues.append((cf.location(("solvers",)), f"--solver {name}: {err}"))
+    for key in ("rate_hz", "policy_rate_hz"):
+        try:
+            period_us(getattr(config.mpc, key), f"mpc.{key}")
+        except ValueError as err:
+            issues.append((cf.location(("mpc", key)), str(err)))
+    try:
+        robot = load_robot(config.robot)
+    except WbmpcError as err:
+        issues.append((cf.location(("robot",)), str(err)))
+        raise ConfigError(issues) from None
+    except OSError as err:
+        issues.append((cf.location(("robot",)), f"cannot read the robot description: {err}"))
+        raise ConfigError(issues) from None
+    if len(config.weights.input) != robot.nu:
+        issues.append((cf.location(("weights", "input")),
+                       f"needs {robot.nu} values for robot {robot.spec.name!r}, got "
+                       f"{len(config.weights.input)}"))
+    span = min(u - lo for lo, u in zip(robot.arm_q_lower, robot.arm_q_upper))
+    if 2 * config.barrier.joint_margin >= span:
+        issues.append((cf.location(("barrier", "joint_margin")),
+                       f"a margin of {config.barrier.joint_margin} rad leaves an empty joint range"))
+    x0 = robot.initial_configuration()
+    for i, trajectory in enumerate(config.trajectories):
+        try:
+            build_reference(trajectory, robot, x0)
+        except (WbmpcError, ValueError) as err:
+            message = "; ".join(m for _, m in err.issues) if isinstance(err, ConfigError) else str(err)
+            issues.append((cf.location(("trajectories", i)), message))
+    if issues:
+        raise ConfigError(issues)

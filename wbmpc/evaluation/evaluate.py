@@ -1,0 +1,189 @@
+"""Batch evaluation: run the trials of each config, build Table I, check the gates.
+
+Trials go through an executor of :mod:`wbmpc.evaluation.executors` (local processes or Dask) and
+their records through a :class:`~wbmpc.evaluation.record_store.RecordStore` (``trials.jsonl``)
+when an output folder is given; the tables are built from the records, in task order, so they do not depend on which
+trial finished first, on the executor, or on a resume.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+
+from ..errors import WbmpcError
+from ..solvers import check_solver
+from .config import ExperimentConfig
+from .executors import LocalExecutor
+from .record_store import RecordStore
+from .statistics import median_p95
+from .trial_tasks import make_tasks
+
+__all__ = ["TABLE1_COLUMNS", "TIMING_COLUMNS", "SOLVERS_COLUMNS", "EvaluationResult", "evaluate",
+           "compare", "solver_summary", "table_from_records", "check_gates", "timing_summary"]
+
+TABLE1_COLUMNS = [
+    "config", "robot", "trajectory", "solver", "seed", "sim",
+    "mu_pos_m", "sigma_pos_m", "mu_rot_deg", "sigma_rot_deg", "max_pos_m",
+    "status", "qp_failures", "mpc_step_ms_median", "mpc_step_ms_p95", "qp_ms_median",
+    "config_hash",
+]
+#: Wall-clock measurements: the only columns that differ between two runs of the same config.
+TIMING_COLUMNS = ["mpc_step_ms_median", "mpc_step_ms_p95", "qp_ms_median", "realtime_factor"]
+#: Record fields that never go to table1.csv (time series, bookkeeping).
+_NOT_IN_TABLE = {"series", "key", "index", "config_path", "error", "sim_time_s", "wall_time_s",
+                 "blas_threads"}
+
+
+@dataclass
+class EvaluationResult:
+    """Table I rows (task order), the records behind them, and the gate failures."""
+
+    table: pd.DataFrame
+    records: list[dict]
+    gate_failures: list[str]
+
+
+def table_from_records(records: list[dict]) -> pd.DataFrame:
+    """Table I rows of the records (in their order); extra metrics after the core columns."""
+    rows = [{k: v for k, v in r.items() if k not in _NOT_IN_TABLE} for r in records]
+    table = pd.DataFrame(rows)
+    for column in TABLE1_COLUMNS:
+        if column not in table:
+            table[column] = np.nan
+    extra = [c for c in table.columns if c not in TABLE1_COLUMNS]
+    return table[TABLE1_COLUMNS + extra]
+
+
+def check_gates(config: ExperimentConfig, table: pd.DataFrame) -> list[str]:
+    """Messages naming each row and metric that misses the config's gates."""
+    failures = []
+    rows = table[table["config"] == config.name]
+    for metric in ("mu_pos_m", "mu_rot_deg", "qp_failures"):
+        limit = getattr(config.gates, metric)
+        if limit is None:
+            continue
+        for _, row in rows.iterrows():
+            value = row[metric]
+            if not (value <= limit):
+                failures.append(f"{config.name}/{row['trajectory']}/{row['solver']}/seed {row['seed']}: "
+                                f"{metric} = {value:.6g} > gate {limit:g}")
+    return failures
+
+
+def evaluate(configs: list[tuple[str, ExperimentConfig]] | list[ExperimentConfig],
+             solvers: list[str] | None = None, sim: str | None = None, executor=None,
+             out_dir: Path | None = None, resume: bool = False,
+             progress: Callable[[dict, int, int], None] | None = None) -> EvaluationResult:
+    """Run every trajectory x solver x seed of every config.
+
+    Args:
+        configs: ``(path, config)`` pairs (or bare configs).
+        solvers: Overrides the configs' solver lists.
+        sim: Overrides the configs' plant.
+        executor: :class:`~wbmpc.evaluation.executors.LocalExecutor` (default, one worker) or
+            :class:`~wbmpc.evaluation.executors.DaskExecutor`.
+        out_dir: Where ``trials.jsonl`` goes (records appended as trials finish); None: memory only.
+        resume: Reuse the records already in ``out_dir/trials.jsonl`` whose task is part of this
+            run (same trial hash, trajectory, solver, seed, plant; see
+            :func:`~wbmpc.evaluation.trial_tasks.trial_hash`) and run only the others.
+            Records of other tasks stay in the file (not in this run's table); only a truncated
+            tail is dropped. Without ``resume`` the file is started afresh.
+        progress: Called with (record, done, total) after each trial.
+    """
+    pairs = [c if isinstance(c, tuple) else ("<memory>", c) for c in configs]
+    tasks = make_tasks(pairs, solvers, sim)
+    by_key = {t.key: t for t in tasks}
+    done: dict[str, dict] = {}
+    store = RecordStore(Path(out_dir) / "trials.jsonl") if out_dir is not None else None
+    if store is not None:
+        previous = store.read() if resume else []
+        done = {r["key"]: r for r in previous if r.get("key") in by_key}
+        for key, record in done.items():  # valid for this run's config (same trial hash)
+            task = by_key[key]
+            record.update(config_hash=task.config_hash, config_path=task.config_path)
+        store.reset(previous)  # never discard a computed trial; drops only a truncated tail
+    todo = [t for t in tasks if t.key not in done]
+    executor = executor or LocalExecutor(1)
+    finished = len(done)
+    for record in executor.run(todo):
+        done[record["key"]] = record
+        if store is not None:
+            store.append(record)
+        finished += 1
+        if progress is not None:
+            progress(record, finished, len(tasks))
+    records = [done[t.key] for t in tasks]
+    for record, task in zip(records, tasks):
+        record["index"] = task.index
+    table = table_from_records(records)
+    gate_failures = []
+    for _, config in pairs:
+        gate_failures += check_gates(config, table)
+    return EvaluationResult(table, records, gate_failures)
+
+
+SOLVERS_COLUMNS = ["solver", "usable", "trials", "failed_trials", "failures", "worst_mu_pos_m",
+                   "worst_mu_rot_deg", "mpc_step_ms_median", "mpc_step_ms_p95", "qp_ms_median",
+                   "reason"]
+
+
+def compare(configs, solvers: list[str], **evaluate_kwargs) -> tuple[pd.DataFrame, EvaluationResult]:
+    """Run the same trials with each solver; one summary row per solver.
+
+    ``failures`` counts failed QP solves over all trials (the MPC kept its previous plan),
+    ``failed_trials`` trials whose status is not ``ok``. Timings pool every MPC update of the
+    solver's trials. An unusable solver gets a row with ``usable = False`` and the reason.
+    """
+    pairs = [c if isinstance(c, tuple) else ("<memory>", c) for c in configs]
+    needs_ineq = any(c.limits.any_hard for _, c in pairs)
+    usable, reasons = [], {}
+    for name in solvers:
+        try:
+            check_solver(name, needs_inequalities=needs_ineq)
+            usable.append(name)
+        except WbmpcError as err:
+            reasons[name] = str(err)
+    result = evaluate(pairs, usable, **evaluate_kwargs) if usable else \
+        EvaluationResult(table_from_records([]), [], [])
+    return solver_summary(result.records, solvers, reasons), result
+
+
+def solver_summary(records: list[dict], solvers: list[str], reasons: dict[str, str] | None = None
+                   ) -> pd.DataFrame:
+    """One ``SOLVERS_COLUMNS`` row per solver from trial records (as in ``trials.jsonl``).
+
+    ``reasons`` maps unusable solvers to why (their rows get ``usable = False``). Worst errors
+    are maxima over the solver's trials; timings pool every MPC update of its trials [ms].
+    """
+    reasons = reasons or {}
+    table = table_from_records(records)
+    rows = []
+    for name in solvers:
+        if name in reasons:
+            rows.append({"solver": name, "usable": False, "trials": 0, "failed_trials": 0,
+                         "failures": 0, "reason": reasons[name]})
+            continue
+        mine = table[table["solver"] == name]
+        timing = timing_summary([r for r in records if r["solver"] == name])
+        rows.append({
+            "solver": name, "usable": True, "trials": len(mine),
+            "failed_trials": int((mine["status"] != "ok").sum()),
+            "failures": int(mine["qp_failures"].fillna(0).sum()),
+            "worst_mu_pos_m": float(mine["mu_pos_m"].max()),
+            "worst_mu_rot_deg": float(mine["mu_rot_deg"].max()),
+            **timing, "reason": "",
+        })
+    return pd.DataFrame(rows, columns=SOLVERS_COLUMNS)
+
+
+def timing_summary(records: list[dict]) -> dict[str, float]:
+    """Median and p95 of every MPC update [ms] of the records' trials, and the QP median [ms]."""
+    series = [r["series"] for r in records if r.get("series")]
+    step_median, step_p95 = median_p95(*[s["update_ms"] for s in series])
+    qp_median, _ = median_p95(*[s["qp_ms"] for s in series])
+    return {"mpc_step_ms_median": step_median, "mpc_step_ms_p95": step_p95, "qp_ms_median": qp_median}

@@ -1,0 +1,144 @@
+"""Report figures (matplotlib, no display needed).
+
+- ``{config}_{solver}_wall.png``: end-effector path against the reference projected on the
+  wall plane (the paper's Fig. 1b), axes in the commanded frame (left / up of the initial
+  heading) [m], and below it the error in the wall plane [mm] along each line;
+- ``{config}_{solver}_errors.png``: position [mm] and rotation [deg] error over time per
+  trajectory, during the recorded (scored) part;
+- ``{config}_base_collision.png``: the base-collision cost over the planar end-effector
+  position in the base frame, log scale, with the footprint (the paper's Fig. 1a).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["plot_records", "plot_base_collision"]
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+
+def plot_records(records: list[dict], folder: Path) -> list[Path]:
+    """Wall-path and error figures, one pair per (config, solver, seed)."""
+    plt = _pyplot()
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    groups: dict[tuple, list[dict]] = {}
+    for r in records:
+        if r.get("series"):
+            groups.setdefault((r["config"], r["solver"], r["seed"]), []).append(r)
+    written = []
+    for (config, solver, seed), group in groups.items():
+        tag = _safe(f"{config}_{solver}" + (f"_seed{seed}" if seed else ""))
+        fig, (ax, ax_d) = plt.subplots(2, 1, figsize=(9, 8), height_ratios=[3, 2])
+        for i, r in enumerate(group):
+            s = r["series"]
+            frame = np.asarray(s["heading_frame"])
+            origin, left, up = frame[0], frame[2], frame[3]
+            ee = np.asarray(s["ee_position_m"]) - origin
+            ref = np.asarray(s["reference_position_m"]) - origin
+            color = f"C{i}"
+            # later lines thinner, so that coinciding paths (a line and its reverse) both show
+            width = 5.0 - 3.5 * i / max(len(group) - 1, 1)
+            ax.plot(ref @ left, ref @ up, "--", color="k", lw=0.8)
+            ax.plot(ee @ left, ee @ up, "-", color=color, lw=width, alpha=0.8,
+                    label=f"{r['trajectory']} (mean error {1e3 * r['mu_pos_m']:.2f} mm)")
+            # the error vector in the wall plane, along the path: what a sprayed line would show
+            wall_ref = np.stack((ref @ left, ref @ up), 1)
+            along = np.linalg.norm(wall_ref - wall_ref[0], axis=1)
+            wall_error = np.stack(((ee - ref) @ left, (ee - ref) @ up), 1)
+            ax_d.plot(along, 1e3 * np.linalg.norm(wall_error, axis=1), color=color, lw=1.2)
+        ax.plot([], [], "k--", lw=0.8, label="reference")
+        ax.set_xlabel("wall horizontal, left of the initial heading [m]")
+        ax.set_ylabel("height above the initial end effector [m]")
+        ax.set_title(f"{config}: end-effector paths on the wall ({solver}, seed {seed})")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.invert_xaxis()  # seen from behind the robot, facing the wall: left is left
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
+        ax_d.set_xlabel("distance along the reference from its start [m]")
+        ax_d.set_ylabel("error in the wall plane [mm]")
+        ax_d.set_ylim(bottom=0)
+        ax_d.grid(alpha=0.3)
+        path = folder / f"{tag}_wall.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        written.append(path)
+
+        fig, (ax_p, ax_r) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        for i, r in enumerate(group):
+            s = r["series"]
+            t = np.asarray(s["time_s"])
+            t = t - t[0] if len(t) else t
+            ax_p.plot(t, 1e3 * np.asarray(s["position_error_m"]), color=f"C{i}", label=r["trajectory"])
+            ax_r.plot(t, s["rotation_error_deg"], color=f"C{i}")
+        ax_p.set_ylabel("position error [mm]")
+        ax_r.set_ylabel("rotation error [deg]")
+        ax_r.set_xlabel("time since the start of the scored line [s]")
+        ax_p.set_title(f"{config}: tracking error over the recorded poses ({solver})")
+        for ax in (ax_p, ax_r):
+            ax.grid(alpha=0.3)
+            ax.set_ylim(bottom=0)
+        ax_p.legend(fontsize=8, ncol=2)
+        path = folder / f"{tag}_errors.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def plot_base_collision(config, folder: Path) -> Path:
+    """The base-collision cost of ``config``'s robot and weights over the plane (Fig. 1a)."""
+    from matplotlib.colors import LogNorm
+    from matplotlib.patches import Circle, Rectangle
+
+    from ..costs import BaseCollision, RelaxedBarrier
+    from ..model.robot import load_robot
+
+    plt = _pyplot()
+    robot = load_robot(config.robot)
+    spec = robot.spec.base
+    reach = config.base_collision.reach or spec.reach
+    cost = BaseCollision(config.weights.base_collision, spec.footprint, reach,
+                         RelaxedBarrier(config.barrier.delta), margin=config.base_collision.margin,
+                         sigma=config.base_collision.sigma)
+    extent = 1.15 * reach
+    x, y = np.meshgrid(np.linspace(-extent, extent, 401), np.linspace(-extent, extent, 401))
+    # the relaxed barrier is negative far from the limits (-mu ln h for h > 1): shift by the
+    # minimum so that the log scale shows the whole landscape
+    values = cost.planar_cost(x, y)
+    shifted = values - values.min()
+    floor = max(shifted.max() * 1e-8, 1e-12)
+    fig, ax = plt.subplots(figsize=(6.5, 5.5))
+    mesh = ax.pcolormesh(x, y, np.maximum(shifted, floor), norm=LogNorm(vmin=floor, vmax=shifted.max()),
+                         shading="auto", cmap="viridis")
+    fig.colorbar(mesh, ax=ax, label="base-collision cost minus its minimum (log scale)")
+    fx, fy = spec.footprint
+    ax.add_patch(Rectangle((-fx / 2, -fy / 2), fx, fy, fill=False, ec="white", lw=1.5,
+                           label="base footprint"))
+    ax.add_patch(Circle((0, 0), reach, fill=False, ec="red", ls="--", lw=1.2, label="reach"))
+    ax.set_xlabel("end-effector x in the base frame (forward) [m]")
+    ax.set_ylabel("end-effector y in the base frame (left) [m]")
+    ax.set_title(f"{config.name}: base-collision cost, {robot.spec.name}")
+    ax.set_aspect("equal")
+    ax.legend(loc="upper right", fontsize=8)
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{_safe(config.name)}_base_collision.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -1,0 +1,73 @@
+"""Provenance of a run, in one place: versions, QP backends, git commit, machine, date, command."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import importlib.metadata
+import os
+import platform
+import subprocess
+import sys
+from pathlib import Path
+
+from ..solvers.qp.backends import BACKEND_INFO
+
+__all__ = ["provenance", "machine_description"]
+
+_PACKAGES = ["wbmpc", "pin", "coal", "pybullet", "qpsolvers", "numpy", "scipy", "pandas", "pydantic"]
+
+
+def _version(dist: str) -> str | None:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+def _git_commit() -> str:
+    """Commit of the source checkout wbmpc runs from, else of the working directory."""
+    for where in (Path(__file__).resolve().parents[2], Path.cwd()):
+        try:
+            out = subprocess.run(["git", "-C", str(where), "rev-parse", "HEAD"], capture_output=True,
+                                 text=True, timeout=5)
+        except (OSError, subprocess.SubprocessError):
+            continue
+        if out.returncode == 0:
+            dirty = subprocess.run(["git", "-C", str(where), "status", "--porcelain", "--untracked-files=no"],
+                                   capture_output=True, text=True, timeout=5).stdout.strip()
+            return out.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
+    return "unknown (not run from a git checkout)"
+
+
+def provenance(command: list[str] | None = None) -> dict:
+    """Versions, machine, date and command line of this run."""
+    versions = {p: _version(p) for p in _PACKAGES}
+    backends = {}
+    for name, (_, package, _) in sorted(BACKEND_INFO.items()):
+        if package and _version(package):
+            backends[name] = f"{package} {_version(package)}"
+    return {
+        "wbmpc": versions.pop("wbmpc") or "0+unknown (source tree)",
+        "git_commit": _git_commit(),
+        "versions": versions,
+        "backends": backends,
+        "python": platform.python_version(),
+        "machine": machine_description(),
+        "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC"),
+        "command": " ".join(command if command is not None else sys.argv),
+    }
+
+
+
+def machine_description() -> str:
+    """CPU model, logical cores, Python version and OS of this machine."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} logical cores, Python {platform.python_version()}, {platform.system()}"

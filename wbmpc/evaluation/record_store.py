@@ -1,0 +1,79 @@
+"""Files of a run on disk: the record store (``trials.jsonl``) and atomic writes of outputs.
+
+:class:`RecordStore` appends each record to ``trials.jsonl`` as it arrives (flushed and
+fsynced), and on ``resume`` reads back the records already there, tolerating a truncated last
+line, so a killed run loses at most the trials that were running. Tables and reports are written
+through a temporary file and a rename, so a reader never sees half of one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import pandas as pd
+
+__all__ = ["RecordStore", "write_text_atomic", "write_csv_atomic"]
+
+
+class RecordStore:
+    """``trials.jsonl``: one JSON record per line, appended and flushed as trials finish."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+
+    def read(self) -> list[dict]:
+        """Records on file; a truncated or corrupt line (a run killed mid-write) is skipped."""
+        if not self.path.exists():
+            return []
+        records = []
+        with open(self.path, encoding="utf-8") as f:
+            for line in f:
+                line = line.strip()
+                if not line:
+                    continue
+                try:
+                    records.append(json.loads(line))
+                except json.JSONDecodeError:
+                    continue
+        return records
+
+    def reset(self, keep: list[dict]) -> None:
+        """Rewrite the file with only ``keep`` (atomically), dropping any truncated tail."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_suffix(".jsonl.tmp")
+        with open(tmp, "w", encoding="utf-8") as f:
+            for record in keep:
+                f.write(json.dumps(record) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.path)
+
+    def append(self, record: dict) -> None:
+        with open(self.path, "a", encoding="utf-8") as f:
+            f.write(json.dumps(record) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def write_csv_atomic(table: pd.DataFrame, path: Path) -> None:
+    """Write a CSV through a temporary file and a rename, so a reader never sees half of it."""
+    write_text_atomic(table.to_csv(index=False, float_format="%.10g"), path)
+
+
+def write_text_atomic(text: str, path: Path) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; a report is not
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)

@@ -1,0 +1,144 @@
+"""Outputs of a run: table1.csv, report.md (Table I, timing, provenance), plots/, configs.json,
+provenance.json.
+
+Everything is derived from the trial records, so ``wbmpc report DIR`` rebuilds it from
+``DIR/trials.jsonl`` and ``DIR/configs.json`` alone.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .config import ExperimentConfig, config_hash
+from .evaluate import check_gates, table_from_records, timing_summary
+from .provenance import provenance
+from .record_store import RecordStore, write_csv_atomic, write_text_atomic
+
+__all__ = ["write_outputs", "rebuild_report"]
+
+def _fmt(value, scale=1.0, digits=3) -> str:
+    if value is None or (isinstance(value, float) and not np.isfinite(value)):
+        return "–"
+    return f"{value * scale:.{digits}f}"
+
+
+def _table1_markdown(table: pd.DataFrame) -> str:
+    lines = ["| trajectory | solver | seed | μ pos [mm] | σ pos [mm] | μ rot [°] | σ rot [°] | max pos [mm] | status |",
+             "|---|---|---|---:|---:|---:|---:|---:|---|"]
+    for _, r in table.iterrows():
+        lines.append(f"| {r['trajectory']} | {r['solver']} | {r['seed']} | {_fmt(r['mu_pos_m'], 1e3)} | "
+                     f"{_fmt(r['sigma_pos_m'], 1e3)} | {_fmt(r['mu_rot_deg'])} | {_fmt(r['sigma_rot_deg'])} | "
+                     f"{_fmt(r['max_pos_m'], 1e3)} | {r['status']} |")
+    return "\n".join(lines)
+
+
+def _timing_markdown(records: list[dict]) -> str:
+    lines = ["| solver | trials | MPC step median [ms] | MPC step p95 [ms] | QP median [ms] | QP failures |",
+             "|---|---:|---:|---:|---:|---:|"]
+    by_solver: dict[str, list[dict]] = {}
+    for r in records:
+        by_solver.setdefault(r["solver"], []).append(r)
+    for solver, group in by_solver.items():
+        timing = timing_summary(group)
+        failures = sum(int(r.get("qp_failures") or 0) for r in group)
+        lines.append(f"| {solver} | {len(group)} | {_fmt(timing['mpc_step_ms_median'])} | "
+                     f"{_fmt(timing['mpc_step_ms_p95'])} | {_fmt(timing['qp_ms_median'])} | {failures} |")
+    return "\n".join(lines)
+
+
+def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failures: list[str],
+                     prov: dict) -> str:
+    table = table_from_records(records)
+    out = ["# wbmpc evaluation report", ""]
+    for name in dict.fromkeys(table["config"]):
+        rows = table[table["config"] == name]
+        out += [f"## Table I: {name}", "",
+                "Mean (μ) and standard deviation (σ) of the end-effector position and rotation "
+                "errors over the recorded poses of each trajectory (the paper's Table I).", "",
+                _table1_markdown(rows), ""]
+    bad = table[table["status"] != "ok"]
+    if len(bad):
+        out += ["## Trials that did not complete", ""]
+        for _, r in bad.iterrows():
+            record = next(x for x in records if x["trajectory"] == r["trajectory"]
+                          and x["solver"] == r["solver"] and x["seed"] == r["seed"]
+                          and x["config"] == r["config"])
+            first = (record.get("error") or "").strip().splitlines()
+            out.append(f"- {r['config']}/{r['trajectory']}/{r['solver']}/seed {r['seed']}: "
+                       f"**{r['status']}** {first[0] if first else ''}")
+        out.append("")
+    out += ["## Gates", ""]
+    out += [f"- FAILED: {m}" for m in gate_failures] or ["- all gates passed"]
+    out += ["", "## Solver timing", "",
+            "Wall-clock time of each MPC update on the machine below (medians and 95th "
+            "percentiles over every update of the solver's trials).", "", _timing_markdown(records), ""]
+    out += ["## Provenance", "",
+            f"- wbmpc {prov['wbmpc']}, git commit {prov['git_commit']}",
+            "- " + ", ".join(f"{k} {v}" for k, v in prov["versions"].items() if v),
+            "- QP backends: " + (", ".join(f"{k} ({v})" for k, v in prov["backends"].items()) or "none"),
+            f"- Python {prov['python']}; machine: {prov['machine']}",
+            f"- date: {prov['date']}",
+            f"- command: `{prov['command']}`", ""]
+    out += ["| config | file | config hash | seeds | solvers | plant |", "|---|---|---|---|---|---|"]
+    for h, c in configs.items():
+        paths = sorted({r["config_path"] for r in records if r["config_hash"] == h})
+        solvers = sorted({r["solver"] for r in records if r["config_hash"] == h})
+        sims = sorted({r["sim"] for r in records if r["config_hash"] == h})
+        out.append(f"| {c['name']} | {', '.join(paths)} | `{h}` | {list(c['simulation']['seeds'])} | "
+                   f"{', '.join(solvers)} | {', '.join(sims)} |")
+    return "\n".join(out) + "\n"
+
+
+def write_outputs(out_dir: Path, records: list[dict], configs: list[ExperimentConfig],
+                  command: list[str] | None = None, plots: bool = True,
+                  prov: dict | None = None) -> dict:
+    """Write table1.csv, configs.json, provenance.json, report.md and plots/ for ``records``.
+
+    ``prov``: the provenance of the run (default: this process's, see :func:`provenance`).
+    """
+    out_dir = Path(out_dir)
+    table = table_from_records(records)
+    write_csv_atomic(table, out_dir / "table1.csv")
+    recorded = {r["config"]: r["config_hash"] for r in records}  # keep the run's own hashes
+    config_map = {recorded.get(c.name, config_hash(c)): c.model_dump(mode="json") for c in configs}
+    write_text_atomic(json.dumps(config_map, indent=1, sort_keys=True), out_dir / "configs.json")
+    gate_failures = []
+    for c in configs:
+        gate_failures += check_gates(c, table)
+    prov = prov or provenance(command)
+    write_text_atomic(json.dumps(prov, indent=1), out_dir / "provenance.json")
+    write_text_atomic(_report_markdown(records, config_map, gate_failures, prov), out_dir / "report.md")
+    written = {"table1": out_dir / "table1.csv", "report": out_dir / "report.md", "plots": []}
+    if plots:
+        from .plots import plot_base_collision, plot_records
+        written["plots"] = plot_records(records, out_dir / "plots")
+        for c in configs:
+            written["plots"].append(plot_base_collision(c, out_dir / "plots"))
+    return written
+
+
+def rebuild_report(out_dir: Path, command: list[str] | None = None, plots: bool = True):
+    """Rebuild every output of ``out_dir`` from its trials.jsonl and configs.json.
+
+    Returns ``(records, configs, gate_failures)``.
+    """
+    out_dir = Path(out_dir)
+    records = RecordStore(out_dir / "trials.jsonl").read()
+    config_map = json.loads((out_dir / "configs.json").read_text()) if (out_dir / "configs.json").exists() else {}
+    configs = [ExperimentConfig.model_validate(c) for c in config_map.values()]
+    known = set(config_map)  # the hashes the run wrote (robust to later schema additions)
+    records = [r for r in records if r.get("config_hash") in known]
+    records.sort(key=lambda r: r.get("index", 0))
+    prov = None
+    if (out_dir / "provenance.json").exists():  # keep the run's own provenance
+        prov = json.loads((out_dir / "provenance.json").read_text())
+        rebuilt = provenance(command)
+        prov["date"] = prov["date"].split(" (report rebuilt")[0] + f" (report rebuilt {rebuilt['date']})"
+    write_outputs(out_dir, records, configs, command, plots=plots, prov=prov)
+    table = table_from_records(records)
+    gate_failures = [m for c in configs for m in check_gates(c, table)]
+    return records, configs, gate_failures

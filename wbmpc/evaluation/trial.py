@@ -1,0 +1,118 @@
+"""One trial from a config: build the plant and the controller, run the closed loop, score it."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model.lie import heading_rotation
+from ..model.robot import Robot, load_robot
+from ..sim import run_closed_loop
+from .builders import build_controller, build_monitor, build_plant, build_recorder, build_reference
+from .config import ExperimentConfig, TrajectoryConfig
+from .statistics import tracking_errors
+
+__all__ = ["TrialResult", "run_trial", "heading_frame"]
+
+
+@dataclass
+class TrialResult:
+    """What one closed-loop trial produced, scored.
+
+    Attributes:
+        trajectory, solver: Identify the trial.
+        status: ``ok`` or the reason it did not complete (see
+            :class:`~wbmpc.sim.closed_loop.ClosedLoopResult`).
+        record_times: (M,) times of the recorded poses [s].
+        position_errors: (M,) [m]; rotation_errors: (M,) [deg].
+        ee_positions, reference_positions: (M, 3) recorded (true) and desired positions [m].
+        ee_positions_est: (M, 3) end-effector positions of the state estimate the MPC had [m].
+        update_ms, linearize_ms, solve_ms: Wall time of each MPC update [ms].
+        qp_ms: Part of solve_ms spent in the LQ subproblem solves (see :class:`~wbmpc.control.Plan`).
+        qp_failures: Updates whose solve failed (the previous plan was kept).
+        sim_time_s: Simulated duration [s]; wall_time_s: wall-clock duration [s].
+        heading_frame: (4, 3) origin [m] and axes (rows: forward, left, up) of the frame the
+            trajectory was commanded in (the initial end-effector position and base heading);
+            the wall plane of the airbrush lines is spanned by its left and up axes.
+        extra_metrics: Validation figures (estimate errors, clearance, realtime factor, pitch,
+            estimation profile), JSON-able.
+    """
+
+    trajectory: str
+    solver: str
+    status: str
+    record_times: np.ndarray
+    position_errors: np.ndarray
+    rotation_errors: np.ndarray
+    ee_positions: np.ndarray
+    reference_positions: np.ndarray
+    update_ms: np.ndarray
+    linearize_ms: np.ndarray
+    solve_ms: np.ndarray
+    qp_ms: np.ndarray
+    qp_failures: int
+    sim_time_s: float
+    wall_time_s: float
+    heading_frame: np.ndarray = field(default_factory=lambda: np.eye(4, 3))
+    ee_positions_est: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    extra_metrics: dict = field(default_factory=dict)
+
+
+def heading_frame(robot: Robot, x0: np.ndarray) -> np.ndarray:
+    """(4, 3): the initial end-effector position, then the heading axes as rows."""
+    return np.vstack((robot.end_effector_placement(x0).translation, heading_rotation(x0).T))
+
+
+def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: str,
+              robot: Robot | None = None, seed: int | None = None,
+              sim: str | None = None, gui: bool = False, until_s: float | None = None) -> TrialResult:
+    """Run one trajectory in closed loop and score it (Table I).
+
+    ``sim`` is the plant, ``kinematic`` (exact integration of the MPC's own model, no noise)
+    or ``pybullet`` (physics, state estimation with the config's noise profile); default:
+    the config's engine. ``seed`` seeds the noise (default: the config's first seed).
+    ``until_s``: stop after this much simulated time [s] (benchmarks); a trial cut before
+    its last recorded pose has status ``truncated`` and is scored over the poses it reached.
+    """
+    wall0 = time.perf_counter()
+    seed = config.simulation.seeds[0] if seed is None else seed
+    robot = robot or load_robot(config.robot)
+    plant = build_plant(config, robot, sim, seed, gui)
+    try:
+        x0 = plant.reset(robot.initial_configuration())
+        reference = build_reference(trajectory, robot, x0)
+        controller = build_controller(config, robot, reference, solver)
+        monitor = build_monitor(config, robot)
+        loop = run_closed_loop(controller, plant, reference, build_recorder(config, reference, robot),
+                               monitor, config.mpc.rate_hz, config.mpc.policy_rate_hz,
+                               apply_after_compute=config.simulation.apply_after_compute,
+                               until_s=until_s)
+    finally:
+        plant.close()
+
+    rec = loop.recorder
+    times = rec.times[:rec.count]
+    pos_err, rot_err, ee_pos, ref_pos = tracking_errors(robot, reference, times, rec.true_states[:rec.count])
+    est_pos, est_rot, ee_est, _ = tracking_errors(robot, reference, times, rec.measured_states[:rec.count])
+    wall = time.perf_counter() - wall0
+    noise = plant.estimator.profile.name if plant.estimator is not None else "ideal"
+    metrics = {
+        "mu_pos_est_m": float(np.mean(est_pos)) if len(est_pos) else float("nan"),
+        "mu_rot_est_deg": float(np.mean(est_rot)) if len(est_rot) else float("nan"),
+        **monitor.collision_metrics(),
+        "realtime_factor": loop.sim_time_s / wall if wall > 0 else float("nan"),
+        "max_base_pitch_deg": monitor.max_pitch_deg,
+        "noise": noise,
+    }
+    timing = loop.timings_ms
+    return TrialResult(
+        trajectory=trajectory.name, solver=solver, status=loop.status,
+        record_times=times, position_errors=pos_err, rotation_errors=rot_err,
+        ee_positions=ee_pos, reference_positions=ref_pos,
+        update_ms=timing[:, 0], linearize_ms=timing[:, 1], solve_ms=timing[:, 2],
+        qp_ms=timing[:, 3], qp_failures=loop.qp_failures, sim_time_s=loop.sim_time_s,
+        wall_time_s=wall, heading_frame=heading_frame(robot, loop.x0), ee_positions_est=ee_est,
+        extra_metrics=metrics,
+    )

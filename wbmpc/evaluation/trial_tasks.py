@@ -1,0 +1,153 @@
+"""Trials as units of batch work: tasks, their resume keys, and the records they produce.
+
+A :class:`TrialTask` is one (config, trajectory, solver, seed, plant). :func:`run_task` runs it
+and returns a JSON-able *record*: the Table I row plus the time series the plots need. A task
+that raises gives a record with status ``error``; this is the layer that catches broadly (the
+executors of :mod:`wbmpc.evaluation.executors` turn a crashed process into a ``crashed`` record).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import traceback
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import ExperimentConfig, config_hash
+from .statistics import median_p95, table1_statistics
+
+__all__ = ["TrialTask", "make_tasks", "run_task", "failed_record", "task_key", "trial_hash"]
+
+
+@dataclass(frozen=True)
+class TrialTask:
+    """One closed-loop trial to run.
+
+    Attributes:
+        config: The validated config (paths already resolved).
+        config_path: Where it came from (for reports).
+        trajectory, solver, seed, sim: What to run.
+        index: Position in the batch (tables are sorted by it, whatever the finishing order).
+    """
+
+    config: ExperimentConfig
+    config_path: str
+    trajectory: str
+    solver: str
+    seed: int
+    sim: str
+    index: int
+    gui: bool = False
+
+    @property
+    def config_hash(self) -> str:
+        return config_hash(self.config)
+
+    @property
+    def key(self) -> str:
+        return task_key(trial_hash(self.config, self.trajectory), self.trajectory, self.solver,
+                        self.seed, self.sim)
+
+
+def trial_hash(config: ExperimentConfig, trajectory: str) -> str:
+    """Short hash of everything in ``config`` that can change the trial of ``trajectory``.
+
+    The config's canonical JSON without what the trial key names separately or what cannot
+    change a trial: the other trajectories, the solver list, the seed list, the plant
+    (``simulation.engine``), the gates and the description. So adding a trajectory, a solver
+    or a seed to a config, or tightening a gate, keeps the recorded trials valid for
+    ``--resume``; changing a weight or the trajectory itself does not.
+    """
+    data = config.model_dump(mode="json")
+    for field in ("solvers", "gates", "description"):
+        data.pop(field, None)
+    data["simulation"].pop("seeds", None)
+    data["simulation"].pop("engine", None)
+    data["trajectories"] = [t for t in data["trajectories"] if t["name"] == trajectory]
+    blob = json.dumps(data, sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()[:12]
+
+
+def task_key(trial_hash_: str, trajectory: str, solver: str, seed: int, sim: str) -> str:
+    """Identity of a trial for ``--resume``: same trial hash (:func:`trial_hash`), trajectory,
+    solver, seed and plant."""
+    return f"{trial_hash_}/{trajectory}/{solver}/{seed}/{sim}"
+
+
+def make_tasks(configs: list[tuple[str, ExperimentConfig]], solvers: list[str] | None = None,
+               sim: str | None = None) -> list[TrialTask]:
+    """Every trajectory x solver x seed of every config (``solvers`` overrides the configs')."""
+    tasks = []
+    for path, config in configs:
+        engine = sim or config.simulation.engine
+        for trajectory in config.trajectories:
+            for solver in solvers or config.solvers:
+                for seed in config.simulation.seeds:
+                    tasks.append(TrialTask(config, str(path), trajectory.name, solver, int(seed),
+                                           engine, len(tasks)))
+    return tasks
+
+
+def _base_record(task: TrialTask) -> dict:
+    return {"key": task.key, "index": task.index, "config": task.config.name,
+            "config_path": task.config_path, "config_hash": task.config_hash,
+            "robot": task.config.robot, "trajectory": task.trajectory, "solver": task.solver,
+            "seed": task.seed, "sim": task.sim}
+
+
+def failed_record(task: TrialTask, status: str, error: str) -> dict:
+    """Record of a trial that produced no result (``error``, ``crashed``)."""
+    record = _base_record(task)
+    record.update({"status": status, "error": error, "qp_failures": 0,
+                   **table1_statistics(np.array([]), np.array([])), "series": None})
+    return record
+
+
+def run_task(task: TrialTask) -> dict:
+    """Run one trial and return its record (never raises).
+
+    BLAS runs single-threaded inside a trial: trials are the unit of parallelism, and two
+    trials whose dense QP backends each spread OpenBLAS over every core slow each other down
+    about 2x (daqp at N = 20: 9.5 ms per update with two trials at once, 4.9 ms with one BLAS
+    thread each, 4.9 ms alone). The record's ``blas_threads`` says what the trial ran with.
+    """
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from .trial import run_trial
+
+    try:
+        config = task.config
+        trajectory = next(t for t in config.trajectories if t.name == task.trajectory)
+        with threadpool_limits(limits=1, user_api="blas"):
+            blas_threads = max((pool["num_threads"] for pool in threadpool_info()
+                                if pool["user_api"] == "blas"), default=1)
+            trial = run_trial(config, trajectory, task.solver, seed=task.seed, sim=task.sim,
+                              gui=task.gui)
+    except Exception as err:  # the batch layer: a failed trial is a record, not a crash
+        return failed_record(task, "error", f"{type(err).__name__}: {err}\n{traceback.format_exc()}")
+    record = _base_record(task)
+    step_median, step_p95 = median_p95(trial.update_ms)
+    qp_median, _ = median_p95(trial.qp_ms)
+    record.update({
+        "status": trial.status, "error": "",
+        **table1_statistics(trial.position_errors, trial.rotation_errors),
+        "qp_failures": int(trial.qp_failures),
+        "mpc_step_ms_median": step_median, "mpc_step_ms_p95": step_p95, "qp_ms_median": qp_median,
+        **trial.extra_metrics,
+        "sim_time_s": trial.sim_time_s, "wall_time_s": trial.wall_time_s,
+        "blas_threads": int(blas_threads),
+        "series": {
+            "time_s": trial.record_times[:len(trial.position_errors)].tolist(),
+            "position_error_m": trial.position_errors.tolist(),
+            "rotation_error_deg": trial.rotation_errors.tolist(),
+            "ee_position_m": trial.ee_positions.tolist(),
+            "reference_position_m": trial.reference_positions.tolist(),
+            "ee_position_est_m": trial.ee_positions_est.tolist(),
+            "heading_frame": trial.heading_frame.tolist(),
+            "update_ms": np.round(trial.update_ms, 4).tolist(),
+            "qp_ms": np.round(trial.qp_ms, 4).tolist(),
+        },
+    })
+    return record

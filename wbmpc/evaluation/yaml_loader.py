@@ -1,0 +1,188 @@
+"""Reading a YAML task config: strict YAML, every problem of a file at once, FILE:LINE:COL.
+
+The YAML loader rejects duplicate keys and reads scientific notation such as ``1e-3`` as a
+number (plain YAML 1.1 reads it as a string). Validation errors of the schema
+(:mod:`wbmpc.evaluation.config`) are reported as ``FILE:LINE:COL: dotted.path: message``.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+from pydantic import ValidationError
+
+from ..errors import ConfigError
+from .config import ExperimentConfig
+
+__all__ = ["ConfigFile", "load_config_file", "load_config"]
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate keys and reads 1e-3 as a float."""
+
+
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:\d+\.\d*|\.\d+|\d+)[eE][-+]?\d+$"),
+    list("-+0123456789."),
+)
+
+
+def _construct_mapping(loader, node, deep=False):
+    seen = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            mark = key_node.start_mark
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r} (first at line {seen[key] + 1})", mark)
+        seen[key] = key_node.start_mark.line
+    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+@dataclass
+class ConfigFile:
+    """A validated config with where it came from.
+
+    Attributes:
+        path: The YAML file.
+        config: The validated config (relative paths resolved against the file's folder).
+        positions: ``(line, column)`` (1-based) of each value, by its path of keys / indices.
+        mappings: The paths whose values are mappings.
+    """
+
+    path: Path
+    config: ExperimentConfig
+    positions: dict[tuple, tuple[int, int]]
+    mappings: frozenset = frozenset()
+
+    def location(self, loc: tuple) -> str:
+        """``FILE:LINE:COL: dotted.path`` of the longest known prefix of ``loc``."""
+        return _location(self.path, self.positions, loc, self.mappings)
+
+
+def _node_positions(node, path=(), out=None, keys=None, mappings=None):
+    """Positions of every value node, of every mapping key (``keys``), and the mapping paths."""
+    out = {} if out is None else out
+    keys = {} if keys is None else keys
+    mappings = set() if mappings is None else mappings
+    out[path] = (node.start_mark.line + 1, node.start_mark.column + 1)
+    if isinstance(node, yaml.MappingNode):
+        mappings.add(path)
+        for key_node, value_node in node.value:
+            sub = path + (key_node.value,)
+            keys[sub] = (key_node.start_mark.line + 1, key_node.start_mark.column + 1)
+            _node_positions(value_node, sub, out, keys, mappings)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            _node_positions(item, path + (i,), out, keys, mappings)
+    return out, keys, mappings
+
+
+def _location(path: Path, positions: dict, loc: tuple, mappings: frozenset = frozenset()) -> str:
+    """``FILE:LINE:COL: dotted.path`` for a pydantic error location (or any key path).
+
+    The dotted path keeps the elements of ``loc`` that exist in the file, plus one missing
+    key of a mapping (a required field that is absent); pydantic's union tags (``int``,
+    ``function-after[...]``) after a scalar are dropped.
+    """
+    real: list = []
+    for part in loc:
+        candidate = tuple(real) + (part,)
+        if candidate in positions:
+            real.append(part)
+            continue
+        if isinstance(part, str) and (tuple(real) in mappings or not real):
+            real.append(part)  # a key absent from a mapping of the file
+        break
+    dotted = ".".join(str(p) for p in real) or "(top level)"
+    prefix = tuple(real)
+    while prefix and prefix not in positions:
+        prefix = prefix[:-1]
+    line, col = positions.get(prefix, (1, 1))
+    return f"{path}:{line}:{col}: {dotted}"
+
+
+def _resolve_paths(raw: dict, folder: Path) -> dict:
+    """Relative file paths of the config (a robot given as a path) against its folder."""
+    robot = raw.get("robot")
+    if isinstance(robot, str) and (robot.endswith((".yaml", ".yml")) or "/" in robot):
+        candidate = Path(robot)
+        if not candidate.is_absolute():
+            raw = dict(raw, robot=str((folder / candidate).resolve()))
+    return raw
+
+
+def load_config_file(path: str | Path) -> ConfigFile:
+    """Read and validate a task config, keeping the position of every value.
+
+    Raises:
+        ConfigError: listing every problem of the file as ``FILE:LINE:COL: dotted.path: message``.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError([(str(path), "config file not found")])
+    if not path.is_file():
+        raise ConfigError([(str(path), "not a file")])
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError([(str(path), f"cannot read: {err}")]) from err
+    loader = _StrictLoader(text)
+    try:
+        node = loader.get_single_node()
+        raw = loader.construct_document(node) if node is not None else None
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None) or getattr(err, "context_mark", None)
+        loc = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else f"{path}:1:1"
+        problem = getattr(err, "problem", None) or str(err)
+        raise ConfigError([(f"{loc}: (yaml)", f"malformed YAML: {problem}")]) from err
+    finally:
+        loader.dispose()
+    if raw is None:
+        raise ConfigError([(f"{path}:1:1: (top level)", "empty config file")])
+    if not isinstance(raw, dict):
+        raise ConfigError([(f"{path}:1:1: (top level)",
+                            f"the top level must be a mapping, not {type(raw).__name__}")])
+    values, keys, mappings = _node_positions(node)
+    raw = _resolve_paths(raw, path.parent)
+    try:
+        config = ExperimentConfig.model_validate(raw)
+    except ValidationError as err:
+        issues = []
+        for e in err.errors():
+            loc = tuple(e["loc"])
+            positions = keys if e["type"] == "extra_forbidden" else values
+            where = _location(path, {**values, **positions}, loc, frozenset(mappings))
+            issues.append((where, _message(e)))
+        raise ConfigError(issues) from err
+    return ConfigFile(path, config, values, frozenset(mappings))
+
+
+def _message(error: dict) -> str:
+    kind, msg = error["type"], error["msg"]
+    if kind == "extra_forbidden":
+        return "unknown key"
+    if kind == "missing":
+        if error["loc"] and isinstance(error["loc"][-1], int):
+            return f"too few items (item {error['loc'][-1]} is missing)"
+        return "required key missing"
+    if kind in ("finite_number",):
+        return "must be a finite number (NaN and infinities are rejected)"
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    value = error.get("input")
+    if kind not in ("missing",) and not isinstance(value, (dict, list)):
+        return f"{msg} (got {value!r})"
+    return msg
+
+
+def load_config(path: str | Path) -> ExperimentConfig:
+    """Read and validate a task config (see :func:`load_config_file`)."""
+    return load_config_file(path).config

@@ -1,0 +1,17 @@
+"""Where the controller runs: the Plant protocol, the kinematic and PyBullet plants, state
+estimation, coal collision checks, and the one closed loop over any plant."""
+
+from .closed_loop import ClosedLoopResult, run_closed_loop
+from .collision_checker import CollisionChecker
+from .estimator import PROFILES, NoiseProfile, StateEstimator
+from .kinematic_plant import KinematicPlant
+from .plant import Plant, PlantSample, period_us
+from .recorder import Recorder
+from .trial_monitor import TrialMonitor
+
+#: Names of the plants (``simulation.engine``, ``--sim``); the PyBullet plant is imported on use.
+PLANT_NAMES = ("kinematic", "pybullet")
+
+__all__ = ["Plant", "PlantSample", "period_us", "PLANT_NAMES", "KinematicPlant", "NoiseProfile",
+           "PROFILES", "StateEstimator", "CollisionChecker", "TrialMonitor", "Recorder",
+           "ClosedLoopResult", "run_closed_loop"]

@@ -1,0 +1,131 @@
+"""The closed loop, once for every plant: MPC, affine policy, physics and recorder at their rates.
+
+Simulated time is integer microseconds and ticks at the plant's physics period ``step_us``; the
+MPC replans every ``1/mpc_rate_hz`` s and the affine policy is evaluated every
+``1/policy_rate_hz`` s of *simulated* time, whatever the wall-clock cost of a solve (that cost is
+measured and reported, not slept), so a trial is a deterministic function of what it is given.
+
+At each tick ``t``, in order:
+
+1. the true state is read (a non-finite state ends the trial as ``diverged``);
+2. if the MPC, the policy or the recorder needs it, **one** measurement is taken and shared by
+   all three (a real estimator publishes one state per instant);
+3. MPC tick: replan from the measurement (the plan is used at once, or, with
+   ``apply_after_compute``, after its measured compute time rounded up to whole ticks);
+4. policy tick: the affine policy's input is commanded and the monitor checks the true state;
+5. every requested record time up to ``t`` is sampled from the plant (the last step's motion);
+6. the plant advances one physics step.
+
+The loop takes built objects (controller, plant, reference, recorder, monitor); building them
+from a config is the job of :mod:`wbmpc.evaluation.builders`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..control.mpc import ModelPredictiveController
+from ..tasks.reference import Trajectory
+from .plant import Plant, period_us
+from .recorder import Recorder
+from .trial_monitor import TrialMonitor
+
+__all__ = ["ClosedLoopResult", "run_closed_loop"]
+
+
+@dataclass
+class ClosedLoopResult:
+    """What one closed-loop run produced (unscored).
+
+    Attributes:
+        status: ``ok``; ``collision`` (the monitor saw contact); ``diverged`` (a non-finite
+            state, or the run ended before its last record); ``truncated`` (stopped by
+            ``until_s`` before the last record).
+        x0: True state at time 0 (nq,).
+        recorder: The recorded samples.
+        timings_ms: (updates, 4) wall time [ms] of each MPC update: the whole update, its
+            linearisation, its solve and the QP part of the solve.
+        qp_failures: Updates whose solve failed (the previous plan was kept).
+        sim_time_s: Simulated duration [s]; wall_time_s: wall-clock duration of the loop [s].
+    """
+
+    status: str
+    x0: np.ndarray
+    recorder: Recorder
+    timings_ms: np.ndarray
+    qp_failures: int
+    sim_time_s: float
+    wall_time_s: float
+
+
+def run_closed_loop(controller: ModelPredictiveController, plant: Plant, reference: Trajectory,
+                    recorder: Recorder, monitor: TrialMonitor, mpc_rate_hz: float,
+                    policy_rate_hz: float, apply_after_compute: bool = False,
+                    until_s: float | None = None) -> ClosedLoopResult:
+    """Run ``controller`` against ``plant`` from time 0 to the end of ``reference``.
+
+    The plant must be reset (its state at time 0 is where the loop starts). ``until_s``: stop
+    after this much simulated time [s] (benchmarks).
+
+    Raises:
+        ValueError: a rate without a whole-microsecond period, or one whose period is not a
+            multiple of the plant's physics step.
+    """
+    wall0 = time.perf_counter()
+    step_us = plant.step_us
+    mpc_us = period_us(mpc_rate_hz, "mpc.rate_hz")
+    policy_us = period_us(policy_rate_hz, "mpc.policy_rate_hz")
+    if mpc_us % step_us or policy_us % step_us:
+        raise ValueError(f"the MPC and policy periods ({mpc_us}, {policy_us} µs) must be multiples "
+                         f"of the {plant.name} plant's physics step ({step_us} µs)")
+    t_end = reference.t_end if until_s is None else min(reference.t_end, until_s)
+    n_ticks = int(math.ceil(t_end * 1e6 / step_us))
+
+    x0 = plant.true_state().copy()
+    plan = controller.reset(0.0, plant.measured_state())
+    policy = controller.affine_policy(plan)
+    updates: list[tuple[float, float, float, float]] = []
+    pending: list[tuple[int, object]] = []  # (tick it applies at, plan) with apply_after_compute
+    status = "ok"
+    for tick in range(n_ticks + 1):
+        t_us = tick * step_us
+        t = t_us * 1e-6
+        x_true = plant.true_state()
+        if not np.all(np.isfinite(x_true)):
+            status = "diverged"
+            break
+        mpc_tick = t_us % mpc_us == 0 and tick > 0
+        policy_tick = t_us % policy_us == 0
+        if mpc_tick or policy_tick or recorder.due(t):
+            x_measured = plant.measured_state()
+        if mpc_tick:
+            tic = time.perf_counter()
+            new_plan = controller.update(t, x_measured)
+            elapsed = time.perf_counter() - tic
+            updates.append((elapsed, new_plan.linearize_s, new_plan.solve_s, new_plan.qp_s))
+            if apply_after_compute:
+                pending.append((tick + int(math.ceil(elapsed * 1e6 / step_us)), controller.plan))
+            else:
+                policy.plan = controller.plan
+        while pending and pending[0][0] <= tick:
+            policy.plan = pending.pop(0)[1]
+        if policy_tick:
+            plant.command(policy(t, x_measured))
+            monitor.check(x_true)
+        while recorder.due(t):
+            recorder.record(plant.sample(recorder.next_target))
+        plant.advance_to(t_us + step_us)
+    if status == "ok" and not (recorder.finite and np.all(np.isfinite(plant.true_state()))):
+        status = "diverged"
+    if status == "ok" and not recorder.complete:
+        status = "truncated" if t_end < reference.t_end else "diverged"
+    if status == "ok" and monitor.collided:
+        status = "collision"
+    timings = np.array(updates) * 1e3 if updates else np.zeros((0, 4))
+    return ClosedLoopResult(status=status, x0=x0, recorder=recorder, timings_ms=timings,
+                            qp_failures=controller.failures, sim_time_s=n_ticks * step_us * 1e-6,
+                            wall_time_s=time.perf_counter() - wall0)

@@ -1,0 +1,112 @@
+"""State-estimation model: what the MPC is told about the robot's state.
+
+The real MabiMobile localises with a visual-inertial tracking camera, whose estimate of the
+base pose is noisy, drifts with the distance travelled and arrives late; the arm's encoders
+are nearly exact. :class:`StateEstimator` turns the plant's true state into such an estimate,
+deterministically for a given seed:
+
+- **latency**: the estimate at time t is built from the true state at ``t - latency``;
+- **drift** (odometry error growing with the distance travelled d [m]): the estimated base
+  displacement is the true one scaled by ``1 + s`` and rotated about the vertical by ``e``,
+  with ``s ~ N(0, drift_per_distance)`` and ``e ~ N(0, drift_yaw_rad)`` drawn once per trial
+  (a position error proportional to d: ~1 % of it at the default profile), plus a planar
+  random walk of ``drift_walk_m`` per sqrt(metre) travelled; the estimated heading turns by
+  ``e * d`` (``e`` per metre travelled);
+- **noise**: white Gaussian noise on the base position (``position_noise_m`` per axis), on
+  the base orientation (``orientation_noise_rad`` per axis, applied as a rotation) and on
+  each encoder (``joint_noise_rad``), drawn at every estimate.
+
+Profiles: ``ideal`` (all zero) and ``default``. Default figures, typical of a tracking camera
+on a slow mobile base (e.g. the Intel RealSense T265 class used on the MabiMobile):
+position noise 2 mm, orientation noise 0.1°, scale/heading drift 1 % of the distance
+travelled, random walk 2 mm/sqrt(m), latency 5 ms; encoder noise 1e-4 rad (17-bit encoders
+are ~5e-5 rad per count).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ..model.lie import base_rotation, yaw_rotation
+
+__all__ = ["NoiseProfile", "PROFILES", "StateEstimator"]
+
+
+@dataclass(frozen=True)
+class NoiseProfile:
+    """Magnitudes of the estimation errors (see the module docstring). Units: m, rad, s.
+
+    ``name`` is what reports call the profile.
+    """
+
+    name: str = "custom"
+    position_noise_m: float = 0.0
+    orientation_noise_rad: float = 0.0
+    drift_per_distance: float = 0.0
+    drift_yaw_rad: float = 0.0
+    drift_walk_m: float = 0.0
+    latency_s: float = 0.0
+    joint_noise_rad: float = 0.0
+
+
+PROFILES = {
+    "ideal": NoiseProfile(name="ideal"),
+    "default": NoiseProfile(name="default", position_noise_m=0.002, orientation_noise_rad=np.deg2rad(0.1),
+                            drift_per_distance=0.01, drift_yaw_rad=0.01, drift_walk_m=0.002,
+                            latency_s=0.005, joint_noise_rad=1e-4),
+}
+
+
+class StateEstimator:
+    """Estimates ``[base position, base quaternion (x, y, z, w), arm q]`` from true states.
+
+    Call :meth:`observe` with the true state at every physics step (in order), then
+    :meth:`estimate` for the estimate at the latest time.
+    """
+
+    def __init__(self, profile: NoiseProfile, seed: int, physics_dt: float, n_arm: int):
+        self.profile = profile
+        self.rng = np.random.default_rng(seed)
+        self.delay_steps = int(round(profile.latency_s / physics_dt))
+        self._buffer: deque = deque(maxlen=self.delay_steps + 1)
+        self.n_arm = n_arm
+        self.scale = 1.0 + self.rng.normal(0.0, profile.drift_per_distance) if profile.drift_per_distance else 1.0
+        self.yaw = self.rng.normal(0.0, profile.drift_yaw_rad) if profile.drift_yaw_rad else 0.0
+        self.rotation = yaw_rotation(self.yaw)
+        self._origin: np.ndarray | None = None
+        self._last: np.ndarray | None = None
+        self.walk = np.zeros(3)
+        self.distance = 0.0
+
+    def observe(self, x_true: np.ndarray) -> None:
+        x = np.asarray(x_true, float).copy()
+        if self._origin is None:
+            self._origin = x[:3].copy()
+            self._last = x[:3].copy()
+        step = float(np.linalg.norm(x[:2] - self._last[:2]))
+        if step > 0 and self.profile.drift_walk_m:
+            self.walk[:2] += self.rng.normal(0.0, self.profile.drift_walk_m * np.sqrt(step), 2)
+        self.distance += step
+        self._last = x[:3].copy()
+        self._buffer.append((x, self.distance))
+
+    def estimate(self) -> np.ndarray:
+        """The estimate of the (delayed) true state, with drift and noise."""
+        x, distance = self._buffer[0]  # the oldest kept state: `latency` ago
+        x = x.copy()
+        p = self.profile
+        displacement = x[:3] - self._origin
+        x[:3] = self._origin + self.scale * (self.rotation @ displacement) + self.walk
+        if p.position_noise_m:
+            x[:3] += self.rng.normal(0.0, p.position_noise_m, 3)
+        R = yaw_rotation(self.yaw * distance) @ base_rotation(x)
+        if p.orientation_noise_rad:
+            R = R @ pin.exp3(self.rng.normal(0.0, p.orientation_noise_rad, 3))
+        x[3:7] = pin.Quaternion(R).coeffs()
+        if p.joint_noise_rad:
+            x[7:] += self.rng.normal(0.0, p.joint_noise_rad, self.n_arm)
+        return x

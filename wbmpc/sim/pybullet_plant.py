@@ -1,0 +1,249 @@
+"""PyBullet plant: the robot as a physical multibody, driven like the real one.
+
+- The same URDF as the MPC's model, with a floating base on a ground plane.
+- The base is driven through its two wheels: a command (v [m/s], omega [rad/s]) becomes wheel
+  speed targets ``(v -+ omega * track / 2) / radius`` (left, right) held by velocity motors
+  with the URDF's effort limits; friction at the wheel contacts does the rest.
+- The castors are passive: frictionless spheres on vertical prismatic joints with a
+  spring-damper (stiffness, damping) applied every physics step, so the base pitches as the
+  arm moves the centre of mass (the reason the MPC estimates the full base pose).
+- Arm joints are velocity-controlled with the URDF's effort limits times ``arm_effort_scale``
+  (the URDF's efforts are rated torques; servo drives deliver peaks of 2-3x rated).
+
+- :meth:`PyBulletPlant.reset` stands the robot on its wheels at the requested planar pose and
+  lets the suspension settle for ``settle_time`` before time 0; the MPC is told the state through
+  a :class:`~wbmpc.sim.estimator.StateEstimator` fed every physics step.
+
+PyBullet reports a link's pose at its centre of mass; :meth:`PyBulletPlant.true_state` converts
+the base to its URDF frame, the frame of the MPC's free-flyer. DIRECT mode (no window) is
+deterministic run to run. The GUI is refused without a display: PyBullet's GUI mode ends the
+process when it cannot open a window.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pinocchio as pin
+import pybullet
+
+from ..errors import WbmpcError
+from ..model.robot import Robot
+from .estimator import PROFILES, StateEstimator
+from .plant import PlantSample, period_us
+
+__all__ = ["PyBulletPlant", "gui_available"]
+
+
+def gui_available() -> bool:
+    """Whether a display is there for PyBullet's GUI (X11 or Wayland)."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+class PyBulletPlant:
+    """The robot in PyBullet at a fixed physics rate.
+
+    Attributes:
+        physics_dt: Physics step [s]; ``step_us`` the same in µs.
+        time_us: Simulated time [µs] since :meth:`reset` (settling happens before 0).
+        client: PyBullet client id (one per plant; closed by :meth:`close`).
+        body: The robot's body id.
+        estimator: What the MPC is told (default: exact measurements).
+        settle_time: Suspension settling before time 0 [s].
+    """
+
+    name = "pybullet"
+
+    def __init__(self, robot: Robot, physics_hz: float = 1000.0, gui: bool = False,
+                 suspension_stiffness: float = 50000.0, suspension_damping: float = 4000.0,
+                 wheel_friction: float = 1.0, arm_effort_scale: float = 1.0,
+                 base_acceleration_limit: float | None = None,
+                 estimator: StateEstimator | None = None, settle_time: float = 1.0):
+        if gui and not gui_available():
+            raise WbmpcError("--gui needs a display (DISPLAY is not set); PyBullet's GUI would "
+                             "end the process. Run without --gui (DIRECT mode).")
+        if robot.spec.base.wheel_joints is None:
+            raise WbmpcError(f"robot {robot.spec.name!r} names no wheel_joints; the PyBullet "
+                             "plant drives the base through its wheels")
+        if robot.spec.arm is not None:
+            raise WbmpcError(f"robot {robot.spec.name!r}: the PyBullet plant needs a single-URDF robot")
+        self.robot = robot
+        self.step_us = period_us(physics_hz, "simulation.physics_hz")
+        self.physics_dt = 1.0 / physics_hz
+        self.time_us = 0
+        self.settle_time = float(settle_time)
+        self.estimator = estimator or StateEstimator(PROFILES["ideal"], 0, self.physics_dt, robot.n_arm)
+        self._last_measurement: np.ndarray | None = None
+        self.client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
+        c = self.client
+        pybullet.resetSimulation(physicsClientId=c)
+        pybullet.setGravity(0, 0, -9.81, physicsClientId=c)
+        pybullet.setTimeStep(self.physics_dt, physicsClientId=c)
+        pybullet.setPhysicsEngineParameter(numSolverIterations=20, physicsClientId=c)
+        plane = pybullet.createCollisionShape(pybullet.GEOM_PLANE, physicsClientId=c)
+        self.ground = pybullet.createMultiBody(0, plane, physicsClientId=c)
+        pybullet.changeDynamics(self.ground, -1, lateralFriction=1.0, physicsClientId=c)
+        urdf = str(robot.urdf_path)
+        if not os.path.isfile(urdf):
+            raise WbmpcError(f"URDF not found: {urdf}")
+        try:
+            self.body = pybullet.loadURDF(urdf, [0, 0, 0.0], flags=pybullet.URDF_USE_INERTIA_FROM_FILE | pybullet.URDF_USE_IMPLICIT_CYLINDER,
+                                          physicsClientId=c)
+        except pybullet.error as err:
+            raise WbmpcError(f"PyBullet cannot load {urdf}: {err}") from err
+        self.joint_index = {}
+        self.link_index = {pybullet.getBodyInfo(self.body, physicsClientId=c)[0].decode(): -1}
+        for j in range(pybullet.getNumJoints(self.body, physicsClientId=c)):
+            info = pybullet.getJointInfo(self.body, j, physicsClientId=c)
+            self.joint_index[info[1].decode()] = j
+            self.link_index[info[12].decode()] = j
+        spec = robot.spec
+        self.arm = [self.joint_index[n] for n in spec.arm_joints]
+        self.arm_effort = arm_effort_scale * np.array(
+            [pybullet.getJointInfo(self.body, j, physicsClientId=c)[10] for j in self.arm])
+        self.wheels = [self.joint_index[n] for n in spec.base.wheel_joints]
+        self.wheel_effort = np.array([pybullet.getJointInfo(self.body, j, physicsClientId=c)[10] for j in self.wheels])
+        self.castors = [j for n, j in self.joint_index.items()
+                        if pybullet.getJointInfo(self.body, j, physicsClientId=c)[2] == pybullet.JOINT_PRISMATIC
+                        and j not in self.arm]
+        self.stiffness, self.damping = suspension_stiffness, suspension_damping
+        self.radius, self.track = spec.base.wheel_radius, spec.base.track_width
+        inertial = pybullet.getDynamicsInfo(self.body, -1, physicsClientId=c)
+        self._com_in_base = (inertial[3], inertial[4])  # base COM frame in the URDF base frame
+        for j in self.wheels:
+            pybullet.changeDynamics(self.body, j, lateralFriction=wheel_friction, rollingFriction=0.0,
+                                    spinningFriction=0.0, physicsClientId=c)
+        for j in self.castors:  # passive: no motor, frictionless contact
+            pybullet.setJointMotorControl2(self.body, j, pybullet.VELOCITY_CONTROL, force=0.0,
+                                           physicsClientId=c)
+            pybullet.changeDynamics(self.body, j, lateralFriction=0.0, rollingFriction=0.0,
+                                    spinningFriction=0.0, jointDamping=0.0, physicsClientId=c)
+        for j in range(-1, pybullet.getNumJoints(self.body, physicsClientId=c)):
+            pybullet.changeDynamics(self.body, j, linearDamping=0.0, angularDamping=0.0,
+                                    physicsClientId=c)
+        # the drive controller ramps wheel speeds at most at this rate [rad/s^2]
+        self._wheel_rate = (None if base_acceleration_limit is None
+                            else base_acceleration_limit / self.radius * self.physics_dt)
+        self._wheel_goal = np.zeros(2)
+        self._wheel_target = np.zeros(2)
+
+    # ------------------------------------------------------------------ the Plant protocol
+    def reset(self, q: np.ndarray) -> np.ndarray:
+        """Stand the robot on its wheels at q's planar pose and arm configuration, hold it still
+        for ``settle_time`` [s] (the suspension settles), and start the clock: returns the true
+        state at time 0."""
+        q_start = np.array(q, dtype=float)
+        wheel = _child_link(self.robot, self.robot.spec.base.wheel_joints[0])
+        wheel_z = self.robot.frame_placement(q_start, wheel).translation[2] - q_start[2]
+        q_start[2] = self.robot.spec.base.wheel_radius - wheel_z
+        self.place(q_start)
+        self.command(np.zeros(self.robot.nu))
+        for _ in range(int(round(self.settle_time / self.physics_dt))):
+            self.step()
+        self.time_us = 0
+        x0 = self.true_state()
+        self.estimator.observe(x0)
+        return x0
+
+    def advance_to(self, t_us: int) -> None:
+        while self.time_us < t_us:
+            self.step()
+            self.time_us += self.step_us
+            self.estimator.observe(self.true_state())
+
+    def measured_state(self) -> np.ndarray:
+        self._last_measurement = self.estimator.estimate()
+        return self._last_measurement
+
+    def sample(self, t: float) -> PlantSample:
+        """The state and last measurement at the current physics step (PyBullet has no motion
+        between steps), stamped with the current time."""
+        return PlantSample(self.time_us * 1e-6, self.true_state(), self._last_measurement)
+
+    # ------------------------------------------------------------------ state
+    def place(self, q: np.ndarray) -> None:
+        """Put the robot at configuration q ([base xyz, quat xyzw, arm]) at rest, as given."""
+        c = self.client
+        pos, orn = pybullet.multiplyTransforms(q[:3], q[3:7], *self._com_in_base, physicsClientId=c)
+        pybullet.resetBasePositionAndOrientation(self.body, pos, orn, physicsClientId=c)
+        pybullet.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+        for j, value in zip(self.arm, q[7:]):
+            pybullet.resetJointState(self.body, j, float(value), 0.0, physicsClientId=c)
+        for j in self.wheels + self.castors:
+            pybullet.resetJointState(self.body, j, 0.0, 0.0, physicsClientId=c)
+
+    def true_state(self) -> np.ndarray:
+        """True configuration ``[base xyz (URDF frame), quat xyzw, arm q]``."""
+        c = self.client
+        com_pos, com_orn = pybullet.getBasePositionAndOrientation(self.body, physicsClientId=c)
+        inv_pos, inv_orn = pybullet.invertTransform(*self._com_in_base)
+        pos, orn = pybullet.multiplyTransforms(com_pos, com_orn, inv_pos, inv_orn, physicsClientId=c)
+        q = np.empty(self.robot.nq)
+        q[:3], q[3:7] = pos, orn
+        q[3:7] /= np.linalg.norm(q[3:7])
+        q[7:] = [s[0] for s in pybullet.getJointStates(self.body, self.arm, physicsClientId=c)]
+        return q
+
+    def link_pose(self, link: str) -> tuple[np.ndarray, np.ndarray]:
+        """World position and quaternion (x, y, z, w) of a link's URDF frame."""
+        c = self.client
+        index = self.link_index[link]
+        if index == -1:
+            q = self.true_state()
+            return q[:3], q[3:7]
+        s = pybullet.getLinkState(self.body, index, computeForwardKinematics=True, physicsClientId=c)
+        return np.array(s[4]), np.array(s[5])
+
+    # ------------------------------------------------------------------ actuation
+    def command(self, u: np.ndarray) -> None:
+        """Hold the input u = (v [m/s], omega [rad/s], arm rates [rad/s]) until the next command."""
+        c = self.client
+        v, omega = float(u[0]), float(u[1])
+        half = 0.5 * self.track * omega
+        self._wheel_goal[:] = [(v - half) / self.radius, (v + half) / self.radius]
+        if self._wheel_rate is None:
+            self._set_wheels(self._wheel_goal)
+        pybullet.setJointMotorControlArray(self.body, self.arm, pybullet.VELOCITY_CONTROL,
+                                           targetVelocities=[float(x) for x in u[2:]],
+                                           forces=list(self.arm_effort), physicsClientId=c)
+
+    def _set_wheels(self, targets) -> None:
+        self._wheel_target[:] = targets
+        pybullet.setJointMotorControlArray(self.body, self.wheels, pybullet.VELOCITY_CONTROL,
+                                           targetVelocities=list(self._wheel_target),
+                                           forces=list(self.wheel_effort), physicsClientId=self.client)
+
+    def step(self) -> None:
+        """One physics step, with the wheel-speed ramps and the castor springs applied."""
+        c = self.client
+        if self._wheel_rate is not None and np.any(self._wheel_target != self._wheel_goal):
+            delta = np.clip(self._wheel_goal - self._wheel_target, -self._wheel_rate, self._wheel_rate)
+            self._set_wheels(self._wheel_target + delta)
+        states = pybullet.getJointStates(self.body, self.castors, physicsClientId=c)
+        forces = [-self.stiffness * s[0] - self.damping * s[1] for s in states]
+        pybullet.setJointMotorControlArray(self.body, self.castors, pybullet.TORQUE_CONTROL,
+                                           forces=forces, physicsClientId=c)
+        pybullet.stepSimulation(physicsClientId=c)
+
+    def close(self) -> None:
+        if self.client is not None and pybullet.isConnected(self.client):
+            pybullet.disconnect(self.client)
+        self.client = None
+
+    def __del__(self):  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+def _child_link(robot: Robot, joint: str) -> str:
+    """Name of the link a (locked) joint of the URDF moves (its child frame)."""
+    model = robot.model
+    if model.existFrame(joint, pin.FrameType.FIXED_JOINT):
+        idx = model.getFrameId(joint, pin.FrameType.FIXED_JOINT)
+        for child in model.frames:
+            if child.parentFrame == idx and child.type == pin.FrameType.BODY:
+                return child.name
+    raise WbmpcError(f"robot {robot.spec.name!r}: no link found below the wheel joint {joint!r}")

@@ -1,0 +1,311 @@
+"""The LQ subproblem of the SQP written as a quadratic program, in two forms.
+
+Both forms are built once for a fixed (N, nx, nu, bounds) and refreshed in place from each new
+:class:`~wbmpc.control.LQProblem`: the sparsity pattern never changes, so sparse backends can reuse
+their symbolic analysis and no matrix is rebuilt in the MPC loop.
+
+**Sparse multiple shooting** (:class:`SparseTranscription`), variables
+``z = (dx_0, du_0, dx_1, du_1, ..., du_{N-1}, dx_N)``:
+
+    min 1/2 z^T P z + q^T z   s.t.   A z = b,   G z <= h
+
+with ``P = blkdiag([[Q_k, S_k^T], [S_k, R_k]], Q_N)``, the equalities ``dx_0 = x0 (-) X_0`` and
+``dx_{k+1} - A_k dx_k - B_k du_k = c_k``, and the hard bounds as selection rows of G, or as
+``lb <= z <= ub`` with infinite entries for backends that take infinite bounds natively.
+
+**Condensed** (:class:`CondensedTranscription`), variables ``dU = (du_0, ..., du_{N-1})``:
+the states are eliminated through ``dX = Gamma dU + e`` (``e_0 = dx_0``, ``e_{k+1} = A_k e_k + c_k``,
+``Gamma_{k+1} = A_k Gamma_k + B_k E_k``), giving a dense QP
+
+    min 1/2 dU^T H dU + g^T dU   s.t.   lb <= dU <= ub,   G dU <= h
+    H = Gamma^T Qb Gamma + Rb + Sb Gamma + (Sb Gamma)^T,   g = Gamma^T (Qb e + q) + r + Sb e,
+
+with ``Qb, Rb, Sb`` the block-diagonal stage matrices. Joint bounds become dense rows of
+``Gamma``; input bounds stay simple bounds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as spa
+
+from ...control.lq_problem import LQProblem
+from ...errors import NoSolutionError
+
+__all__ = ["QPData", "SparseTranscription", "CondensedTranscription", "validate_qp"]
+
+
+@dataclass
+class QPData:
+    """``min 1/2 x^T P x + q^T x  s.t.  G x <= h, A x = b, lb <= x <= ub`` (None: absent)."""
+
+    P: np.ndarray | spa.csc_matrix
+    q: np.ndarray
+    G: np.ndarray | spa.csc_matrix | None = None
+    h: np.ndarray | None = None
+    A: np.ndarray | spa.csc_matrix | None = None
+    b: np.ndarray | None = None
+    lb: np.ndarray | None = None
+    ub: np.ndarray | None = None
+
+    @property
+    def n(self) -> int:
+        return self.q.shape[0]
+
+
+def _shape(M) -> tuple[int, int]:
+    return tuple(M.shape)  # type: ignore[return-value]
+
+
+def _values(M) -> np.ndarray:
+    return M.data if spa.issparse(M) else M
+
+
+def validate_qp(qp: QPData) -> None:
+    """Check shapes, finiteness and bound order before any backend sees the problem.
+
+    Some backends do not check for themselves (proxqp reports success on lb > ub, piqp can
+    crash the process on a size mismatch), so this runs before every solve.
+
+    Raises:
+        NoSolutionError: status ``qp_invalid``, naming the offending part.
+    """
+    n = qp.n
+
+    def bad(msg):
+        raise NoSolutionError(f"invalid QP: {msg}", "qp_invalid")
+
+    if _shape(qp.P) != (n, n):
+        bad(f"P has shape {_shape(qp.P)}, expected ({n}, {n})")
+    for name, M, v in (("G", qp.G, qp.h), ("A", qp.A, qp.b)):
+        if (M is None) != (v is None):
+            bad(f"{name} and its right-hand side must be given together")
+        if M is not None:
+            if _shape(M)[1] != n or _shape(M)[0] != v.shape[0]:
+                bad(f"{name} has shape {_shape(M)}, right-hand side {v.shape}, n = {n}")
+            if not np.all(np.isfinite(_values(M))) or not np.all(np.isfinite(v)):
+                bad(f"{name} or its right-hand side is not finite")
+    if not np.all(np.isfinite(_values(qp.P))) or not np.all(np.isfinite(qp.q)):
+        bad("cost is not finite")
+    if (qp.lb is None) != (qp.ub is None):
+        bad("lb and ub must be given together")
+    if qp.lb is not None:
+        if qp.lb.shape != (n,) or qp.ub.shape != (n,):
+            bad(f"bounds have shapes {qp.lb.shape}, {qp.ub.shape}, expected ({n},)")
+        if np.any(np.isnan(qp.lb)) or np.any(np.isnan(qp.ub)):
+            bad("bounds contain NaN")
+        if np.any(qp.lb > qp.ub):
+            i = int(np.argmax(qp.lb > qp.ub))
+            bad(f"lower bound > upper bound at variable {i} ({qp.lb[i]:.6g} > {qp.ub[i]:.6g})")
+
+
+def _pattern_csc(rows: np.ndarray, cols: np.ndarray, shape) -> tuple[spa.csc_matrix, np.ndarray]:
+    """CSC matrix with the given (unique) entries and the map from entry order to ``.data``."""
+    marker = np.arange(1, len(rows) + 1, dtype=float)
+    M = spa.csc_matrix((marker, (rows, cols)), shape=shape)
+    M.sort_indices()
+    order = M.data.astype(np.int64) - 1  # data[i] holds entry order[i]
+    M.data[:] = 0.0
+    return M, order
+
+
+def _block_entries(row0: int, col0: int, nr: int, nc: int) -> tuple[np.ndarray, np.ndarray]:
+    r, c = np.indices((nr, nc))
+    return (r.ravel() + row0), (c.ravel() + col0)
+
+
+class SparseTranscription:
+    """Multiple-shooting QP with a fixed CSC pattern (see the module docstring).
+
+    Attributes:
+        qp: The QP, refreshed in place by :meth:`update`.
+        n_bounded_joints: Number of hard-bounded joints (the last tangent components).
+    """
+
+    form = "sparse"
+
+    def __init__(self, N: int, nx: int, nu: int, hard_inputs: bool = False,
+                 n_bounded_joints: int = 0, upper_triangular_cost: bool = False,
+                 bounds_as_box: bool = False):
+        self.N, self.nx, self.nu = N, nx, nu
+        ns = nx + nu
+        self.n = n = N * ns + nx
+        self.x_offsets = np.arange(N + 1) * ns
+        self.u_offsets = np.arange(N) * ns + nx
+        self.upper_triangular_cost = upper_triangular_cost
+
+        # cost: dense stage blocks [[Q, S^T], [S, R]] and the terminal Q_N
+        rows, cols = [], []
+        for k in range(N):
+            r, c = _block_entries(k * ns, k * ns, ns, ns)
+            rows.append(r), cols.append(c)
+        r, c = _block_entries(N * ns, N * ns, nx, nx)
+        rows.append(r), cols.append(c)
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        self._cost_keep = np.ones(len(rows), bool) if not upper_triangular_cost else rows <= cols
+        P, self._P_order = _pattern_csc(rows[self._cost_keep], cols[self._cost_keep], (n, n))
+        self._H = np.zeros((N, ns, ns))
+        self._cost_values = np.zeros(len(rows))  # H blocks then Q_N, in pattern-entry order
+
+        # dynamics: dx_0 = dx0; dx_{k+1} - A_k dx_k - B_k du_k = c_k
+        rows, cols = [np.arange(nx)], [np.arange(nx)]
+        for k in range(N):
+            r, c = _block_entries((k + 1) * nx, k * ns, nx, ns)  # [A_k B_k]
+            rows.append(r), cols.append(c)
+            rows.append(np.arange(nx) + (k + 1) * nx), cols.append(np.arange(nx) + (k + 1) * ns)
+        A, self._A_order = _pattern_csc(np.concatenate(rows), np.concatenate(cols), ((N + 1) * nx, n))
+        self._AB = np.zeros((N, nx, ns))
+        self._A_values = np.zeros(A.nnz)
+
+        # hard bounds: +-selection rows (G z <= h), inputs of stages 0..N-1, joints of 1..N
+        selected = []
+        if hard_inputs:
+            selected.append((self.u_offsets[:, None] + np.arange(nu)).ravel())
+        self.n_bounded_joints = nb = n_bounded_joints
+        if nb:
+            selected.append((self.x_offsets[1:, None] + np.arange(nx - nb, nx)).ravel())
+        self.hard_inputs = hard_inputs
+        self.bounds_as_box = bounds_as_box
+        G = h = lb = ub = None
+        self._selected = None
+        if selected:
+            sel = np.concatenate(selected)
+            m = len(sel)
+            self._selected = sel
+            self._n_selected = m
+            if bounds_as_box:  # lb <= z <= ub with infinite entries for the free variables
+                lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
+            else:  # +-selection rows: G z <= h with finite right-hand sides only
+                G = spa.csc_matrix((np.r_[np.ones(m), -np.ones(m)], (np.arange(2 * m), np.r_[sel, sel])),
+                                   shape=(2 * m, n))
+                h = np.zeros(2 * m)
+        self.qp = QPData(P=P, q=np.zeros(n), A=A, b=np.zeros((N + 1) * nx), G=G, h=h, lb=lb, ub=ub)
+
+    def update(self, lq: LQProblem) -> QPData:
+        """Refresh the QP's values from ``lq`` (same pattern, no allocation of matrices)."""
+        N, nx, nu = self.N, self.nx, self.nu
+        H = self._H
+        H[:, :nx, :nx] = lq.Q[:N]
+        H[:, nx:, :nx] = lq.S
+        H[:, :nx, nx:] = lq.S.transpose(0, 2, 1)
+        H[:, nx:, nx:] = lq.R
+        values = self._cost_values
+        values[:H.size] = H.ravel()
+        values[H.size:] = lq.Q[N].ravel()
+        qp = self.qp
+        if self.upper_triangular_cost:
+            qp.P.data[:] = values[self._cost_keep][self._P_order]
+        else:
+            qp.P.data[:] = values[self._P_order]
+
+        q = qp.q
+        for k in range(N):  # N small slices, cheaper than fancy indexing here
+            o = k * (nx + nu)
+            q[o:o + nx] = lq.q[k]
+            q[o + nx:o + nx + nu] = lq.r[k]
+        q[N * (nx + nu):] = lq.q[N]
+
+        AB = self._AB
+        np.negative(lq.A, out=AB[:, :, :nx])
+        np.negative(lq.B, out=AB[:, :, nx:])
+        vals = self._A_values
+        vals[:nx] = 1.0
+        body = vals[nx:].reshape(N, nx * (nx + nu) + nx)
+        body[:, :nx * (nx + nu)] = AB.reshape(N, -1)
+        body[:, nx * (nx + nu):] = 1.0
+        qp.A.data[:] = vals[self._A_order]
+        qp.b[:nx] = lq.dx0
+        qp.b[nx:] = lq.c.ravel()
+
+        if self._selected is not None:
+            m = self._n_selected
+            upper, lower = [], []
+            if self.hard_inputs:
+                upper.append(lq.du_upper.ravel()), lower.append(lq.du_lower.ravel())
+            if self.n_bounded_joints:
+                upper.append(lq.dq_upper[1:].ravel()), lower.append(lq.dq_lower[1:].ravel())
+            if self.bounds_as_box:
+                qp.ub[self._selected] = np.concatenate(upper)
+                qp.lb[self._selected] = np.concatenate(lower)
+            else:
+                qp.h[:m] = np.concatenate(upper)
+                qp.h[m:] = -np.concatenate(lower)
+        return qp
+
+    def unpack(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Steps dX (N+1, nx) and dU (N, nu) of a solution z."""
+        ns = self.nx + self.nu
+        body = z[:self.N * ns].reshape(self.N, ns)
+        dX = np.vstack((body[:, :self.nx], z[self.N * ns:][None, :]))
+        return dX, body[:, self.nx:].copy()
+
+
+class CondensedTranscription:
+    """Dense QP in the inputs only (see the module docstring)."""
+
+    form = "condensed"
+
+    def __init__(self, N: int, nx: int, nu: int, hard_inputs: bool = False,
+                 n_bounded_joints: int = 0):
+        self.N, self.nx, self.nu = N, nx, nu
+        self.n = n = N * nu
+        self.hard_inputs = hard_inputs
+        self.n_bounded_joints = nb = n_bounded_joints
+        self.Gamma = np.zeros((N + 1, nx, n))
+        self.e = np.zeros((N + 1, nx))
+        self._QG = np.zeros((N + 1, nx, n))
+        self._SG = np.zeros((N, nu, n))
+        self._w = np.zeros((N + 1, nx))
+        G = h = None
+        if nb:
+            G = np.zeros((2 * N * nb, n))
+            h = np.zeros(2 * N * nb)
+        self.qp = QPData(P=np.zeros((n, n)), q=np.zeros(n), G=G, h=h,
+                         lb=np.zeros(n) if hard_inputs else None,
+                         ub=np.zeros(n) if hard_inputs else None)
+
+    def update(self, lq: LQProblem) -> QPData:
+        N, nx, nu = self.N, self.nx, self.nu
+        Gamma, e = self.Gamma, self.e
+        e[0] = lq.dx0
+        for k in range(N):
+            cols = k * nu
+            if cols:
+                np.matmul(lq.A[k], Gamma[k, :, :cols], out=Gamma[k + 1, :, :cols])
+            Gamma[k + 1, :, cols:cols + nu] = lq.B[k]
+            e[k + 1] = lq.A[k] @ e[k] + lq.c[k]
+        qp = self.qp
+        G2 = Gamma.reshape((N + 1) * nx, -1)
+        np.matmul(lq.Q, Gamma, out=self._QG)
+        H = qp.P
+        np.matmul(G2.T, self._QG.reshape((N + 1) * nx, -1), out=H)
+        np.matmul(lq.S, Gamma[:N], out=self._SG)
+        SG = self._SG.reshape(N * nu, -1)
+        H += SG
+        H += SG.T
+        for k in range(N):
+            H[k * nu:(k + 1) * nu, k * nu:(k + 1) * nu] += lq.R[k]
+        np.einsum("kij,kj->ki", lq.Q, e, out=self._w)
+        self._w += lq.q
+        g = qp.q
+        np.matmul(G2.T, self._w.ravel(), out=g)
+        g += (lq.r + np.einsum("kij,kj->ki", lq.S, e[:N])).ravel()
+        if self.hard_inputs:
+            qp.lb[:] = lq.du_lower.ravel()
+            qp.ub[:] = lq.du_upper.ravel()
+        nb = self.n_bounded_joints
+        if nb:
+            m = N * nb
+            rows = Gamma[1:, nx - nb:, :].reshape(m, -1)
+            qp.G[:m] = rows
+            qp.G[m:] = -rows
+            e_b = e[1:, nx - nb:].ravel()
+            qp.h[:m] = lq.dq_upper[1:].ravel() - e_b
+            qp.h[m:] = e_b - lq.dq_lower[1:].ravel()
+        return qp
+
+    def unpack(self, dU_flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        dX = np.einsum("kij,j->ki", self.Gamma, dU_flat) + self.e
+        return dX, dU_flat.reshape(self.N, self.nu).copy()
