@@ -13,7 +13,8 @@ PACKAGE = Path(__file__).resolve().parent.parent / "wbmpc"
 
 #: Bottom to top. A module may import its own layer and the layers below it.
 LAYERS = [
-    ("base", {"wbmpc.errors", "wbmpc.resources", "wbmpc.strict_model", "wbmpc.robots", "wbmpc.configs"}),
+    ("base", {"wbmpc.errors", "wbmpc.resources", "wbmpc.strict_model", "wbmpc.jit", "wbmpc.robots",
+              "wbmpc.configs"}),
     ("model", {"wbmpc.model"}),
     ("tasks", {"wbmpc.tasks"}),
     ("costs", {"wbmpc.costs"}),
@@ -109,7 +110,7 @@ def test_the_tree_shows_the_layers():
     packages = {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").exists()}
     assert {"model", "tasks", "costs", "control", "solvers", "sim", "evaluation"} <= packages
     flat = {p.stem for p in PACKAGE.glob("*.py")} - {"__init__"}
-    assert flat == {"errors", "resources", "strict_model", "cli"}
+    assert flat == {"errors", "resources", "strict_model", "jit", "cli"}
 
 
 @pytest.mark.parametrize("source, module, expected", [

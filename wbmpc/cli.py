@@ -263,10 +263,14 @@ def report(out_dir, plots):
 def bench(config, solver_arg, steps_list, updates, sim, fmt, out_file):
     """Time one MPC update (median, p95; linearisation vs solve vs QP) for several N.
 
-    JSON output: one object per (solver, N) with keys N, solver, sim, updates, horizon_s,
-    config_hash, machine, update_ms_median, update_ms_p95, linearize_ms_median/p95,
-    solve_ms_median/p95, qp_ms_median/p95. With --out FILE a run that is cut keeps what it
-    measured; run the same command again to measure only the rest.
+    Each N is timed next to the pinocchio floor (FK, frame Jacobian and two dIntegrate per
+    node, in a Python loop) measured just before and after it. JSON output: one object per
+    (solver, N) with keys N, solver, sim, updates, horizon_s, config_hash, machine, compiled,
+    update_ms_median, update_ms_p95, linearize_ms_median/p95, solve_ms_median/p95,
+    qp_ms_median/p95, floor_ms, update_over_floor and compile_s (compiling or loading the
+    kernels before the first N). With --out FILE a run that is cut keeps what it measured; run
+    the same command again to measure only the rest. WBMPC_COMPILED=0 times the reference
+    implementation.
     """
     cf = _load_all(_default_paths([config] if config else []), check_models=False)[0]
     cfg = cf.config
@@ -294,10 +298,16 @@ def bench(config, solver_arg, steps_list, updates, sim, fmt, out_file):
         return
     click.echo(f"machine: {machine_description()}")
     click.echo(f"{updates} updates per N, horizon {cfg.mpc.horizon} s, {sim} plant; times in ms")
-    click.echo(f"{'solver':>14} {'N':>4} {'update':>8} {'p95':>8} {'linearize':>10} {'solve':>8} {'qp':>8}")
+    click.echo(f"{'solver':>14} {'N':>4} {'update':>8} {'p95':>8} {'linearize':>10} {'solve':>8} "
+               f"{'qp':>8} {'floor':>8} {'/floor':>7}")
     for r in results:
         click.echo(f"{r['solver']:>14} {r['N']:>4} {r['update_ms_median']:>8.3f} {r['update_ms_p95']:>8.3f} "
-                   f"{r['linearize_ms_median']:>10.3f} {r['solve_ms_median']:>8.3f} {r['qp_ms_median']:>8.3f}")
+                   f"{r['linearize_ms_median']:>10.3f} {r['solve_ms_median']:>8.3f} {r['qp_ms_median']:>8.3f} "
+                   f"{r.get('floor_ms', float('nan')):>8.3f} {r.get('update_over_floor', float('nan')):>7.2f}")
+    compile_s = {r["solver"]: r.get("compile_s") for r in results if r.get("compile_s") is not None}
+    if compile_s:
+        click.echo("kernels compiled or loaded from cache before timing: "
+                   + ", ".join(f"{k} {v:.1f} s" for k, v in compile_s.items()))
 
 
 @main.command()

@@ -5,8 +5,31 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..model.kinematic_model import KinematicModel
+from ..jit import kernel
+from ..model.kinematic_model import KinematicModel, tangent_velocity_kernel
+from ..model.lie_kernels import config_difference, config_integrate
 from .plan import Plan
+
+
+@kernel
+def _policy_kernel(x_k, u_k, K_k, tau, world, x, clip, lower, upper, out):
+    """Compiled :meth:`AffinePolicy.__call__` within one stage (tau [s] into it)."""
+    nx = x_k.shape[0] - 1
+    v = np.empty(nx)
+    tangent_velocity_kernel(x_k, u_k, world, v)
+    for i in range(nx):
+        v[i] *= tau
+    x_star = np.empty(x_k.shape[0])
+    config_integrate(x_k, v, x_star)
+    d = np.empty(nx)
+    config_difference(x_star, x, d)
+    for i in range(u_k.shape[0]):
+        acc = u_k[i]
+        for j in range(nx):
+            acc += K_k[i, j] * d[j]
+        if clip:
+            acc = min(max(acc, lower[i]), upper[i])
+        out[i] = acc
 
 __all__ = ["AffinePolicy"]
 
@@ -36,6 +59,16 @@ class AffinePolicy:
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """Input [m/s, rad/s, rad/s...] at time t [s] for the (estimated) state x."""
+        if self.model.compiled:
+            plan = self.plan
+            k = plan.stage_index(t)
+            tau = min(max(t - (plan.t0 + k * plan.dt), 0.0), plan.dt)
+            u = np.empty(plan.inputs.shape[1])
+            clip = self.input_lower is not None
+            _policy_kernel(plan.states[k], plan.inputs[k], plan.gains[k], tau, self.model.world,
+                           np.asarray(x, float), clip, self.input_lower if clip else u,
+                           self.input_upper if clip else u, u)
+            return u
         k, x_star = self.planned_state(t)
         u = self.plan.inputs[k] + self.plan.gains[k] @ pin.difference(self.model.model, x_star, x)
         if self.input_lower is not None:

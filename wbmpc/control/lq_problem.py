@@ -24,6 +24,11 @@ class LQProblem:
     Shapes: A (N, nx, nx), B (N, nx, nu), c (N, nx), Q (N+1, nx, nx), q (N+1, nx),
     R (N, nu, nu), r (N, nu), S (N, nu, nx), dx0 (nx,). ``cost`` is the nonlinear cost at the
     linearisation point and ``defect_norm`` the max-norm of the defects c.
+
+    ``base_dims = (mb, nb)``, when set, declares the structure of the whole-body model: the
+    first ``mb`` tangent and ``nb`` input components belong to the base, and
+    ``A_k = [[A_b, 0], [0, I]]``, ``B_k = [[B_b, 0], [0, diag]]`` (the arm integrates its joint
+    rates independently of the base); solvers may exploit it.
     """
 
     A: np.ndarray
@@ -41,6 +46,7 @@ class LQProblem:
     du_upper: np.ndarray | None = None
     dq_lower: np.ndarray | None = None
     dq_upper: np.ndarray | None = None
+    base_dims: tuple[int, int] | None = None
 
     _ARRAYS = ("A", "B", "c", "Q", "q", "R", "r", "S", "dx0",
                "du_lower", "du_upper", "dq_lower", "dq_upper")
@@ -56,4 +62,5 @@ class LQProblem:
     def copy(self) -> "LQProblem":
         arrays = {f: None if getattr(self, f) is None else np.array(getattr(self, f))
                   for f in self._ARRAYS}
-        return LQProblem(**arrays, cost=self.cost, defect_norm=self.defect_norm)
+        return LQProblem(**arrays, cost=self.cost, defect_norm=self.defect_norm,
+                         base_dims=self.base_dims)

@@ -6,16 +6,39 @@ with ``solve(x0, X, U) -> Plan`` (every solver of :mod:`wbmpc.solvers` is one).
 
 from __future__ import annotations
 
+import math
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 import pinocchio as pin
 
+from ..jit import kernel
+from ..model.lie_kernels import config_interpolate
 from .affine_policy import AffinePolicy
 from .ocp import OptimalControlProblem
 from .plan import Plan
 
 __all__ = ["PlanSolver", "ModelPredictiveController"]
+
+
+@kernel
+def _shift_kernel(states, inputs, offset, X, U):
+    """Compiled :meth:`ModelPredictiveController.shifted_guess` (``offset`` in stages)."""
+    N, nq, nu = inputs.shape[0], states.shape[1], inputs.shape[1]
+    scratch = np.empty(nq - 1)
+    for k in range(N + 1):
+        s = offset + k
+        j = math.floor(s)
+        if j >= N or j < 0:
+            src = N if j >= N else 0
+            for i in range(nq):
+                X[k, i] = states[src, i]
+        else:
+            config_interpolate(states[j], states[j + 1], s - j, X[k], scratch)
+    for k in range(N):
+        src = min(max(int(math.floor(offset + k + 1e-9)), 0), N - 1)
+        for i in range(nu):
+            U[k, i] = inputs[src, i]
 
 
 @runtime_checkable
@@ -61,6 +84,11 @@ class ModelPredictiveController:
         """The previous plan resampled on the horizon starting at t [s]."""
         plan, ocp = self.plan, self.ocp
         N, model = ocp.horizon_steps, ocp.model.model
+        if ocp.compiled:
+            X = np.empty((N + 1, plan.states.shape[1]))
+            U = np.empty((N, plan.inputs.shape[1]))
+            _shift_kernel(plan.states, plan.inputs, (t - plan.t0) / plan.dt, X, U)
+            return X, U
         position = (t - plan.t0) / plan.dt + np.arange(N + 1)
         X = np.empty((N + 1, plan.states.shape[1]))
         for k, s in enumerate(position):

@@ -31,7 +31,9 @@ import numpy as np
 import pinocchio as pin
 
 from ..costs import CostSum
+from ..jit import kernel
 from ..model.kinematic_model import KinematicModel
+from ..model.lie_kernels import config_difference
 from ..model.node_kinematics import NodeKinematics
 from .lq_problem import LQProblem
 
@@ -73,6 +75,28 @@ class HardBounds:
         return self.has_inputs or self.has_joints
 
 
+@kernel
+def _weigh_lq(node_weights, dt, node, stage, q, Q, r, R):
+    """Scale the node terms by their quadrature weights and the stage terms by dt, in place;
+    returns the cost ``w . node + dt sum(stage)``."""
+    cost = 0.0
+    for k in range(q.shape[0]):
+        w = node_weights[k]
+        cost += w * node[k]
+        for i in range(q.shape[1]):
+            q[k, i] *= w
+            for j in range(q.shape[1]):
+                Q[k, i, j] *= w
+    total = 0.0
+    for k in range(r.shape[0]):
+        total += stage[k]
+        for i in range(r.shape[1]):
+            r[k, i] *= dt
+            for j in range(r.shape[1]):
+                R[k, i, j] *= dt
+    return cost + dt * total
+
+
 class OptimalControlProblem:
     """Kinematic whole-body OCP over a fixed horizon.
 
@@ -97,15 +121,16 @@ class OptimalControlProblem:
         self.terminal_weight = float(terminal_weight)
         nx, nu = model.nx, model.nu
         self.nx, self.nu = nx, nu
-        self.kinematics = NodeKinematics(self.robot, N + 1)
-        self._kin_trial = NodeKinematics(self.robot, N + 1)
+        self.compiled = model.compiled
+        self.kinematics = NodeKinematics(self.robot, N + 1, compiled=self.compiled)
+        self._kin_trial = NodeKinematics(self.robot, N + 1, compiled=self.compiled)
         self._node_weights = np.full(N + 1, self.dt)
         self._node_weights[-1] *= self.terminal_weight
         self.lq = LQProblem(
             A=np.zeros((N, nx, nx)), B=np.zeros((N, nx, nu)), c=np.zeros((N, nx)),
             Q=np.zeros((N + 1, nx, nx)), q=np.zeros((N + 1, nx)),
             R=np.zeros((N, nu, nu)), r=np.zeros((N, nu)), S=np.zeros((N, nu, nx)),
-            dx0=np.zeros(nx),
+            dx0=np.zeros(nx), base_dims=(6, 2),  # the free-flyer base and its (v, omega)
         )
         self.hard_bounds = hard_bounds
         if hard_bounds.has_inputs:
@@ -116,69 +141,58 @@ class OptimalControlProblem:
             self.lq.dq_lower = np.zeros((N + 1, n))
             self.lq.dq_upper = np.zeros((N + 1, n))
         self.t0 = 0.0
-        self.times = np.arange(N + 1) * self.dt
+        self._offsets = np.arange(N + 1) * self.dt
+        self.times = self._offsets.copy()
 
     # ------------------------------------------------------------------ setup
     def set_time(self, t0: float) -> None:
         """Place the horizon at ``[t0, t0 + N dt]`` [s]."""
         self.t0 = float(t0)
-        self.times = self.t0 + np.arange(self.horizon_steps + 1) * self.dt
+        self.times = self.t0 + self._offsets
 
     # ------------------------------------------------------------------ evaluation
     def rollout(self, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
         """States (N+1, nq) of the model driven by U from x0."""
-        X = np.empty((self.horizon_steps + 1, self.robot.nq))
-        X[0] = x0
-        for k in range(self.horizon_steps):
-            X[k + 1] = self.model.step(X[k], U[k], self.dt)
-        return X
+        return self.model.rollout(x0, U, self.dt)
 
     def cost(self, X: np.ndarray, U: np.ndarray) -> float:
         """Nonlinear cost J of (X, U) on the current horizon."""
         kin = self._kin_trial.compute(X, jacobians=False)
-        node = self.costs.evaluate_state(X, kin, self.times)
-        stage = self.costs.evaluate_input(U)
+        node = self.costs.evaluate_state(X, kin, self.times, compiled=self.compiled)
+        stage = self.costs.evaluate_input(U, compiled=self.compiled)
         return float(self._node_weights @ node + self.dt * stage.sum())
 
     def defects(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """Shooting defects ``F(X_k, U_k) (-) X_{k+1}`` (N, nx)."""
-        out = np.empty((self.horizon_steps, self.nx))
-        for k in range(self.horizon_steps):
-            out[k] = pin.difference(self.model.model, X[k + 1], self.model.step(X[k], U[k], self.dt))
-        return out
+        return self.model.defects(X, U, self.dt)
 
     # ------------------------------------------------------------------ linearisation
     def linearize(self, X: np.ndarray, U: np.ndarray, x0: np.ndarray) -> LQProblem:
         """Refresh and return the LQ subproblem at (X, U) for initial state x0."""
         lq = self.lq
-        N, dt, pmodel = self.horizon_steps, self.dt, self.model.model
-        for k in range(N):
-            x_next, A, B = self.model.linearize(X[k], U[k], dt)
-            defect = pin.difference(pmodel, X[k + 1], x_next)
-            lq.c[k] = defect
-            if np.abs(defect).max() > 1e-12:
-                jac = pin.dDifference(pmodel, X[k + 1], x_next, pin.ArgumentPosition.ARG1)
-                np.matmul(jac, A, out=lq.A[k])
-                np.matmul(jac, B, out=lq.B[k])
-            else:
-                lq.A[k] = A
-                lq.B[k] = B
-        lq.defect_norm = float(np.abs(lq.c).max())
-        lq.dx0[:] = pin.difference(pmodel, X[0], x0)
+        dt = self.dt
+        lq.defect_norm = self.model.linearize_horizon(X, U, dt, lq.A, lq.B, lq.c)
+        if self.compiled:
+            config_difference(X[0], x0, lq.dx0)
+        else:
+            lq.dx0[:] = pin.difference(self.model.model, X[0], x0)
 
         kin = self.kinematics.compute(X, jacobians=True)
         lq.Q.fill(0.0)
         lq.q.fill(0.0)
-        node = self.costs.evaluate_state(X, kin, self.times, lq.q, lq.Q)
+        node = self.costs.evaluate_state(X, kin, self.times, lq.q, lq.Q, compiled=self.compiled)
         w = self._node_weights
-        lq.q *= w[:, None]
-        lq.Q *= w[:, None, None]
         lq.R.fill(0.0)
         lq.r.fill(0.0)
-        stage = self.costs.evaluate_input(U, lq.r, lq.R)
-        lq.r *= dt
-        lq.R *= dt
-        lq.cost = float(w @ node + dt * stage.sum())
+        stage = self.costs.evaluate_input(U, lq.r, lq.R, compiled=self.compiled)
+        if self.compiled:
+            lq.cost = _weigh_lq(w, dt, node, stage, lq.q, lq.Q, lq.r, lq.R)
+        else:
+            lq.q *= w[:, None]
+            lq.Q *= w[:, None, None]
+            lq.r *= dt
+            lq.R *= dt
+            lq.cost = float(w @ node + dt * stage.sum())
         hb = self.hard_bounds
         if hb.has_inputs:
             np.subtract(hb.input_lower, U, out=lq.du_lower)

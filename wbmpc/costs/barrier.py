@@ -6,7 +6,22 @@ import math
 
 import numpy as np
 
-__all__ = ["RelaxedBarrier"]
+from ..jit import helper
+
+__all__ = ["RelaxedBarrier", "barrier_kernel"]
+
+#: An empty gradient / Hessian for kernels called without derivatives.
+NO_ARRAY_1 = np.zeros((0, 0))
+NO_ARRAY_2 = np.zeros((0, 0, 0))
+
+
+@helper
+def barrier_kernel(h, delta, log_delta):
+    """``(B(h), B'(h), B''(h))`` of the relaxed barrier at a scalar h (see :class:`RelaxedBarrier`)."""
+    if h > delta:
+        return -math.log(h), -1.0 / h, 1.0 / (h * h)
+    r = (h - 2.0 * delta) / delta
+    return -log_delta + 0.5 * r * r - 0.5, (h - 2.0 * delta) / (delta * delta), 1.0 / (delta * delta)
 
 
 class RelaxedBarrier:

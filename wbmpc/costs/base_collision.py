@@ -2,12 +2,60 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from .barrier import RelaxedBarrier
+from ..jit import kernel
+from .barrier import NO_ARRAY_1, NO_ARRAY_2, RelaxedBarrier, barrier_kernel
 from .cost import StateCost
 
 __all__ = ["BaseCollision"]
+
+
+@kernel
+def _base_collision_kernel(K, n_arm, ee_position, base_position, base_rotation, J_position,
+                           a, b, reach, sigma, eps, kappa, delta, log_delta, weight, derivatives,
+                           grad, hess, values):
+    nv = J_position.shape[2]
+    first = nv - n_arm
+    jac = np.empty((2, n_arm))
+    gb = np.empty(n_arm)
+    gr = np.empty(n_arm)
+    for k in range(K):
+        Rb = base_rotation[k]
+        d0 = ee_position[k, 0] - base_position[k, 0]
+        d1 = ee_position[k, 1] - base_position[k, 1]
+        d2 = ee_position[k, 2] - base_position[k, 2]
+        x = Rb[0, 0] * d0 + Rb[1, 0] * d1 + Rb[2, 0] * d2
+        y = Rb[0, 1] * d0 + Rb[1, 1] * d1 + Rb[2, 1] * d2
+        sx = math.sqrt(x * x + eps * eps)
+        sy = math.sqrt(y * y + eps * eps)
+        da, db = (sx - a) / kappa, (sy - b) / kappa
+        top = max(da, db)
+        ea, eb = math.exp(da - top), math.exp(db - top)
+        h_box = sigma * kappa * (top + math.log(ea + eb))
+        wa = ea / (ea + eb)
+        gbx, gby = sigma * (wa * x / sx), sigma * ((1.0 - wa) * y / sy)
+        h_reach = sigma * (reach * reach - x * x - y * y)
+        grx, gry = sigma * (-2.0 * x), sigma * (-2.0 * y)
+        v_box, d1b, d2b = barrier_kernel(h_box, delta, log_delta)
+        v_reach, d1r, d2r = barrier_kernel(h_reach, delta, log_delta)
+        values[k] = weight * (v_box + v_reach)
+        if not derivatives:
+            continue
+        for r in range(2):
+            for j in range(n_arm):
+                col = first + j
+                jac[r, j] = (Rb[0, r] * J_position[k, 0, col] + Rb[1, r] * J_position[k, 1, col]
+                             + Rb[2, r] * J_position[k, 2, col])
+        for j in range(n_arm):
+            gb[j] = gbx * jac[0, j] + gby * jac[1, j]
+            gr[j] = grx * jac[0, j] + gry * jac[1, j]
+        for i in range(n_arm):
+            grad[k, first + i] += weight * (d1b * gb[i] + d1r * gr[i])
+            for j in range(n_arm):
+                hess[k, first + i, first + j] += weight * (d2b * gb[i] * gb[j] + d2r * gr[i] * gr[j])
 
 
 class BaseCollision(StateCost):
@@ -86,4 +134,16 @@ class BaseCollision(StateCost):
                 d2b[:, None, None] * gb[:, :, None] * gb[:, None, :]
                 + d2r[:, None, None] * gr[:, :, None] * gr[:, None, :]
             )
+        return values
+
+    def evaluate_compiled(self, Q, kin, times, grad=None, hess=None):
+        K = len(times)
+        values = np.empty(K)
+        derivatives = grad is not None
+        (a, b), (eps, kappa), B = self.half_extents, self.smoothing, self.barrier
+        _base_collision_kernel(K, Q.shape[1] - 7, kin.ee_position, kin.base_position,
+                               kin.base_rotation, kin.ee_position_jacobian, a, b, self.reach,
+                               self.sigma, eps, kappa, B.delta, B._log_delta, self.weight,
+                               derivatives, grad if derivatives else NO_ARRAY_1,
+                               hess if derivatives else NO_ARRAY_2, values)
         return values

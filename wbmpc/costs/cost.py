@@ -53,6 +53,12 @@ class StateCost(CostTerm):
     ) -> np.ndarray:
         """Per-node values (K,); adds into ``grad`` (K, nx) and ``hess`` (K, nx, nx) if given."""
 
+    def evaluate_compiled(self, Q: np.ndarray, kin: NodeKinematics, times: np.ndarray,
+                          grad: np.ndarray | None = None, hess: np.ndarray | None = None) -> np.ndarray:
+        """The same as :meth:`evaluate`, by a compiled kernel where the term has one (the
+        default falls back to :meth:`evaluate`, so a new term works before it is compiled)."""
+        return self.evaluate(Q, kin, times, grad, hess)
+
 
 class InputCost(CostTerm):
     """A cost term on the input of each stage."""
@@ -67,3 +73,8 @@ class InputCost(CostTerm):
         hess: np.ndarray | None = None,
     ) -> np.ndarray:
         """Per-stage values (K,); adds into ``grad`` (K, nu) and ``hess`` (K, nu, nu) if given."""
+
+    def evaluate_compiled(self, U: np.ndarray, grad: np.ndarray | None = None,
+                          hess: np.ndarray | None = None) -> np.ndarray:
+        """The same as :meth:`evaluate`, by a compiled kernel where the term has one."""
+        return self.evaluate(U, grad, hess)

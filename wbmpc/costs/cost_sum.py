@@ -29,6 +29,8 @@ class CostSum:
 
     def __init__(self, terms: dict[str, StateCost | InputCost] | None = None):
         self._terms: dict[str, StateCost | InputCost] = {}
+        self._state_terms: list[StateCost] = []
+        self._input_terms: list[InputCost] = []
         for name, term in (terms or {}).items():
             self.add(name, term)
 
@@ -39,6 +41,8 @@ class CostSum:
         if not isinstance(term, (StateCost, InputCost)):
             raise TypeError(f"cost term {name!r} is a {type(term).__name__}, not a StateCost or InputCost")
         self._terms[name] = term
+        self._state_terms = [t for t in self._terms.values() if isinstance(t, StateCost)]
+        self._input_terms = [t for t in self._terms.values() if isinstance(t, InputCost)]
 
     def __getitem__(self, name: str) -> StateCost | InputCost:
         try:
@@ -62,24 +66,30 @@ class CostSum:
 
     @property
     def state_terms(self) -> list[StateCost]:
-        return [t for t in self._terms.values() if isinstance(t, StateCost)]
+        return list(self._state_terms)
 
     @property
     def input_terms(self) -> list[InputCost]:
-        return [t for t in self._terms.values() if isinstance(t, InputCost)]
+        return list(self._input_terms)
 
     def evaluate_state(self, Q: np.ndarray, kin: NodeKinematics, times: np.ndarray,
-                       grad: np.ndarray | None = None, hess: np.ndarray | None = None) -> np.ndarray:
-        """Per-node sum (K,) of the state terms; adds their derivatives into ``grad``, ``hess``."""
+                       grad: np.ndarray | None = None, hess: np.ndarray | None = None,
+                       compiled: bool = False) -> np.ndarray:
+        """Per-node sum (K,) of the state terms; adds their derivatives into ``grad``, ``hess``.
+
+        ``compiled``: each term's :meth:`~wbmpc.costs.cost.StateCost.evaluate_compiled`.
+        """
         values = np.zeros(len(times))
-        for term in self.state_terms:
-            values += term.evaluate(Q, kin, times, grad, hess)
+        for term in self._state_terms:
+            evaluate = term.evaluate_compiled if compiled else term.evaluate
+            values += evaluate(Q, kin, times, grad, hess)
         return values
 
     def evaluate_input(self, U: np.ndarray, grad: np.ndarray | None = None,
-                       hess: np.ndarray | None = None) -> np.ndarray:
+                       hess: np.ndarray | None = None, compiled: bool = False) -> np.ndarray:
         """Per-stage sum (K,) of the input terms; adds their derivatives into ``grad``, ``hess``."""
         values = np.zeros(len(U))
-        for term in self.input_terms:
-            values += term.evaluate(U, grad, hess)
+        for term in self._input_terms:
+            evaluate = term.evaluate_compiled if compiled else term.evaluate
+            values += evaluate(U, grad, hess)
         return values

@@ -5,11 +5,59 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ..jit import kernel
+from ..model.lie_kernels import jlog3, log3
 from ..model.node_kinematics import NodeKinematics
 from ..tasks.reference import Reference
+from .barrier import NO_ARRAY_1, NO_ARRAY_2
 from .cost import StateCost
 
 __all__ = ["EndEffectorTracking"]
+
+
+@kernel
+def _tracking_kernel(K, ee_position, ee_rotation, J_local, J_position, p_ref, R_ref, weight,
+                     position_scale, orientation_scale, derivatives, grad, hess, values):
+    nv = J_local.shape[2]
+    E = np.empty((3, 3))
+    e = np.empty(6)
+    w = np.empty(3)
+    Jl = np.empty((3, 3))
+    jac = np.empty((6, nv))
+    for k in range(K):
+        for a in range(3):
+            e[a] = position_scale * (ee_position[k, a] - p_ref[k, a])
+            for b in range(3):
+                E[a, b] = (R_ref[k, 0, a] * ee_rotation[k, 0, b] + R_ref[k, 1, a] * ee_rotation[k, 1, b]
+                           + R_ref[k, 2, a] * ee_rotation[k, 2, b])
+        theta = log3(E, w)
+        for a in range(3):
+            e[3 + a] = orientation_scale * w[a]
+        acc = 0.0
+        for a in range(6):
+            acc += e[a] * e[a]
+        values[k] = weight * acc
+        if not derivatives:
+            continue
+        jlog3(theta, w, Jl)
+        for a in range(3):
+            for b in range(nv):
+                jac[a, b] = position_scale * J_position[k, a, b]
+                jac[3 + a, b] = orientation_scale * (Jl[a, 0] * J_local[k, 3, b] + Jl[a, 1] * J_local[k, 4, b]
+                                                     + Jl[a, 2] * J_local[k, 5, b])
+        two_w = 2.0 * weight
+        for b in range(nv):
+            g = 0.0
+            for a in range(6):
+                g += jac[a, b] * e[a]
+            grad[k, b] += two_w * g
+            for c in range(b, nv):
+                h = 0.0
+                for a in range(6):
+                    h += jac[a, b] * jac[a, c]
+                hess[k, b, c] += two_w * h
+                if c != b:
+                    hess[k, c, b] += two_w * h
 
 
 class EndEffectorTracking(StateCost):
@@ -64,4 +112,15 @@ class EndEffectorTracking(StateCost):
         if derivatives:
             grad += (2.0 * self.weight) * np.einsum("kij,ki->kj", jac, err)
             hess += (2.0 * self.weight) * np.einsum("kij,kil->kjl", jac, jac)
+        return values
+
+    def evaluate_compiled(self, Q, kin, times, grad=None, hess=None):
+        K = len(times)
+        p_ref, R_ref = self.reference.sample_compiled(times)
+        values = np.empty(K)
+        derivatives = grad is not None
+        _tracking_kernel(K, kin.ee_position, kin.ee_rotation, kin.ee_jacobian_local,
+                         kin.ee_position_jacobian, p_ref, R_ref, self.weight, self.position_scale,
+                         self.orientation_scale, derivatives, grad if derivatives else NO_ARRAY_1,
+                         hess if derivatives else NO_ARRAY_2, values)
         return values

@@ -4,9 +4,23 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..jit import kernel
+from .barrier import NO_ARRAY_1, NO_ARRAY_2
 from .cost import InputCost
 
 __all__ = ["InputRegularization"]
+
+
+@kernel
+def _quadratic_kernel(U, wr, derivatives, grad, hess, values):
+    for k in range(U.shape[0]):
+        acc = 0.0
+        for i in range(U.shape[1]):
+            acc += U[k, i] * wr[i] * U[k, i]
+            if derivatives:
+                grad[k, i] += 2.0 * wr[i] * U[k, i]
+                hess[k, i, i] += 2.0 * wr[i]
+        values[k] = acc
 
 
 class InputRegularization(InputCost):
@@ -27,4 +41,12 @@ class InputRegularization(InputCost):
             grad += 2.0 * wr * U
             idx = np.arange(U.shape[1])
             hess[:, idx, idx] += 2.0 * wr
+        return values
+
+    def evaluate_compiled(self, U, grad=None, hess=None):
+        values = np.empty(len(U))
+        derivatives = grad is not None
+        _quadratic_kernel(U, self.weight * self.diagonal, derivatives,
+                          grad if derivatives else NO_ARRAY_1, hess if derivatives else NO_ARRAY_2,
+                          values)
         return values

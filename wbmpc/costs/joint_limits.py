@@ -4,10 +4,29 @@ from __future__ import annotations
 
 import numpy as np
 
-from .barrier import RelaxedBarrier
+from ..jit import kernel
+from .barrier import NO_ARRAY_1, NO_ARRAY_2, RelaxedBarrier, barrier_kernel
 from .cost import InputCost, StateCost
 
 __all__ = ["JointPositionLimits", "InputLimits"]
+
+
+@kernel
+def _box_barrier_kernel(Z, first, K, lower, upper, delta, log_delta, weight, derivatives,
+                        grad, hess, offset, values):
+    """Compiled :func:`_box_barrier` on ``Z[:K, first:]``, derivatives at columns ``offset..``."""
+    n = lower.shape[0]
+    for k in range(K):
+        acc = 0.0
+        for i in range(n):
+            z = Z[k, first + i]
+            b_lo, d1_lo, d2_lo = barrier_kernel(z - lower[i], delta, log_delta)
+            b_up, d1_up, d2_up = barrier_kernel(upper[i] - z, delta, log_delta)
+            acc += b_lo + b_up
+            if derivatives:
+                grad[k, offset + i] += weight * (d1_lo - d1_up)
+                hess[k, offset + i, offset + i] += weight * (d2_lo + d2_up)
+        values[k] = weight * acc
 
 
 def _box_barrier(z, lower, upper, barrier, weight, grad, hess_diag):
@@ -53,6 +72,17 @@ class JointPositionLimits(StateCost):
         hess[:, idx, idx] += h
         return values
 
+    def evaluate_compiled(self, Q, kin, times, grad=None, hess=None):
+        K = len(times)
+        values = np.empty(K)
+        b = self.barrier
+        derivatives = grad is not None
+        offset = grad.shape[1] - self.n if derivatives else 0
+        _box_barrier_kernel(Q, Q.shape[1] - self.n, K, self.lower, self.upper, b.delta, b._log_delta,
+                            self.weight, derivatives, grad if derivatives else NO_ARRAY_1,
+                            hess if derivatives else NO_ARRAY_2, offset, values)
+        return values
+
 
 class InputLimits(InputCost):
     r"""``weight * sum_i B(u_i - u_min_i) + B(u_max_i - u_i)``: velocity limits of base and arm."""
@@ -73,4 +103,13 @@ class InputLimits(InputCost):
         values = _box_barrier(U, self.lower, self.upper, self.barrier, self.weight, grad, h)
         idx = np.arange(nu)
         hess[:, idx, idx] += h
+        return values
+
+    def evaluate_compiled(self, U, grad=None, hess=None):
+        values = np.empty(len(U))
+        b = self.barrier
+        derivatives = grad is not None
+        _box_barrier_kernel(U, 0, len(U), self.lower, self.upper, b.delta, b._log_delta, self.weight,
+                            derivatives, grad if derivatives else NO_ARRAY_1,
+                            hess if derivatives else NO_ARRAY_2, 0, values)
         return values

@@ -9,16 +9,46 @@ on the current machine; only the MPC update is timed, not the plant.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+import numpy as np
+import pinocchio as pin
+
+from ..model.robot import Robot, load_robot
+from .builders import use_compiled
+from .compilation import warm_up
 from .config import ExperimentConfig, config_hash
 from .provenance import machine_description
 from .record_store import RecordStore
 from .statistics import median_p95
 from .trial import run_trial
 
-__all__ = ["benchmark", "result_key", "run_benchmarks"]
+__all__ = ["benchmark", "pinocchio_floor_ms", "result_key", "run_benchmarks"]
+
+
+def pinocchio_floor_ms(robot: Robot, N: int, repeats: int = 30) -> np.ndarray:
+    """The pinocchio work an update cannot avoid, timed: per repeat, one Python loop over N
+    nodes of ``computeJointJacobians``, ``updateFramePlacement``, ``getFrameJacobian`` (LOCAL)
+    and ``dIntegrate`` (ARG0 and ARG1) on the robot's model; returns the ``repeats`` times [ms]."""
+    model, data, frame = robot.model, robot.model.createData(), robot.ee_frame_id
+    rng = np.random.default_rng(0)
+    Q = [robot.configuration(base_xyz=rng.uniform(-1, 1, 3), base_yaw=rng.uniform(-3, 3),
+                             arm=rng.uniform(robot.arm_q_lower, robot.arm_q_upper)) for _ in range(N)]
+    V = [rng.normal(0.0, 0.01, robot.nv) for _ in range(N)]
+    local, arg0, arg1 = pin.ReferenceFrame.LOCAL, pin.ArgumentPosition.ARG0, pin.ArgumentPosition.ARG1
+    times = np.empty(repeats)
+    for r in range(repeats):
+        tic = time.perf_counter()
+        for q, v in zip(Q, V):
+            pin.computeJointJacobians(model, data, q)
+            pin.updateFramePlacement(model, data, frame)
+            pin.getFrameJacobian(model, data, frame, local)
+            pin.dIntegrate(model, q, v, arg0)
+            pin.dIntegrate(model, q, v, arg1)
+        times[r] = (time.perf_counter() - tic) * 1e3
+    return times
 
 
 def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str = "riccati",
@@ -26,9 +56,11 @@ def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str
     """Yield one result dict per N, as soon as it is measured.
 
     ``sim``: the plant (default: the config's ``simulation.engine``). Keys: N, solver, sim,
-    updates, horizon_s, config_hash, machine, update_ms_*, linearize_ms_*, solve_ms_*,
-    qp_ms_* (``_median`` and ``_p95`` of each, in ms over ``updates`` MPC updates after
-    ``warmup``).
+    updates, horizon_s, config_hash, machine, compiled, update_ms_*, linearize_ms_*,
+    solve_ms_*, qp_ms_* (``_median`` and ``_p95`` of each, in ms over ``updates`` MPC updates
+    after ``warmup``), ``floor_ms`` (the median of :func:`pinocchio_floor_ms`, 30 repeats just
+    before and 30 just after the timed trial), ``update_over_floor`` and ``compile_s`` (the
+    kernels' compilation or cache load before the first N, :func:`~wbmpc.evaluation.compilation.warm_up`).
     """
     trajectory = config.trajectories[0]
     duration = (updates + warmup + 1) / config.mpc.rate_hz
@@ -37,23 +69,31 @@ def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str
                                                "tail_time": 0.0})
     hash_, machine = config_hash(config), machine_description()
     sim = sim or config.simulation.engine
+    robot = load_robot(config.robot)
+    compile_s = warm_up([(config, solver)])
     for N in steps_list:
         cfg = config.model_copy(update={"mpc": config.mpc.model_copy(update={"steps": int(N)})})
-        trial = run_trial(cfg, trajectory, solver, sim=sim, until_s=duration)
+        floor_before = pinocchio_floor_ms(robot, int(N))
+        trial = run_trial(cfg, trajectory, solver, robot=robot, sim=sim, until_s=duration)
+        floor = float(np.median(np.concatenate([floor_before, pinocchio_floor_ms(robot, int(N))])))
         timed = {name: values[warmup:warmup + updates] for name, values in
                  (("update", trial.update_ms), ("linearize", trial.linearize_ms),
                   ("solve", trial.solve_ms), ("qp", trial.qp_ms))}
         result = {"N": int(N), "solver": solver, "sim": sim, "updates": int(len(timed["update"])),
-                  "horizon_s": float(config.mpc.horizon), "config_hash": hash_, "machine": machine}
+                  "horizon_s": float(config.mpc.horizon), "config_hash": hash_, "machine": machine,
+                  "compiled": use_compiled()}
         for name, values in timed.items():
             result[f"{name}_ms_median"], result[f"{name}_ms_p95"] = median_p95(values)
+        result.update(floor_ms=floor, update_over_floor=result["update_ms_median"] / floor,
+                      compile_s=compile_s)
         yield result
 
 
 def result_key(result: dict) -> tuple:
-    """What makes two benchmark results the same measurement (for resuming a results file)."""
+    """What makes two benchmark results the same measurement (for resuming a results file);
+    results without ``compiled`` predate the compiled kernels (the reference path)."""
     return (result.get("config_hash"), result.get("machine"), result.get("sim"), result["solver"],
-            int(result["N"]), int(result["updates"]))
+            int(result["N"]), int(result["updates"]), bool(result.get("compiled", False)))
 
 
 def run_benchmarks(config: ExperimentConfig, solvers: list[str], steps_list, updates: int,
@@ -73,7 +113,7 @@ def run_benchmarks(config: ExperimentConfig, solvers: list[str], steps_list, upd
         store.reset(kept)  # drops a tail truncated by a cut run, so appends start on a fresh line
         done = {result_key(r): r for r in kept}
     wanted = {"config_hash": config_hash(config), "machine": machine_description(),
-              "sim": sim or config.simulation.engine, "updates": updates}
+              "sim": sim or config.simulation.engine, "updates": updates, "compiled": use_compiled()}
     results = []
     for solver in solvers:
         keys = {n: result_key(dict(wanted, solver=solver, N=n)) for n in steps_list}

@@ -3,11 +3,15 @@ controller, plant, monitor and recorder. The layers below never see a config.
 
 A cost term is a class of :mod:`wbmpc.costs` plus one entry of :data:`COST_TERMS` (its key, the
 name under which the config weighs it).
+
+The models are built compiled (numba kernels) unless the environment variable ``WBMPC_COMPILED``
+is ``0``, which selects the reference numpy / pinocchio implementation (:func:`use_compiled`).
 """
 
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -28,8 +32,14 @@ from ..solvers import QPSettings, SolverSettings, make_solver
 from ..tasks.reference import CircleSegment, LineSegment, Segment, Trajectory, WaypointSegment
 from .config import ExperimentConfig, TrajectoryConfig
 
-__all__ = ["build_reference", "CostContext", "COST_TERMS", "build_costs", "build_ocp",
-           "solver_settings", "build_controller", "build_plant", "build_monitor", "build_recorder"]
+__all__ = ["use_compiled", "build_reference", "CostContext", "COST_TERMS", "build_costs",
+           "build_ocp", "solver_settings", "build_controller", "build_plant", "build_monitor",
+           "build_recorder"]
+
+
+def use_compiled() -> bool:
+    """Whether models are built with the compiled kernels (``WBMPC_COMPILED`` is not ``0``)."""
+    return os.environ.get("WBMPC_COMPILED", "1").strip() != "0"
 
 
 def build_reference(traj: TrajectoryConfig, robot: Robot, q0: np.ndarray) -> Trajectory:
@@ -182,7 +192,7 @@ def build_ocp(config: ExperimentConfig, robot: Robot, reference: Trajectory) -> 
     if len(w.input) != robot.nu:
         raise ConfigError([("weights.input", f"needs {robot.nu} values for robot "
                                               f"{robot.spec.name!r}, got {len(w.input)}")])
-    return OptimalControlProblem(KinematicModel(robot, mpc.twist_frame),
+    return OptimalControlProblem(KinematicModel(robot, mpc.twist_frame, compiled=use_compiled()),
                                  build_costs(config, robot, reference), mpc.steps,
                                  mpc.horizon / mpc.steps, terminal_weight=mpc.terminal_weight,
                                  hard_bounds=_hard_bounds(config, robot))
@@ -215,7 +225,7 @@ def _kinematic_plant(config: ExperimentConfig, robot: Robot, seed: int, gui: boo
     # the loop's tick: the gcd of the MPC and policy periods (2 ms for 100 Hz / 250 Hz)
     step = math.gcd(period_us(config.mpc.rate_hz, "mpc.rate_hz"),
                     period_us(config.mpc.policy_rate_hz, "mpc.policy_rate_hz"))
-    return KinematicPlant(KinematicModel(robot, config.mpc.twist_frame), step)
+    return KinematicPlant(KinematicModel(robot, config.mpc.twist_frame, compiled=use_compiled()), step)
 
 
 def _pybullet_plant(config: ExperimentConfig, robot: Robot, seed: int, gui: bool) -> Plant:

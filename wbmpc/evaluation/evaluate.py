@@ -17,6 +17,7 @@ import pandas as pd
 
 from ..errors import WbmpcError
 from ..solvers import check_solver
+from .compilation import warm_up
 from .config import ExperimentConfig
 from .executors import LocalExecutor
 from .record_store import RecordStore
@@ -36,16 +37,18 @@ TABLE1_COLUMNS = [
 TIMING_COLUMNS = ["mpc_step_ms_median", "mpc_step_ms_p95", "qp_ms_median", "realtime_factor"]
 #: Record fields that never go to table1.csv (time series, bookkeeping).
 _NOT_IN_TABLE = {"series", "key", "index", "config_path", "error", "sim_time_s", "wall_time_s",
-                 "blas_threads"}
+                 "blas_threads", "compiled"}
 
 
 @dataclass
 class EvaluationResult:
-    """Table I rows (task order), the records behind them, and the gate failures."""
+    """Table I rows (task order), the records behind them, the gate failures, and the wall time
+    [s] spent compiling (or loading) the numba kernels before the trials ran."""
 
     table: pd.DataFrame
     records: list[dict]
     gate_failures: list[str]
+    compile_s: float = 0.0
 
 
 def table_from_records(records: list[dict]) -> pd.DataFrame:
@@ -108,6 +111,8 @@ def evaluate(configs: list[tuple[str, ExperimentConfig]] | list[ExperimentConfig
             record.update(config_hash=task.config_hash, config_path=task.config_path)
         store.reset(previous)  # never discard a computed trial; drops only a truncated tail
     todo = [t for t in tasks if t.key not in done]
+    # compile once here, so that the forked trial processes inherit the kernels
+    compile_s = warm_up((t.config, t.solver) for t in todo)
     executor = executor or LocalExecutor(1)
     finished = len(done)
     for record in executor.run(todo):
@@ -124,7 +129,7 @@ def evaluate(configs: list[tuple[str, ExperimentConfig]] | list[ExperimentConfig
     gate_failures = []
     for _, config in pairs:
         gate_failures += check_gates(config, table)
-    return EvaluationResult(table, records, gate_failures)
+    return EvaluationResult(table, records, gate_failures, compile_s)
 
 
 SOLVERS_COLUMNS = ["solver", "usable", "trials", "failed_trials", "failures", "worst_mu_pos_m",

@@ -115,6 +115,7 @@ def run_task(task: TrialTask) -> dict:
     """
     from threadpoolctl import threadpool_info, threadpool_limits
 
+    from .builders import use_compiled
     from .trial import run_trial
 
     try:
@@ -137,7 +138,7 @@ def run_task(task: TrialTask) -> dict:
         "mpc_step_ms_median": step_median, "mpc_step_ms_p95": step_p95, "qp_ms_median": qp_median,
         **trial.extra_metrics,
         "sim_time_s": trial.sim_time_s, "wall_time_s": trial.wall_time_s,
-        "blas_threads": int(blas_threads),
+        "blas_threads": int(blas_threads), "compiled": use_compiled(),
         "series": {
             "time_s": trial.record_times[:len(trial.position_errors)].tolist(),
             "position_error_m": trial.position_errors.tolist(),

@@ -10,17 +10,24 @@ Backward pass (value function ``V_k(dx) = 1/2 dx^T P_k dx + p_k^T dx``), ``P_N =
 
 Forward pass: ``dx_0`` given, ``du_k = k_k + K_k dx_k``, ``dx_{k+1} = A dx_k + B du_k + c_k``.
 The gains K_k are the feedback of the MPC's affine policy.
+
+Two implementations fill the same workspace: the reference (numpy, one LAPACK ``dposv`` per
+stage) and a compiled one (numba, ``compiled=True``: the same recursion in loops, Cholesky by
+hand), which agree to rounding. ``Quu`` that is not positive definite is regularised the same way
+in both (``+ mu I``, mu from ``regularization`` growing tenfold up to ``max_regularization``).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg.lapack import dposv
 
-from ..errors import NoSolutionError
 from ..control.lq_problem import LQProblem
+from ..errors import NoSolutionError
+from ..jit import helper, kernel
 
 __all__ = ["LQSolution", "RiccatiSolver"]
 
@@ -35,6 +42,267 @@ class LQSolution:
     k: np.ndarray
 
 
+
+
+@helper
+def _copy2(dst, src):
+    """``dst[:, :] = src`` by loops (a whole-array assignment makes numba compile its
+    shape-mismatch error message, seconds of compile time per kernel)."""
+    for i in range(dst.shape[0]):
+        for j in range(dst.shape[1]):
+            dst[i, j] = src[i, j]
+
+
+@helper
+def _cholesky_solve(M, mu, L, rhs, out):
+    """``out = (M + mu I)^-1 rhs`` by a Cholesky factorisation ``L L^T``; False if ``M + mu I``
+    is not positive definite. Substitutions run on whole rows of the right-hand side."""
+    n, m = M.shape[0], rhs.shape[1]
+    inv_diag = np.empty(n)
+    for i in range(n):
+        for j in range(i + 1):
+            acc = M[i, j] + (mu if i == j else 0.0)
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            if i == j:
+                if not acc > 0.0:
+                    return False
+                L[i, i] = math.sqrt(acc)
+                inv_diag[i] = 1.0 / L[i, i]
+            else:
+                L[i, j] = acc * inv_diag[j]
+    for i in range(n):  # L y = b
+        for c in range(m):
+            out[i, c] = rhs[i, c]
+        for k in range(i):
+            a = L[i, k]
+            for c in range(m):
+                out[i, c] -= a * out[k, c]
+        d = inv_diag[i]
+        for c in range(m):
+            out[i, c] *= d
+    for i in range(n - 1, -1, -1):  # L^T x = y
+        for k in range(i + 1, n):
+            a = L[k, i]
+            for c in range(m):
+                out[i, c] -= a * out[k, c]
+        d = inv_diag[i]
+        for c in range(m):
+            out[i, c] *= d
+    return True
+
+
+@kernel
+def riccati_backward_kernel(A, B, c, Q, q, R, r, S, P, p, K, kff, regularization,
+                            max_regularization):
+    """The backward pass in place (dense A_k, B_k); returns False if some Quu stays indefinite.
+
+    Products are written row-wise (``out[i, :] += a * M[l, :]``) so that the inner loops run
+    over contiguous memory.
+    """
+    N, nx, nu = B.shape[0], B.shape[1], B.shape[2]
+    PA = np.empty((nx, nx))
+    PB = np.empty((nx, nu))
+    s = np.empty(nx)
+    Quu = np.empty((nu, nu))
+    Qux = np.empty((nu, nx))
+    Qxx = np.empty((nx, nx))
+    rhs = np.empty((nu, nx + 1))
+    sol = np.empty((nu, nx + 1))
+    L = np.empty((nu, nu))
+    _copy2(P[N], Q[N])
+    for i in range(nx):
+        p[N, i] = q[N, i]
+    for k in range(N - 1, -1, -1):
+        Pn, Ak, Bk = P[k + 1], A[k], B[k]
+        for i in range(nx):
+            acc_s = p[k + 1, i]
+            for l in range(nx):
+                acc_s += Pn[i, l] * c[k, l]
+            s[i] = acc_s
+            for j in range(nx):
+                PA[i, j] = 0.0
+            for j in range(nu):
+                PB[i, j] = 0.0
+            for l in range(nx):
+                a = Pn[i, l]
+                for j in range(nx):
+                    PA[i, j] += a * Ak[l, j]
+                for j in range(nu):
+                    PB[i, j] += a * Bk[l, j]
+        _copy2(Quu, R[k])
+        _copy2(Qux, S[k])
+        _copy2(Qxx, Q[k])
+        for i in range(nu):
+            rhs[i, nx] = r[k, i]
+        for i in range(nx):
+            p[k, i] = q[k, i]
+        for l in range(nx):
+            for i in range(nu):
+                b = Bk[l, i]
+                for j in range(nu):
+                    Quu[i, j] += b * PB[l, j]
+                rhs[i, nx] += b * s[l]
+                b = PB[l, i]
+                for j in range(nx):
+                    Qux[i, j] += b * Ak[l, j]
+            for i in range(nx):
+                a = Ak[l, i]
+                for j in range(nx):
+                    Qxx[i, j] += a * PA[l, j]
+                p[k, i] += a * s[l]
+        if not _gains(Quu, Qux, rhs, sol, L, K[k], kff[k], regularization, max_regularization):
+            return False
+        _value_function(Qxx, Qux, K[k], kff[k], P[k], p[k])
+    return True
+
+
+@kernel
+def riccati_backward_block_kernel(A, B, c, Q, q, R, r, S, P, p, K, kff, regularization,
+                                  max_regularization, mb, nb):
+    """The backward pass for the whole-body model's block structure (see
+    :attr:`~wbmpc.control.LQProblem.base_dims`): with ``mb`` base tangent and ``nb`` base
+    input dimensions, ``A_k = [[A_b, 0], [0, I]]`` and ``B_k = [[B_b, 0], [0, diag(d)]]``.
+    The same recursion as :func:`riccati_backward_kernel`, its products restricted to the
+    blocks that are not structurally zero or identity."""
+    N, nx, nu = B.shape[0], B.shape[1], B.shape[2]
+    PA = np.empty((nx, nx))
+    PB = np.empty((nx, nu))
+    s = np.empty(nx)
+    Quu = np.empty((nu, nu))
+    Qux = np.empty((nu, nx))
+    Qxx = np.empty((nx, nx))
+    rhs = np.empty((nu, nx + 1))
+    sol = np.empty((nu, nx + 1))
+    L = np.empty((nu, nu))
+    _copy2(P[N], Q[N])
+    for i in range(nx):
+        p[N, i] = q[N, i]
+    for k in range(N - 1, -1, -1):
+        Pn, Ak, Bk = P[k + 1], A[k], B[k]
+        # PA = [P[:, :mb] A_b | P[:, mb:]],  PB = [P[:, :mb] B_b | P[:, mb:] diag(d)]
+        for i in range(nx):
+            acc_s = p[k + 1, i]
+            for l in range(nx):
+                acc_s += Pn[i, l] * c[k, l]
+            s[i] = acc_s
+            for j in range(mb):
+                PA[i, j] = 0.0
+            for j in range(nb):
+                PB[i, j] = 0.0
+            for l in range(mb):
+                a = Pn[i, l]
+                for j in range(mb):
+                    PA[i, j] += a * Ak[l, j]
+                for j in range(nb):
+                    PB[i, j] += a * Bk[l, j]
+            for ja in range(nx - mb):
+                PA[i, mb + ja] = Pn[i, mb + ja]
+                PB[i, nb + ja] = Pn[i, mb + ja] * Bk[mb + ja, nb + ja]
+        _copy2(Quu, R[k])
+        _copy2(Qux, S[k])
+        for i in range(nu):
+            rhs[i, nx] = r[k, i]
+        # Quu += B^T PB; r + B^T s; Qux += PB^T A
+        for l in range(mb):
+            for i in range(nb):
+                b = Bk[l, i]
+                for j in range(nu):
+                    Quu[i, j] += b * PB[l, j]
+                rhs[i, nx] += b * s[l]
+        for ia in range(nx - mb):
+            l, i = mb + ia, nb + ia
+            d = Bk[l, i]
+            for j in range(nu):
+                Quu[i, j] += d * PB[l, j]
+            rhs[i, nx] += d * s[l]
+        for i in range(nu):
+            for l in range(mb):
+                b = PB[l, i]
+                for j in range(mb):
+                    Qux[i, j] += b * Ak[l, j]
+            for ja in range(nx - mb):
+                Qux[i, mb + ja] += PB[mb + ja, i]
+        # Qxx = Q + A^T PA, p = q + A^T s
+        _copy2(Qxx, Q[k])
+        for i in range(nx):
+            p[k, i] = q[k, i]
+        for l in range(mb):
+            for i in range(mb):
+                a = Ak[l, i]
+                for j in range(nx):
+                    Qxx[i, j] += a * PA[l, j]
+                p[k, i] += a * s[l]
+        for ia in range(nx - mb):
+            i = mb + ia
+            for j in range(nx):
+                Qxx[i, j] += PA[i, j]
+            p[k, i] += s[i]
+        if not _gains(Quu, Qux, rhs, sol, L, K[k], kff[k], regularization, max_regularization):
+            return False
+        _value_function(Qxx, Qux, K[k], kff[k], P[k], p[k])
+    return True
+
+
+@helper
+def _gains(Quu, Qux, rhs, sol, L, Kk, kffk, regularization, max_regularization):
+    """``K = -Quu^-1 Qux``, ``k = -Quu^-1 (r + B^T s)`` (rhs's last column), Quu regularised
+    (+ mu I, mu growing tenfold) while not positive definite; False if it stays so."""
+    nu, nx = Qux.shape[0], Qux.shape[1]
+    for i in range(nu):
+        for j in range(nx):
+            rhs[i, j] = Qux[i, j]
+    if not _cholesky_solve(Quu, 0.0, L, rhs, sol):
+        mu = regularization
+        while not _cholesky_solve(Quu, mu, L, rhs, sol):
+            mu *= 10.0
+            if mu > max_regularization:
+                return False
+    for i in range(nu):
+        for j in range(nx):
+            Kk[i, j] = -sol[i, j]
+        kffk[i] = -sol[i, nx]
+    return True
+
+
+@helper
+def _value_function(Qxx, Qux, Kk, kffk, Pk, pk):
+    """``P_k = sym(Qxx + Qux^T K)`` and ``p_k += Qux^T k`` in place (``pk`` holds
+    ``q_k + A^T s`` on entry). Full-range inner loops: numba checks an index for wraparound
+    unless it can prove it non-negative, which makes ``range(i, n)`` loops ~3x slower."""
+    nu, nx = Qux.shape[0], Qux.shape[1]
+    for l in range(nu):
+        kf = kffk[l]
+        for i in range(nx):
+            a = Qux[l, i]
+            for j in range(nx):
+                Qxx[i, j] += a * Kk[l, j]
+            pk[i] += a * kf
+    for i in range(nx):
+        for j in range(nx):
+            Pk[i, j] = 0.5 * (Qxx[i, j] + Qxx[j, i])
+
+
+@kernel
+def riccati_forward_kernel(A, B, c, dx0, K, kff, dX, dU):
+    N, nx, nu = B.shape[0], B.shape[1], B.shape[2]
+    for i in range(nx):
+        dX[0, i] = dx0[i]
+    for k in range(N):
+        for i in range(nu):
+            acc = kff[k, i]
+            for j in range(nx):
+                acc += K[k, i, j] * dX[k, j]
+            dU[k, i] = acc
+        for i in range(nx):
+            acc = c[k, i]
+            for j in range(nx):
+                acc += A[k, i, j] * dX[k, j]
+            for j in range(nu):
+                acc += B[k, i, j] * dU[k, j]
+            dX[k + 1, i] = acc
+
+
 class RiccatiSolver:
     """Riccati recursion with preallocated workspace for a fixed (N, nx, nu).
 
@@ -44,8 +312,9 @@ class RiccatiSolver:
     """
 
     def __init__(self, N: int, nx: int, nu: int, regularization: float = 1e-9,
-                 max_regularization: float = 1e3):
+                 max_regularization: float = 1e3, compiled: bool = False):
         self.N, self.nx, self.nu = N, nx, nu
+        self.compiled = compiled
         self.regularization = regularization
         self.max_regularization = max_regularization
         self.P = np.zeros((N + 1, nx, nx))
@@ -59,6 +328,16 @@ class RiccatiSolver:
     def backward(self, lq: LQProblem) -> None:
         """Value function and gains; raises :class:`NoSolutionError` if Quu stays indefinite."""
         P, p, K, kff = self.P, self.p, self.K, self.kff
+        if self.compiled:
+            args = (lq.A, lq.B, lq.c, lq.Q, lq.q, lq.R, lq.r, lq.S, P, p, K, kff,
+                    self.regularization, self.max_regularization)
+            if lq.base_dims is None:
+                ok = riccati_backward_kernel(*args)
+            else:
+                ok = riccati_backward_block_kernel(*args, *lq.base_dims)
+            if not ok:
+                raise NoSolutionError("Riccati: Quu is not positive definite", "indefinite")
+            return
         P[-1] = lq.Q[-1]
         p[-1] = lq.q[-1]
         eye = np.eye(self.nu)
@@ -93,6 +372,9 @@ class RiccatiSolver:
 
     def forward(self, lq: LQProblem) -> None:
         dX, dU = self.dX, self.dU
+        if self.compiled:
+            riccati_forward_kernel(lq.A, lq.B, lq.c, lq.dx0, self.K, self.kff, dX, dU)
+            return
         dX[0] = lq.dx0
         for k in range(self.N):
             dU[k] = self.kff[k] + self.K[k] @ dX[k]

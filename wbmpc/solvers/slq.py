@@ -14,10 +14,29 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import NoSolutionError
+from ..jit import kernel
+from ..model.kinematic_model import step_kernel
+from ..model.lie_kernels import config_difference
 from .ocp_solver import OCPSolver, SolverSettings, SolveTimes
 from .riccati import RiccatiSolver
 
 __all__ = ["SLQSolver"]
+
+
+@kernel
+def _rollout_policy_kernel(x0, X, U, K, kff, alpha, dt, world, X_new, U_new):
+    """Compiled :meth:`SLQSolver._rollout_policy`."""
+    d = np.empty(X.shape[1] - 1)
+    for i in range(x0.shape[0]):
+        X_new[0, i] = x0[i]
+    for k in range(U.shape[0]):
+        config_difference(X[k], X_new[k], d)
+        for i in range(U.shape[1]):
+            acc = U[k, i] + alpha * kff[k, i]
+            for j in range(d.shape[0]):
+                acc += K[k, i, j] * d[j]
+            U_new[k, i] = acc
+        step_kernel(X_new[k], U_new[k], dt, world, X_new[k + 1])
 
 
 class SLQSolver(OCPSolver):
@@ -28,13 +47,17 @@ class SLQSolver(OCPSolver):
 
     def __init__(self, ocp, settings: SolverSettings = SolverSettings()):
         super().__init__(ocp, settings)
-        self.riccati = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu)
+        self.riccati = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu, compiled=ocp.compiled)
 
     def _rollout_policy(self, x0, X, U, K, kff, alpha):
         ocp = self.ocp
         model, pmodel, dt = ocp.model, ocp.model.model, ocp.dt
         X_new = np.empty_like(X)
         U_new = np.empty_like(U)
+        if ocp.compiled:
+            _rollout_policy_kernel(np.asarray(x0, float), X, U, K, kff, alpha, dt, model.world,
+                                   X_new, U_new)
+            return X_new, U_new
         X_new[0] = x0
         for k in range(ocp.horizon_steps):
             U_new[k] = U[k] + alpha * kff[k] + K[k] @ pin.difference(pmodel, X[k], X_new[k])

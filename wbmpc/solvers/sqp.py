@@ -11,17 +11,37 @@ largest dynamics multiplier ``lambda_{k+1} = P_{k+1} dX_{k+1} + p_{k+1}``. With
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 import pinocchio as pin
 
 from ..errors import NoSolutionError
+from ..jit import kernel
 from ..model.lie import normalize_base_quaternion
+from ..model.lie_kernels import retract_kernel
 from .ocp_solver import OCPSolver, SolverSettings, SolveTimes
 from .riccati import LQSolution, RiccatiSolver
 
 __all__ = ["SQPSolver"]
+
+
+@kernel
+def _step_summary(dX, dU, X, U):
+    """``(max|dU|, max|dX|, all of X and U finite)`` in one pass."""
+    du = 0.0
+    for v in dU.ravel():
+        du = max(du, abs(v))
+    dx = 0.0
+    for v in dX.ravel():
+        dx = max(dx, abs(v))
+    finite = True
+    for v in X.ravel():
+        finite = finite and math.isfinite(v)
+    for v in U.ravel():
+        finite = finite and math.isfinite(v)
+    return du, dx, finite
 
 
 class SQPSolver(OCPSolver):
@@ -32,15 +52,18 @@ class SQPSolver(OCPSolver):
 
     def __init__(self, ocp, settings: SolverSettings = SolverSettings()):
         super().__init__(ocp, settings)
-        self.riccati = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu)
+        self.riccati = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu, compiled=ocp.compiled)
         self._merit_weight = 1.0
 
     def _solve_lq(self, lq) -> LQSolution:
         return self.riccati.solve(lq)
 
     def _retract(self, X, dX, alpha):
-        model = self.ocp.model.model
         out = np.empty_like(X)
+        if self.ocp.compiled:
+            retract_kernel(X, dX, alpha, out)
+            return out
+        model = self.ocp.model.model
         for k in range(len(X)):
             out[k] = normalize_base_quaternion(pin.integrate(model, X[k], alpha * dX[k]))
         return out
@@ -75,11 +98,16 @@ class SQPSolver(OCPSolver):
             else:
                 X_new = self._retract(X, sol.dX, 1.0)
                 U_new = U + sol.dU
-            step_norm = alpha * float(np.abs(sol.dU).max(initial=0.0))
-            dx_norm = alpha * float(np.abs(sol.dX).max(initial=0.0))
+            if ocp.compiled:
+                du, dx, finite = _step_summary(sol.dX, sol.dU, X_new, U_new)
+            else:
+                du = float(np.abs(sol.dU).max(initial=0.0))
+                dx = float(np.abs(sol.dX).max(initial=0.0))
+                finite = bool(np.all(np.isfinite(U_new)) and np.all(np.isfinite(X_new)))
+            step_norm, dx_norm = alpha * du, alpha * dx
             X, U = X_new, U_new
             times.solve_s += time.perf_counter() - toc
-            if not (np.all(np.isfinite(U)) and np.all(np.isfinite(X))):
+            if not finite:
                 return self._plan(X, U, gains, "non_finite", iterations, times)
             if max(step_norm, dx_norm) < settings.tolerance and lq.defect_norm < settings.tolerance:
                 status = "solved"

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from ..jit import helper, kernel
+
 __all__ = [
     "Reference",
     "Segment",
@@ -34,6 +36,10 @@ class Reference(ABC):
     @abstractmethod
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (K, 3) [m] and rotations (K, 3, 3) at ``times`` (K,) [s]."""
+
+    def sample_compiled(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The same as :meth:`sample`, compiled where the reference can be (default: sample)."""
+        return self.sample(times)
 
 
 def smooth_speed_profile(t: np.ndarray, length: float, speed: float, ramp_time: float) -> np.ndarray:
@@ -220,6 +226,85 @@ class WaypointSegment(Segment):
         return self._slerp(np.clip(tau, 0.0, self.duration)).as_matrix()
 
 
+# ------------------------------------------------------------------ compiled sampling
+# Every line, hold and circle of a trajectory as one row of a table, sampled by one kernel.
+_CRUISE, _MIN_JERK, _HOLD, _CIRCLE = 0.0, 1.0, 2.0, 3.0
+_ROW = 24  # kind, duration, a (3), b (3), c (3), length, speed, ramp, radius, rotation (9)
+
+
+def _segment_row(segment: Segment) -> np.ndarray | None:
+    """The table row of a segment, or None if the kernel cannot sample it."""
+    row = np.zeros(_ROW)
+    if isinstance(segment, LineSegment):
+        if segment.length == 0:
+            row[0] = _HOLD
+        else:
+            row[0] = _CRUISE if segment.profile == "cruise" else _MIN_JERK
+        row[2:5], row[5:8] = segment.start, segment.end
+        row[11:14] = segment.length, segment.speed, segment.ramp_time
+        rotation = segment.rotation
+    elif isinstance(segment, CircleSegment):
+        row[0] = _CIRCLE
+        row[2:5], row[5:8], row[8:11] = segment.center, segment.axis_1, segment.axis_2
+        row[11:15] = segment.length, segment.speed, segment.ramp_time, segment.radius
+        rotation = segment.rotation
+    else:
+        return None
+    row[1] = segment.duration
+    row[15:24] = np.asarray(rotation, float).ravel()
+    return row
+
+
+@helper
+def _cruise_arc(t, length, v, ramp):
+    """Compiled :func:`smooth_speed_profile` at one time."""
+    T = length / v + ramp
+    t = min(max(t, 0.0), T)
+    s_ramp = 0.5 * v * ramp
+    if t < ramp:
+        return v * (0.5 * t - ramp / (2 * math.pi) * math.sin(math.pi * t / ramp))
+    if t <= T - ramp:
+        return s_ramp + v * (t - ramp)
+    tt = T - t
+    if ramp == 0:
+        return length
+    return length - v * (0.5 * tt - ramp / (2 * math.pi) * math.sin(math.pi * tt / ramp))
+
+
+@kernel
+def _sample_table(table, boundaries, times, positions, rotations):
+    n_seg = table.shape[0]
+    for k in range(times.shape[0]):
+        t = times[k]
+        i = 0  # the last segment that starts at or before t (searchsorted, side="right", - 1)
+        while i + 1 < n_seg and boundaries[i + 1] <= t:
+            i += 1
+        row = table[i]
+        tau = min(max(t - boundaries[i], 0.0), row[1])
+        kind = row[0]
+        if kind == _HOLD:
+            for a in range(3):
+                positions[k, a] = row[2 + a]
+        elif kind == _CIRCLE:
+            phi = _cruise_arc(tau, row[11], row[12], row[13]) / row[14]
+            c, s = math.cos(phi), math.sin(phi)
+            for a in range(3):
+                positions[k, a] = row[2 + a] + row[14] * (c * row[5 + a] + s * row[8 + a])
+        else:
+            length = row[11]
+            if kind == _CRUISE:
+                arc = _cruise_arc(tau, length, row[12], row[13])
+            else:
+                x = min(max(tau / row[1], 0.0), 1.0)
+                arc = length * x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x)
+            s = arc / length
+            for a in range(3):
+                positions[k, a] = row[2 + a] + s * (row[5 + a] - row[2 + a])
+        for a in range(3):
+            for b in range(3):
+                rotations[k, a, b] = row[15 + 3 * a + b]
+
+
 class Trajectory(Reference):
     """Segments played one after the other from ``t_start`` [s]; holds the ends outside.
 
@@ -243,6 +328,8 @@ class Trajectory(Reference):
                                       float(self.boundaries[rec[-1]] + last.record_window()[1]))
         else:
             self.recorded_interval = (float(self.boundaries[0]), float(self.boundaries[-1]))
+        rows = [_segment_row(s) for s in self.segments]
+        self._table = None if any(r is None for r in rows) else np.array(rows)
 
     @property
     def t_end(self) -> float:
@@ -252,6 +339,17 @@ class Trajectory(Reference):
         """Path length [m] of the recorded segments (lines and circles)."""
         return float(sum(getattr(s, "scored_length", getattr(s, "length", 0.0))
                          for s in self.segments if s.recorded))
+
+    def sample_compiled(self, times) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`sample` by a compiled kernel when every segment is a line, hold or circle
+        (other segments: :meth:`sample`)."""
+        if self._table is None:
+            return self.sample(times)
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        positions = np.empty((len(times), 3))
+        rotations = np.empty((len(times), 3, 3))
+        _sample_table(self._table, self.boundaries, times, positions, rotations)
+        return positions, rotations
 
     def sample(self, times):
         times = np.atleast_1d(np.asarray(times, dtype=float))
