@@ -25,6 +25,7 @@ are ~5e-5 rad per count).
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -83,15 +84,17 @@ class StateEstimator:
         self.distance = 0.0
 
     def observe(self, x_true: np.ndarray) -> None:
-        x = np.asarray(x_true, float).copy()
+        """Take the true state of the next physics step (copied)."""
+        x = np.array(x_true, dtype=float)
         if self._origin is None:
             self._origin = x[:3].copy()
-            self._last = x[:3].copy()
-        step = float(np.linalg.norm(x[:2] - self._last[:2]))
+            self._last = (x[0], x[1])
+        dx, dy = x[0] - self._last[0], x[1] - self._last[1]
+        step = math.sqrt(dx * dx + dy * dy)
         if step > 0 and self.profile.drift_walk_m:
-            self.walk[:2] += self.rng.normal(0.0, self.profile.drift_walk_m * np.sqrt(step), 2)
+            self.walk[:2] += self.rng.normal(0.0, self.profile.drift_walk_m * math.sqrt(step), 2)
         self.distance += step
-        self._last = x[:3].copy()
+        self._last = (x[0], x[1])
         self._buffer.append((x, self.distance))
 
     def estimate(self) -> np.ndarray:

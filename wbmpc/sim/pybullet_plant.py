@@ -22,6 +22,7 @@ process when it cannot open a window.
 
 from __future__ import annotations
 
+import math
 import os
 
 import numpy as np
@@ -111,6 +112,8 @@ class PyBulletPlant:
         self.radius, self.track = spec.base.wheel_radius, spec.base.track_width
         inertial = pybullet.getDynamicsInfo(self.body, -1, physicsClientId=c)
         self._com_in_base = (inertial[3], inertial[4])  # base COM frame in the URDF base frame
+        self._base_in_com = pybullet.invertTransform(*self._com_in_base)
+        self._state: np.ndarray | None = None  # the true state at the current step, read once
         for j in self.wheels:
             pybullet.changeDynamics(self.body, j, lateralFriction=wheel_friction, rollingFriction=0.0,
                                     spinningFriction=0.0, physicsClientId=c)
@@ -172,18 +175,23 @@ class PyBulletPlant:
             pybullet.resetJointState(self.body, j, float(value), 0.0, physicsClientId=c)
         for j in self.wheels + self.castors:
             pybullet.resetJointState(self.body, j, 0.0, 0.0, physicsClientId=c)
+        self._state = None
 
     def true_state(self) -> np.ndarray:
-        """True configuration ``[base xyz (URDF frame), quat xyzw, arm q]``."""
-        c = self.client
-        com_pos, com_orn = pybullet.getBasePositionAndOrientation(self.body, physicsClientId=c)
-        inv_pos, inv_orn = pybullet.invertTransform(*self._com_in_base)
-        pos, orn = pybullet.multiplyTransforms(com_pos, com_orn, inv_pos, inv_orn, physicsClientId=c)
-        q = np.empty(self.robot.nq)
-        q[:3], q[3:7] = pos, orn
-        q[3:7] /= np.linalg.norm(q[3:7])
-        q[7:] = [s[0] for s in pybullet.getJointStates(self.body, self.arm, physicsClientId=c)]
-        return q
+        """True configuration ``[base xyz (URDF frame), quat xyzw, arm q]``, read from PyBullet
+        once per physics step (the array is the plant's: do not modify it)."""
+        if self._state is None:
+            c = self.client
+            com_pos, com_orn = pybullet.getBasePositionAndOrientation(self.body, physicsClientId=c)
+            pos, orn = pybullet.multiplyTransforms(com_pos, com_orn, *self._base_in_com,
+                                                   physicsClientId=c)
+            q = np.empty(self.robot.nq)
+            q[:3] = pos
+            norm = math.sqrt(orn[0] * orn[0] + orn[1] * orn[1] + orn[2] * orn[2] + orn[3] * orn[3])
+            q[3:7] = [orn[0] / norm, orn[1] / norm, orn[2] / norm, orn[3] / norm]
+            q[7:] = [s[0] for s in pybullet.getJointStates(self.body, self.arm, physicsClientId=c)]
+            self._state = q
+        return self._state
 
     def link_pose(self, link: str) -> tuple[np.ndarray, np.ndarray]:
         """World position and quaternion (x, y, z, w) of a link's URDF frame."""
@@ -225,6 +233,7 @@ class PyBulletPlant:
         pybullet.setJointMotorControlArray(self.body, self.castors, pybullet.TORQUE_CONTROL,
                                            forces=forces, physicsClientId=c)
         pybullet.stepSimulation(physicsClientId=c)
+        self._state = None
 
     def close(self) -> None:
         if self.client is not None and pybullet.isConnected(self.client):
