@@ -339,3 +339,17 @@ def test_dask_executor_gives_the_same_table(reference_run, tmp_path):
                 proc.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 proc.kill()
+
+
+def test_reports_name_files_relative_to_the_working_directory(tmp_path):
+    """No absolute path of this machine in report.md or provenance.json: the command is
+    `wbmpc ...` and a config inside the working directory is named relative to it."""
+    (tmp_path / "cfgs").mkdir()
+    _write(tmp_path / "cfgs", dict(TINY, trajectories=TINY["trajectories"][:1]))
+    result = _cli("evaluate", "cfgs/cfg.yaml", "--out", "out", "--no-plots", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    report = (tmp_path / "out" / "report.md").read_text()
+    provenance = json.loads((tmp_path / "out" / "provenance.json").read_text())
+    assert provenance["command"] == "wbmpc evaluate cfgs/cfg.yaml --out out --no-plots"
+    assert "| tiny | cfgs/cfg.yaml |" in report
+    assert str(tmp_path) not in report and str(tmp_path) not in json.dumps(provenance)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ..solvers.qp.backends import BACKEND_INFO
 
-__all__ = ["provenance", "machine_description"]
+__all__ = ["provenance", "machine_description", "display_path"]
 
 _PACKAGES = ["wbmpc", "pin", "coal", "pybullet", "qpsolvers", "numpy", "scipy", "pandas", "pydantic"]
 
@@ -54,7 +54,7 @@ def provenance(command: list[str] | None = None) -> dict:
         "python": platform.python_version(),
         "machine": machine_description(),
         "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC"),
-        "command": " ".join(command if command is not None else sys.argv),
+        "command": _command_line(command if command is not None else sys.argv),
     }
 
 
@@ -71,3 +71,26 @@ def machine_description() -> str:
     except OSError:
         pass
     return f"{cpu}, {os.cpu_count()} logical cores, Python {platform.python_version()}, {platform.system()}"
+
+
+def _command_line(argv: list[str]) -> str:
+    """The command as a user would type it: ``wbmpc ARGS`` (not this machine's script path)."""
+    return " ".join(["wbmpc", *argv[1:]]) if argv else "wbmpc"
+
+
+def display_path(path: str | Path) -> str:
+    """A file named for a report: relative to the working directory when inside it, a bundled
+    config as ``configs/NAME (bundled)``, anything else as given."""
+    from ..resources import configs_dir
+
+    text = str(path)
+    if text.startswith("<"):
+        return text  # e.g. "<memory>"
+    resolved = Path(text).resolve()
+    for base, suffix in ((Path.cwd(), ""), (configs_dir().resolve(), " (bundled)")):
+        try:
+            relative = resolved.relative_to(base)
+        except ValueError:
+            continue
+        return (f"configs/{relative}" if suffix else str(relative)) + suffix
+    return text

@@ -15,7 +15,7 @@ import pandas as pd
 
 from .config import ExperimentConfig, config_hash
 from .evaluate import check_gates, table_from_records, timing_summary
-from .provenance import provenance
+from .provenance import display_path, provenance
 from .record_store import RecordStore, write_csv_atomic, write_text_atomic
 
 __all__ = ["write_outputs", "rebuild_report"]
@@ -85,7 +85,7 @@ def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failure
             f"- command: `{prov['command']}`", ""]
     out += ["| config | file | config hash | seeds | solvers | plant |", "|---|---|---|---|---|---|"]
     for h, c in configs.items():
-        paths = sorted({r["config_path"] for r in records if r["config_hash"] == h})
+        paths = sorted({display_path(r["config_path"]) for r in records if r["config_hash"] == h})
         solvers = sorted({r["solver"] for r in records if r["config_hash"] == h})
         sims = sorted({r["sim"] for r in records if r["config_hash"] == h})
         out.append(f"| {c['name']} | {', '.join(paths)} | `{h}` | {list(c['simulation']['seeds'])} | "
