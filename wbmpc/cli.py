@@ -20,7 +20,7 @@ from .evaluation.evaluate import compare as run_compare
 from .evaluation.evaluate import evaluate as run_evaluation
 from .evaluation.evaluate import table_from_records
 from .evaluation.executors import DaskExecutor, LocalExecutor
-from .evaluation.provenance import machine_description
+from .evaluation.provenance import machine_description, provenance
 from .evaluation.record_store import write_csv_atomic
 from .evaluation.report import rebuild_report, write_outputs
 from .evaluation.trial_tasks import make_tasks
@@ -179,6 +179,7 @@ def evaluate(configs, solvers, sim, out_dir, workers, resume, executor, schedule
     OUT/plots/. Exit codes: 0 all trials ran and all gates passed, 1 a gate failed, 2 bad
     input, 3 some trials failed or crashed.
     """
+    prov = provenance()  # before any output is written (the output folder may be tracked by git)
     loaded = _load_all(_default_paths(configs), solvers)
     _check_gui(gui, workers, executor)
     _prepare_out_dir(out_dir)
@@ -190,7 +191,7 @@ def evaluate(configs, solvers, sim, out_dir, workers, resume, executor, schedule
                                 out_dir=out_dir, resume=resume, progress=progress)
     finally:
         progress.close()
-    write_outputs(out_dir, result.records, [c for _, c in pairs], plots=plots)
+    write_outputs(out_dir, result.records, [c for _, c in pairs], plots=plots, prov=prov)
     _finish(result.table, result.gate_failures, out_dir)
 
 
@@ -346,6 +347,7 @@ def compare(configs, solver_list, sim, out_dir, workers, resume, executor, sched
     OUT/table1.csv and OUT/report.md. Without CONFIGS, the bundled paper experiment. Exit
     codes as for evaluate (3 also when a named solver is not usable here).
     """
+    prov = provenance()
     loaded = _load_all(_default_paths(configs))
     pairs = [(str(cf.path), cf.config) for cf in loaded]
     names = _solver_names(solver_list, any(c.limits.any_hard for _, c in pairs))
@@ -362,7 +364,7 @@ def compare(configs, solver_list, sim, out_dir, workers, resume, executor, sched
                                   resume=resume, progress=progress)
     progress.close()
     write_csv_atomic(summary, out_dir / "solvers.csv")
-    write_outputs(out_dir, result.records, [c for _, c in pairs], plots=plots)
+    write_outputs(out_dir, result.records, [c for _, c in pairs], plots=plots, prov=prov)
     click.echo(summary.drop(columns=["reason"]).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     for _, row in summary[~summary["usable"].astype(bool)].iterrows():
         click.echo(f"{row['solver']}: {row['reason']}", err=True)
