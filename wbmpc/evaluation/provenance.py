@@ -24,6 +24,10 @@ def _version(dist: str) -> str | None:
         return None
 
 
+#: Paths of the checkout whose uncommitted changes make a run's provenance "with uncommitted changes".
+_SOURCES = ("wbmpc", "robots", "configs", "pyproject.toml")
+
+
 def _git_commit() -> str:
     """Commit of the source checkout wbmpc runs from, else of the working directory."""
     for where in (Path(__file__).resolve().parents[2], Path.cwd()):
@@ -33,8 +37,9 @@ def _git_commit() -> str:
         except (OSError, subprocess.SubprocessError):
             continue
         if out.returncode == 0:
-            dirty = subprocess.run(["git", "-C", str(where), "status", "--porcelain", "--untracked-files=no"],
-                                   capture_output=True, text=True, timeout=5).stdout.strip()
+            # only what can change a result counts: the package, robots, configs, the build
+            dirty = subprocess.run(["git", "-C", str(where), "status", "--porcelain", "--untracked-files=no",
+                                    "--", *_SOURCES], capture_output=True, text=True, timeout=5).stdout.strip()
             return out.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
     return "unknown (not run from a git checkout)"
 
