@@ -58,3 +58,11 @@ gates:
   mu_pos_m: 0.004
   mu_rot_deg: 0.3
   qp_failures: 0
+  # Against a baseline (`wbmpc evaluate --baseline results/airbrush`, `wbmpc diff`): a row
+  # regresses when a figure grows by more than both tolerances. The PyBullet loop amplifies
+  # rounding differences (two numerically equivalent implementations moved one row's mu_pos by
+  # 0.15 mm), so position is held to 0.5 mm and 25 %, rotation to 0.02 deg.
+  regression:
+    position_m: 0.0005
+    rotation_deg: 0.02
+    relative: 0.25

@@ -197,12 +197,16 @@ def test_closed_loop_with_every_backend_matches_riccati(mabi, backend, riccati_s
     np.testing.assert_allclose(trial.rotation_errors, riccati_stroke.rotation_errors, atol=1e3 * tol)
 
 
-def test_failed_qps_are_counted_and_the_trial_goes_on(mabi):
-    # a time limit no solve can meet: every QP is discarded, the MPC keeps its previous plan
+def test_failed_qps_are_counted_and_the_trial_goes_on_degraded(mabi):
+    # a time limit no solve can meet: every QP is discarded, the MPC keeps its previous plan;
+    # the trial runs to its end, and its status says the figures are not the controller's
     cfg = ExperimentConfig.model_validate({**STROKE, "mpc": {"qp": {"time_limit_s": 1e-9}}})
     trial = run_trial(cfg, cfg.trajectories[0], "daqp", robot=mabi)
-    assert trial.status == "ok"
+    assert trial.status == "degraded"
     assert trial.qp_failures == len(trial.update_ms) > 100
+    lenient = ExperimentConfig.model_validate({**STROKE, "mpc": {"qp": {"time_limit_s": 1e-9}},
+                                               "gates": {"degraded_share": 1.0}})
+    assert run_trial(lenient, lenient.trajectories[0], "daqp", robot=mabi).status == "ok"
 
 
 def test_registry_errors_name_the_fix(monkeypatch):

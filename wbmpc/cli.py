@@ -1,27 +1,37 @@
 """The ``wbmpc`` command line. It only parses arguments and hands off to library functions.
 
-Exit codes (every command): 0 success; 1 a gate failed; 2 bad input (the message names the
-file, line, column and field); 3 some trials failed or crashed (the others are kept).
+Exit codes (every command): 0 success; 1 a gate failed or a figure regressed against the
+baseline; 2 bad input (the message names the file, line, column and field), or the output
+folder is in use by another run; 3 some trials failed, crashed, collided or degraded (the
+others are kept); 4 writing the outputs failed mid-run (the records written before are kept);
+130 / 143 interrupted by SIGINT / SIGTERM (finished trials kept, a partial report written;
+``--resume`` completes the run).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
 import sys
 from pathlib import Path
 
 import click
 
-from .errors import ConfigError, WbmpcError
+from .errors import ConfigError, OutputBusyError, OutputError, WbmpcError
+from .evaluation.baseline import diff_tables, read_table, tolerances_beside
+from .evaluation.ci_outputs import junit_xml, markdown_summary, timing_json
+from .evaluation.config import RegressionConfig
 from .evaluation.bench import run_benchmarks
 from .evaluation.config_checks import validate_config_file
 from .evaluation.evaluate import compare as run_compare
 from .evaluation.evaluate import evaluate as run_evaluation
-from .evaluation.evaluate import table_from_records
+from .evaluation.evaluate import (EvaluationResult, failed_rows, on_sigterm, run_notes,
+                                  table_from_records)
 from .evaluation.executors import DaskExecutor, LocalExecutor
 from .evaluation.provenance import machine_description, provenance
-from .evaluation.record_store import write_csv_atomic
+from .evaluation.record_store import OutputFolderLock, write_csv_atomic, write_text_atomic
 from .evaluation.report import rebuild_report, write_outputs
 from .evaluation.trial_tasks import make_tasks
 from .evaluation.yaml_loader import load_config_file
@@ -29,7 +39,8 @@ from .resources import default_config_path
 from .sim import PLANT_NAMES
 from .solvers import check_solver, registered_solvers, solver_entry
 
-EXIT_OK, EXIT_GATE, EXIT_INPUT, EXIT_TRIALS = 0, 1, 2, 3
+EXIT_OK, EXIT_GATE, EXIT_INPUT, EXIT_TRIALS, EXIT_OUTPUT = 0, 1, 2, 3, 4
+EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
 
 
 def _fail_input(messages: list[str] | str) -> None:
@@ -166,46 +177,131 @@ def _with_run_options(func):
     return func
 
 
+_ci_options = [
+    click.option("--baseline", type=click.Path(path_type=Path), default=None,
+                 help="Compare Table I with a baseline run (its folder or table1.csv): every "
+                      "figure against the config's gates.regression tolerances; a regression "
+                      "exits 1."),
+    click.option("--junit", "junit_file", type=click.Path(path_type=Path, dir_okay=False), default=None,
+                 help="Write JUnit XML: a test case per trial, gate and row against the baseline."),
+    click.option("--summary", "summary_file", type=click.Path(path_type=Path, dir_okay=False),
+                 default=None, help="Write a Markdown summary (Table I with the changes against "
+                                    "the baseline), e.g. to $GITHUB_STEP_SUMMARY."),
+    click.option("--timing-json", "timing_file", type=click.Path(path_type=Path, dir_okay=False),
+                 default=None, help="Write the MPC timings as a 'smaller is better' benchmark list "
+                                    "({name, unit, value}) for benchmark-history tools."),
+]
+
+
+def _with_ci_options(func):
+    for option in reversed(_ci_options):
+        func = option(func)
+    return func
+
+
+@contextlib.contextmanager
+def _run_guard(out_dir: Path):
+    """The output folder locked for this run, SIGTERM stopping it as Ctrl-C does, and failures of
+    the outputs turned into exit codes (2: folder in use, 4: a failing write)."""
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        with OutputFolderLock(out_dir):
+            yield
+    except OutputBusyError as err:
+        _fail_input(str(err))
+    except OutputError as err:
+        click.echo(f"error: {err}", err=True)
+        sys.exit(EXIT_OUTPUT)
+    except OSError as err:  # a failing write of a report, a plot, the lock file
+        click.echo(f"error: {OutputError(getattr(err, 'filename', None) or out_dir, err)}", err=True)
+        sys.exit(EXIT_OUTPUT)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _read_baseline(baseline: Path | None):
+    if baseline is None:
+        return None
+    try:
+        return read_table(baseline)
+    except ConfigError as err:
+        _fail_input([f"--baseline: {loc}: {msg}" for loc, msg in err.issues])
+
+
+def _ci_outputs(result, configs, prov, baseline, junit_file, summary_file, timing_file):
+    """The baseline diff (or None) and the CI files asked for."""
+    diff = None
+    if baseline is not None:
+        base_table, folder = baseline
+        diff = diff_tables(base_table, result.table, {c.name: c.gates.regression for c in configs})
+    if junit_file is not None:
+        write_text_atomic(junit_xml(result.records, result.table, configs, diff), junit_file)
+    if summary_file is not None:
+        write_text_atomic(markdown_summary(result.table, configs, result.gate_failures, diff, prov,
+                                           str(baseline[1]) if baseline else ""), summary_file)
+    if timing_file is not None:
+        write_text_atomic(timing_json(result.records), timing_file)
+    return diff
+
+
 @main.command()
 @click.argument("configs", nargs=-1, type=click.Path(path_type=Path))
 @click.option("--solver", "solvers", multiple=True,
               help="Solver to run (repeatable); default: each config's `solvers` list.")
 @_with_run_options
-def evaluate(configs, solvers, sim, out_dir, workers, resume, executor, scheduler, plots, gui):
+@_with_ci_options
+def evaluate(configs, solvers, sim, out_dir, workers, resume, executor, scheduler, plots, gui,
+             baseline, junit_file, summary_file, timing_file):
     """Run every trajectory x solver x seed of CONFIGS and write a Table I report.
 
     Without CONFIGS, runs the bundled paper experiment (airbrush.yaml). Writes
     OUT/trials.jsonl (one record per trial, as it finishes), OUT/table1.csv, OUT/report.md and
-    OUT/plots/. Exit codes: 0 all trials ran and all gates passed, 1 a gate failed, 2 bad
-    input, 3 some trials failed or crashed.
+    OUT/plots/. Exit codes: 0 all trials ran and all gates passed, 1 a gate failed or a figure
+    regressed against --baseline, 2 bad input, 3 some trials failed, crashed, collided or
+    degraded, 4 an output could not be written, 130 / 143 interrupted (SIGINT / SIGTERM; the
+    finished trials are kept, --resume completes the run).
     """
     prov = provenance()  # before any output is written (the output folder may be tracked by git)
     loaded = _load_all(_default_paths(configs), solvers)
+    base = _read_baseline(baseline)
     _check_gui(gui, workers, executor)
     _prepare_out_dir(out_dir)
     engine = _executor(executor, workers, scheduler, gui)
     pairs = [(str(cf.path), cf.config) for cf in loaded]
-    progress = _Progress(len(make_tasks(pairs, list(solvers) or None, sim)), "trials")
-    try:
-        result = run_evaluation(pairs, list(solvers) or None, sim=sim, executor=engine,
-                                out_dir=out_dir, resume=resume, progress=progress)
-    finally:
-        progress.close()
-    write_outputs(out_dir, result.records, [c for _, c in pairs], plots=plots, prov=prov)
-    _finish(result.table, result.gate_failures, out_dir)
+    config_list = [c for _, c in pairs]
+    with _run_guard(out_dir):
+        progress = _Progress(len(make_tasks(pairs, list(solvers) or None, sim)), "trials")
+        try:
+            result = run_evaluation(pairs, list(solvers) or None, sim=sim, executor=engine,
+                                    out_dir=out_dir, resume=resume, progress=progress)
+        finally:
+            progress.close()
+        write_outputs(out_dir, result.records, config_list, plots=plots and not result.interrupted,
+                      prov=prov, run_notes=run_notes(result))
+        diff = _ci_outputs(result, config_list, prov, base, junit_file, summary_file, timing_file)
+    _finish(result, config_list, out_dir, diff)
 
 
-def _finish(table, gate_failures, out_dir):
+def _finish(result, configs, out_dir, diff=None):
+    """Print the table and what went wrong, and exit with the code that says it."""
+    table = result.table
     _print_table(table)
     click.echo(f"wrote {out_dir / 'table1.csv'}, {out_dir / 'report.md'}, {out_dir / 'trials.jsonl'}")
-    bad = table[table["status"] != "ok"]
+    for note in run_notes(result):
+        click.echo(note, err=True)
+    if diff is not None:
+        for line in diff.summary_lines():
+            click.echo(line, err=True)
+    if result.interrupted:
+        sys.exit(EXIT_SIGNAL.get(result.interrupted, 130))
+    bad = failed_rows(table, configs)
     if len(bad):
         for _, row in bad.iterrows():
             click.echo(f"trial {row['status']}: {row['config']}/{row['trajectory']}/{row['solver']}"
                        f"/seed {row['seed']}", err=True)
         sys.exit(EXIT_TRIALS)
-    if gate_failures:
-        for message in gate_failures:
+    if result.gate_failures or (diff is not None and diff.failed):
+        for message in result.gate_failures:
             click.echo(f"gate failed: {message}", err=True)
         sys.exit(EXIT_GATE)
 
@@ -243,8 +339,8 @@ def report(out_dir, plots):
         _fail_input(f"{out_dir}: no trials.jsonl (not an output folder of wbmpc evaluate)")
     if not (out_dir / "configs.json").exists():
         _fail_input(f"{out_dir}: no configs.json (not an output folder of wbmpc evaluate)")
-    records, _, gate_failures = rebuild_report(out_dir, plots=plots)
-    _finish(table_from_records(records), gate_failures, out_dir)
+    records, configs, gate_failures = rebuild_report(out_dir, plots=plots)
+    _finish(EvaluationResult(table_from_records(records), records, gate_failures), configs, out_dir)
 
 
 @main.command()
@@ -359,18 +455,72 @@ def compare(configs, solver_list, sim, out_dir, workers, resume, executor, sched
     _check_gui(gui, workers, executor)
     _prepare_out_dir(out_dir)
     engine = _executor(executor, workers, scheduler, gui)
-    progress = _Progress(0, "trials")
-    summary, result = run_compare(pairs, names, sim=sim, executor=engine, out_dir=out_dir,
-                                  resume=resume, progress=progress)
-    progress.close()
-    write_csv_atomic(summary, out_dir / "solvers.csv")
-    write_outputs(out_dir, result.records, [c for _, c in pairs], plots=plots, prov=prov)
+    with _run_guard(out_dir):
+        progress = _Progress(0, "trials")
+        try:
+            summary, result = run_compare(pairs, names, sim=sim, executor=engine, out_dir=out_dir,
+                                          resume=resume, progress=progress)
+        finally:
+            progress.close()
+        write_csv_atomic(summary, out_dir / "solvers.csv")
+        write_outputs(out_dir, result.records, [c for _, c in pairs],
+                      plots=plots and not result.interrupted, prov=prov, run_notes=run_notes(result))
     click.echo(summary.drop(columns=["reason"]).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     for _, row in summary[~summary["usable"].astype(bool)].iterrows():
         click.echo(f"{row['solver']}: {row['reason']}", err=True)
     click.echo(f"wrote {out_dir / 'solvers.csv'}")
+    for note in run_notes(result):
+        click.echo(note, err=True)
+    if result.interrupted:
+        sys.exit(EXIT_SIGNAL.get(result.interrupted, 130))
     if (~summary["usable"].astype(bool)).any() or (summary["failed_trials"] > 0).any():
         sys.exit(EXIT_TRIALS)
+
+
+@main.command()
+@click.argument("baseline", type=click.Path(path_type=Path))
+@click.argument("current", type=click.Path(path_type=Path))
+@click.option("--position-tol", type=click.FloatRange(min=0), default=None,
+              help="Absolute tolerance of the position columns [m].")
+@click.option("--rotation-tol", type=click.FloatRange(min=0), default=None,
+              help="Absolute tolerance of the rotation columns [deg].")
+@click.option("--relative-tol", type=click.FloatRange(min=0), default=None,
+              help="Relative tolerance (share of the baseline value).")
+@click.option("--summary", "summary_file", type=click.Path(path_type=Path, dir_okay=False), default=None,
+              help="Write the comparison as Markdown.")
+def diff(baseline, current, position_tol, rotation_tol, relative_tol, summary_file):
+    """Compare the Table I of CURRENT with BASELINE (run folders or table1.csv files).
+
+    Per row and accuracy column: the signed change; a change beyond both the absolute and the
+    relative tolerance is a regression (exit 1, the rows named), one as large in the other
+    direction an improvement; new and missing rows are listed. Tolerances: the flags, else the
+    gates.regression of CURRENT's configs.json, else 2e-4 m, 0.02 deg and 10 %. Timing columns
+    are shown as ratios to each run's reference solver, never gated.
+    """
+    try:
+        base_table, _ = read_table(baseline)
+        cur_table, cur_folder = read_table(current)
+    except ConfigError as err:
+        _fail_input([f"{loc}: {msg}" for loc, msg in err.issues])
+    per_config = tolerances_beside(cur_folder)
+    flags = {"position_m": position_tol, "rotation_deg": rotation_tol, "relative": relative_tol}
+    given = {k: v for k, v in flags.items() if v is not None}
+    if given:
+        per_config = {name: tol.model_copy(update=given) for name, tol in per_config.items()}
+    default = RegressionConfig(**given)
+    result = diff_tables(base_table, cur_table, per_config, default)
+    for line in result.summary_lines():
+        click.echo(line)
+    if result.timing:
+        click.echo("MPC update time / the run's reference solver (baseline -> current, not gated):")
+        for row, old, new in result.timing:
+            click.echo(f"  {'/'.join(map(str, row))}: {old:.2f} -> {new:.2f}")
+    if summary_file is not None:
+        lines = ["## wbmpc diff: " + ("FAILED" if result.failed else "passed"), "",
+                 f"{baseline} -> {current}", ""] + [f"- {line}" for line in result.summary_lines()]
+        write_text_atomic("\n".join(lines) + "\n", summary_file)
+    if result.failed:
+        sys.exit(EXIT_GATE)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -13,6 +13,8 @@ __all__ = [
     "SolverNotFoundError",
     "SolverUnavailableError",
     "NoSolutionError",
+    "OutputError",
+    "OutputBusyError",
 ]
 
 
@@ -57,3 +59,22 @@ class NoSolutionError(WbmpcError):
     def __init__(self, message: str, status: str = "failed"):
         super().__init__(message)
         self.status = status
+
+
+class OutputError(WbmpcError):
+    """Writing a run's output failed (a full disk, a folder that became unwritable).
+
+    Attributes:
+        path: The file that could not be written.
+        reason: The operating system's error.
+    """
+
+    def __init__(self, path, reason: OSError):
+        self.path = path
+        self.reason = reason
+        super().__init__(f"{path}: cannot write: {reason.strerror or reason} (the records written "
+                         "before it are kept; run again with --resume once the folder is writable)")
+
+
+class OutputBusyError(WbmpcError):
+    """Another wbmpc run is writing to the same output folder."""

@@ -28,6 +28,16 @@ __all__ = [
 PositiveFloat = Annotated[float, Field(gt=0)]
 Vector3 = tuple[float, float, float]
 
+#: Size limits, checked before anything runs (each names its field in the error).
+MAX_STEPS = 400            # shooting stages N
+MAX_ITERATIONS = 1000      # solver iterations per update
+MAX_POSES = 100_000        # recorded poses per trajectory
+MAX_SEEDS = 1000
+MAX_TRAJECTORIES = 1000
+MAX_DURATION_S = 3600.0    # simulated time of one trajectory [s]
+MAX_HORIZON_S = 60.0
+MAX_SETTLE_S = 60.0
+
 
 class QPConfig(StrictModel):
     """Settings of the QP backends (ignored by riccati and slq); translated per backend."""
@@ -57,14 +67,15 @@ class LimitsConfig(StrictModel):
 class MPCConfig(StrictModel):
     """Horizon, rates and solver iteration control of the MPC."""
 
-    horizon: PositiveFloat = Field(2.0, description="prediction horizon T [s]")
-    steps: int = Field(20, ge=1, description="number of shooting stages N over the horizon")
+    horizon: PositiveFloat = Field(2.0, le=MAX_HORIZON_S, description="prediction horizon T [s]")
+    steps: int = Field(20, ge=1, le=MAX_STEPS, description="number of shooting stages N over the horizon")
     dt: PositiveFloat | None = Field(None, description="stage length [s]: sets steps = horizon / dt")
     rate_hz: PositiveFloat = Field(100.0, description="MPC replanning rate [Hz]")
     policy_rate_hz: PositiveFloat = Field(250.0, description="affine policy evaluation rate [Hz]")
     twist_frame: Literal["world", "base"] = "world"
     terminal_weight: float = Field(1.0, ge=0, description="weight of the last node's state cost")
-    max_iterations: int = Field(1, ge=1, description="solver iterations per MPC update (1 = RTI)")
+    max_iterations: int = Field(1, ge=1, le=MAX_ITERATIONS,
+                                description="solver iterations per MPC update (1 = RTI)")
     tolerance: PositiveFloat = 1e-6
     line_search: bool = False
     qp: QPConfig = QPConfig()
@@ -78,6 +89,8 @@ class MPCConfig(StrictModel):
                 steps = horizon / dt
                 if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
                     raise ValueError(f"horizon {horizon} s is not a whole number of dt = {dt} s")
+                if steps > MAX_STEPS:
+                    raise ValueError(f"horizon / dt = {steps:.0f} stages; at most {MAX_STEPS}")
                 data = dict(data, steps=int(round(steps)))
         return data
 
@@ -115,15 +128,17 @@ class SimulationConfig(StrictModel):
 
     engine: str = Field(
         "kinematic", description="kinematic: the MPC's own model, exact; pybullet: physics")
-    seeds: tuple[int, ...] = Field((0,), min_length=1, description="one trial per seed")
-    physics_hz: PositiveFloat = Field(1000.0, description="PyBullet physics rate [Hz]")
+    seeds: tuple[int, ...] = Field((0,), min_length=1, max_length=MAX_SEEDS,
+                                   description="one trial per seed")
+    physics_hz: PositiveFloat = Field(1000.0, le=100_000.0, description="PyBullet physics rate [Hz]")
     noise: Literal["ideal", "default"] = Field(
         "default", description="state-estimation profile (see wbmpc.sim.estimator)")
     latency_s: float | None = Field(None, ge=0, description="override of the profile's latency [s]")
     apply_after_compute: bool = Field(
         False, description="apply each plan only after its measured compute time (wall clock: "
                            "results then depend on the machine)")
-    settle_time: float = Field(1.0, ge=0, description="suspension settling before t = 0 [s]")
+    settle_time: float = Field(1.0, ge=0, le=MAX_SETTLE_S,
+                               description="suspension settling before t = 0 [s]")
     suspension_stiffness: PositiveFloat = Field(50000.0, description="castor spring [N/m]")
     suspension_damping: float = Field(4000.0, ge=0, description="castor damper [N s/m]")
     arm_effort_scale: PositiveFloat = Field(
@@ -170,6 +185,18 @@ class CircleConfig(StrictModel):
     ramp_time: float = Field(1.5, ge=0)
     turns: PositiveFloat = 1.0
 
+    @model_validator(mode="after")
+    def _axes_span_a_plane(self):
+        a, b = self.axis_1, self.axis_2
+        cross = (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+        norm_a = sum(x * x for x in a) ** 0.5
+        norm_b = sum(x * x for x in b) ** 0.5
+        if norm_a == 0 or norm_b == 0:
+            raise ValueError("circle axes must be non-zero vectors")
+        if sum(x * x for x in cross) ** 0.5 <= 1e-9 * norm_a * norm_b:
+            raise ValueError(f"circle axes {a} and {b} are parallel: they do not span a plane")
+        return self
+
 
 class WaypointConfig(StrictModel):
     time: float = Field(ge=0, description="[s] from the start of the waypoint segment")
@@ -207,11 +234,38 @@ class TrajectoryConfig(StrictModel):
             times = [w.time for w in self.waypoints]
             if times[0] != 0 or any(b <= a for a, b in zip(times, times[1:])):
                 raise ValueError("waypoint times must start at 0 and increase strictly")
+        if self.duration > MAX_DURATION_S:
+            raise ValueError(f"the trajectory lasts {self.duration:.4g} s of simulated time; "
+                             f"at most {MAX_DURATION_S:g} s")
         return self
+
+    @property
+    def duration(self) -> float:
+        """Simulated time [s] of the whole trajectory: approach, settle, path (with its speed
+        ramps and run-up), tail."""
+        holds = self.approach_time + self.settle_time + self.tail_time
+        if self.line is not None:
+            line = self.line
+            length = sum((a - b) ** 2 for a, b in zip(line.start, line.end)) ** 0.5
+            ramps = 2 * line.ramp_time if line.run_up else line.ramp_time
+            return holds + length / line.speed + ramps
+        if self.circle is not None:
+            c = self.circle
+            return holds + 2 * 3.141592653589793 * c.radius * c.turns / c.speed + c.ramp_time
+        return holds + self.waypoints[-1].time
 
 
 class RecordingConfig(StrictModel):
-    poses: int = Field(200, ge=2, description="end-effector poses recorded per trajectory")
+    poses: int = Field(200, ge=2, le=MAX_POSES, description="end-effector poses recorded per trajectory")
+
+
+class RegressionConfig(StrictModel):
+    """How much a Table I figure may get worse against a baseline before it is a regression:
+    a change beyond both the absolute tolerance and ``relative`` times the baseline value."""
+
+    position_m: float = Field(2e-4, ge=0, description="absolute tolerance of the position columns [m]")
+    rotation_deg: float = Field(0.02, ge=0, description="absolute tolerance of the rotation columns [deg]")
+    relative: float = Field(0.10, ge=0, description="relative tolerance (share of the baseline value)")
 
 
 class GatesConfig(StrictModel):
@@ -220,6 +274,12 @@ class GatesConfig(StrictModel):
     mu_pos_m: PositiveFloat | None = Field(None, description="mean position error [m]")
     mu_rot_deg: PositiveFloat | None = Field(None, description="mean rotation error [deg]")
     qp_failures: int | None = Field(None, ge=0, description="failed QP solves per trial")
+    degraded_share: float = Field(
+        0.05, ge=0, le=1, description="a trial with more than this share of failed MPC updates "
+                                      "is degraded (and fails the run unless allowed)")
+    allow_degraded: bool = Field(False, description="degraded trials do not fail the run")
+    regression: RegressionConfig = Field(
+        RegressionConfig(), description="tolerances against a baseline (--baseline, wbmpc diff)")
 
 
 class ExperimentConfig(StrictModel):
@@ -228,7 +288,7 @@ class ExperimentConfig(StrictModel):
     name: str = Field(min_length=1)
     description: str = ""
     robot: str = "mabi_mobile"
-    solvers: tuple[str, ...] = ("riccati",)
+    solvers: tuple[str, ...] = Field(("riccati",), min_length=1, max_length=100)
     mpc: MPCConfig = MPCConfig()
     weights: WeightsConfig = WeightsConfig()
     barrier: BarrierConfig = BarrierConfig()
@@ -237,7 +297,7 @@ class ExperimentConfig(StrictModel):
     simulation: SimulationConfig = SimulationConfig()
     validation: ValidationConfig = ValidationConfig()
     recording: RecordingConfig = RecordingConfig()
-    trajectories: list[TrajectoryConfig] = Field(min_length=1)
+    trajectories: list[TrajectoryConfig] = Field(min_length=1, max_length=MAX_TRAJECTORIES)
     gates: GatesConfig = GatesConfig()
 
     @model_validator(mode="after")

@@ -8,24 +8,25 @@ trial finished first, on the executor, or on a resume.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 import pandas as pd
 
-from ..errors import WbmpcError
+from ..errors import OutputError, WbmpcError
 from ..solvers import check_solver
 from .compilation import warm_up
 from .config import ExperimentConfig
 from .executors import LocalExecutor
 from .record_store import RecordStore
 from .statistics import median_p95
-from .trial_tasks import make_tasks
+from .trial_tasks import make_tasks, rerun_reason
 
 __all__ = ["TABLE1_COLUMNS", "TIMING_COLUMNS", "SOLVERS_COLUMNS", "EvaluationResult", "evaluate",
-           "compare", "solver_summary", "table_from_records", "check_gates", "timing_summary"]
+           "compare", "solver_summary", "table_from_records", "check_gates", "timing_summary",
+           "failed_rows", "run_notes", "Terminated", "on_sigterm"]
 
 TABLE1_COLUMNS = [
     "config", "robot", "trajectory", "solver", "seed", "sim",
@@ -37,18 +38,30 @@ TABLE1_COLUMNS = [
 TIMING_COLUMNS = ["mpc_step_ms_median", "mpc_step_ms_p95", "qp_ms_median", "realtime_factor"]
 #: Record fields that never go to table1.csv (time series, bookkeeping).
 _NOT_IN_TABLE = {"series", "key", "index", "config_path", "error", "sim_time_s", "wall_time_s",
-                 "blas_threads", "compiled"}
+                 "blas_threads", "compiled", "trial_hash", "source_hash", "robot_hash"}
 
 
 @dataclass
 class EvaluationResult:
-    """Table I rows (task order), the records behind them, the gate failures, and the wall time
-    [s] spent compiling (or loading) the numba kernels before the trials ran."""
+    """Table I rows (task order), the records behind them and the gate failures.
+
+    Attributes:
+        compile_s: Wall time [s] spent compiling (or loading) the numba kernels before the trials.
+        resume: How the trials came about: ``{"reused": n, "<why it ran>": m, ...}`` (why: "not
+            run before", "config changed", "wbmpc's code changed", "robot files changed", ...).
+        interrupted: ``SIGINT`` / ``SIGTERM`` if the run was stopped by that signal: the table
+            and records then hold the trials that finished (and the reused ones); the rest can be
+            completed with ``--resume``. Empty otherwise.
+        planned: Number of trials the run was to have.
+    """
 
     table: pd.DataFrame
     records: list[dict]
     gate_failures: list[str]
     compile_s: float = 0.0
+    resume: dict[str, int] = field(default_factory=dict)
+    interrupted: str = ""
+    planned: int = 0
 
 
 def table_from_records(records: list[dict]) -> pd.DataFrame:
@@ -60,6 +73,16 @@ def table_from_records(records: list[dict]) -> pd.DataFrame:
             table[column] = np.nan
     extra = [c for c in table.columns if c not in TABLE1_COLUMNS]
     return table[TABLE1_COLUMNS + extra]
+
+
+def failed_rows(table: pd.DataFrame, configs: list[ExperimentConfig]) -> pd.DataFrame:
+    """The rows that fail a run (exit 3): every status but ``ok``, except ``degraded`` rows of a
+    config that allows them (``gates.allow_degraded``)."""
+    allowed = {c.name for c in configs if c.gates.allow_degraded}
+    bad = table["status"] != "ok"
+    if allowed:
+        bad &= ~((table["status"] == "degraded") & table["config"].isin(allowed))
+    return table[bad]
 
 
 def check_gates(config: ExperimentConfig, table: pd.DataFrame) -> list[str]:
@@ -97,11 +120,17 @@ def evaluate(configs: list[tuple[str, ExperimentConfig]] | list[ExperimentConfig
             Records of other tasks stay in the file (not in this run's table); only a truncated
             tail is dropped. Without ``resume`` the file is started afresh.
         progress: Called with (record, done, total) after each trial.
+
+    A ``KeyboardInterrupt`` (SIGINT, or SIGTERM through :class:`Terminated`) while trials run
+    ends the run early: the finished trials are in the file and in the result
+    (``interrupted`` says which signal). A failing write of ``trials.jsonl`` raises
+    :class:`~wbmpc.errors.OutputError`; the records written before it stay.
     """
     pairs = [c if isinstance(c, tuple) else ("<memory>", c) for c in configs]
     tasks = make_tasks(pairs, solvers, sim)
     by_key = {t.key: t for t in tasks}
     done: dict[str, dict] = {}
+    resume_summary: dict[str, int] = {}
     store = RecordStore(Path(out_dir) / "trials.jsonl") if out_dir is not None else None
     if store is not None:
         previous = store.read() if resume else []
@@ -109,27 +138,76 @@ def evaluate(configs: list[tuple[str, ExperimentConfig]] | list[ExperimentConfig
         for key, record in done.items():  # valid for this run's config (same trial hash)
             task = by_key[key]
             record.update(config_hash=task.config_hash, config_path=task.config_path)
-        store.reset(previous)  # never discard a computed trial; drops only a truncated tail
+        if resume:
+            latest = {(r.get("config"), r.get("trajectory"), r.get("solver"), r.get("seed"),
+                       r.get("sim")): r for r in previous}
+            resume_summary["reused"] = len(done)
+            for task in tasks:
+                if task.key not in done:
+                    why = rerun_reason(task, latest.get(task.identity))
+                    resume_summary[why] = resume_summary.get(why, 0) + 1
+        try:
+            store.reset(previous)  # never discard a computed trial; drops only a truncated tail
+        except OSError as err:
+            raise OutputError(store.path, err) from err
     todo = [t for t in tasks if t.key not in done]
     # compile once here, so that the forked trial processes inherit the kernels
     compile_s = warm_up((t.config, t.solver) for t in todo)
     executor = executor or LocalExecutor(1)
     finished = len(done)
-    for record in executor.run(todo):
-        done[record["key"]] = record
-        if store is not None:
-            store.append(record)
-        finished += 1
-        if progress is not None:
-            progress(record, finished, len(tasks))
-    records = [done[t.key] for t in tasks]
-    for record, task in zip(records, tasks):
-        record["index"] = task.index
+    interrupted = ""
+    try:
+        for record in executor.run(todo):
+            done[record["key"]] = record
+            if store is not None:
+                try:
+                    store.append(record)
+                except OSError as err:
+                    raise OutputError(store.path, err) from err
+            finished += 1
+            if progress is not None:
+                progress(record, finished, len(tasks))
+    except KeyboardInterrupt as err:
+        interrupted = getattr(err, "signal_name", "SIGINT")
+    records = [done[t.key] for t in tasks if t.key in done]
+    for task in tasks:
+        if task.key in done:
+            done[task.key]["index"] = task.index
     table = table_from_records(records)
     gate_failures = []
     for _, config in pairs:
         gate_failures += check_gates(config, table)
-    return EvaluationResult(table, records, gate_failures, compile_s)
+    return EvaluationResult(table, records, gate_failures, compile_s, resume_summary, interrupted,
+                            len(tasks))
+
+
+def run_notes(result: EvaluationResult) -> list[str]:
+    """Lines for the report about how this run went: interruption, reused trials, compiling."""
+    notes = []
+    if result.interrupted:
+        notes.append(f"interrupted by {result.interrupted}: {len(result.records)} of {result.planned} "
+                     "trials finished (the table holds those); run the same command with --resume "
+                     "to complete it")
+    if result.resume:
+        reran = {k: v for k, v in result.resume.items() if k != "reused"}
+        why = ", ".join(f"{k}: {v}" for k, v in reran.items())
+        notes.append(f"resumed: {result.resume.get('reused', 0)} trials reused from trials.jsonl, "
+                     f"{sum(reran.values())} run" + (f" ({why})" if why else ""))
+    if result.compile_s:
+        notes.append(f"the numba kernels were compiled or loaded in {result.compile_s:.1f} s "
+                     "before the trials")
+    return notes
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where SIGINT would raise ``KeyboardInterrupt`` (see :func:`on_sigterm`)."""
+
+    signal_name = "SIGTERM"
+
+
+def on_sigterm(signum, frame):
+    """A SIGTERM handler that stops a run the way Ctrl-C does (:class:`Terminated`)."""
+    raise Terminated()
 
 
 SOLVERS_COLUMNS = ["solver", "usable", "trials", "failed_trials", "failures", "worst_mu_pos_m",

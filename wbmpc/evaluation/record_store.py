@@ -8,6 +8,7 @@ through a temporary file and a rename, so a reader never sees half of one.
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import tempfile
@@ -15,7 +16,45 @@ from pathlib import Path
 
 import pandas as pd
 
-__all__ = ["RecordStore", "write_text_atomic", "write_csv_atomic"]
+from ..errors import OutputBusyError
+
+__all__ = ["RecordStore", "OutputFolderLock", "write_text_atomic", "write_csv_atomic"]
+
+
+class OutputFolderLock:
+    """Exclusive use of an output folder while a run writes to it.
+
+    An advisory lock (``flock``) on ``FOLDER/.wbmpc.lock``, which holds the owner's pid; the
+    operating system releases it when the process ends, however it ends.
+
+    Raises:
+        OutputBusyError: on entry, when another process holds the lock.
+    """
+
+    def __init__(self, folder: Path):
+        self.path = Path(folder) / ".wbmpc.lock"
+        self._fd: int | None = None
+
+    def __enter__(self) -> "OutputFolderLock":
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            owner = os.pread(fd, 64, 0).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise OutputBusyError(
+                f"{self.path.parent}: another wbmpc run (pid {owner}) is writing to this folder; "
+                "wait for it to finish or choose another --out") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fd is not None:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
 
 
 class RecordStore:

@@ -51,9 +51,11 @@ def _timing_markdown(records: list[dict]) -> str:
 
 
 def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failures: list[str],
-                     prov: dict) -> str:
+                     prov: dict, run_notes: list[str] | None = None) -> str:
     table = table_from_records(records)
     out = ["# wbmpc evaluation report", ""]
+    if run_notes:
+        out += ["## This run", ""] + [f"- {note}" for note in run_notes] + [""]
     for name in dict.fromkeys(table["config"]):
         rows = table[table["config"] == name]
         out += [f"## Table I: {name}", "",
@@ -95,10 +97,11 @@ def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failure
 
 def write_outputs(out_dir: Path, records: list[dict], configs: list[ExperimentConfig],
                   command: list[str] | None = None, plots: bool = True,
-                  prov: dict | None = None) -> dict:
+                  prov: dict | None = None, run_notes: list[str] | None = None) -> dict:
     """Write table1.csv, configs.json, provenance.json, report.md and plots/ for ``records``.
 
-    ``prov``: the provenance of the run (default: this process's, see :func:`provenance`).
+    ``prov``: the provenance of the run (default: this process's, see :func:`provenance`);
+    ``run_notes``: lines for the report's "This run" section (interruption, resumed trials).
     """
     out_dir = Path(out_dir)
     table = table_from_records(records)
@@ -111,7 +114,8 @@ def write_outputs(out_dir: Path, records: list[dict], configs: list[ExperimentCo
         gate_failures += check_gates(c, table)
     prov = prov or provenance(command)
     write_text_atomic(json.dumps(prov, indent=1), out_dir / "provenance.json")
-    write_text_atomic(_report_markdown(records, config_map, gate_failures, prov), out_dir / "report.md")
+    write_text_atomic(_report_markdown(records, config_map, gate_failures, prov, run_notes),
+                      out_dir / "report.md")
     written = {"table1": out_dir / "table1.csv", "report": out_dir / "report.md", "plots": []}
     if plots:
         from .plots import plot_base_collision, plot_records

@@ -23,7 +23,8 @@ class TrialResult:
 
     Attributes:
         trajectory, solver: Identify the trial.
-        status: ``ok`` or the reason it did not complete (see
+        status: ``ok``, ``degraded`` (more than ``gates.degraded_share`` of the MPC updates
+            failed and kept the previous plan) or the reason it did not complete (see
             :class:`~wbmpc.sim.closed_loop.ClosedLoopResult`).
         record_times: (M,) times of the recorded poses [s].
         position_errors: (M,) [m]; rotation_errors: (M,) [deg].
@@ -107,8 +108,11 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
         "noise": noise,
     }
     timing = loop.timings_ms
+    status = loop.status
+    if status == "ok" and len(timing) and loop.qp_failures / len(timing) > config.gates.degraded_share:
+        status = "degraded"  # the MPC kept stale plans too often for the figures to mean much
     return TrialResult(
-        trajectory=trajectory.name, solver=solver, status=loop.status,
+        trajectory=trajectory.name, solver=solver, status=status,
         record_times=times, position_errors=pos_err, rotation_errors=rot_err,
         ee_positions=ee_pos, reference_positions=ref_pos,
         update_ms=timing[:, 0], linearize_ms=timing[:, 1], solve_ms=timing[:, 2],

@@ -8,17 +8,22 @@ executors of :mod:`wbmpc.evaluation.executors` turn a crashed process into a ``c
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import traceback
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
+from ..errors import WbmpcError
+from ..model.robot import robot_description_files
 from .config import ExperimentConfig, config_hash
 from .statistics import median_p95, table1_statistics
 
-__all__ = ["TrialTask", "make_tasks", "run_task", "failed_record", "task_key", "trial_hash"]
+__all__ = ["TrialTask", "make_tasks", "run_task", "failed_record", "task_key", "trial_hash",
+           "source_hash", "robot_files_hash", "rerun_reason"]
 
 
 @dataclass(frozen=True)
@@ -46,9 +51,69 @@ class TrialTask:
         return config_hash(self.config)
 
     @property
+    def hashes(self) -> dict[str, str]:
+        """What the trial's result depends on: the config (:func:`trial_hash`), wbmpc's own
+        code (:func:`source_hash`) and the robot's files (:func:`robot_files_hash`)."""
+        return {"trial_hash": trial_hash(self.config, self.trajectory),
+                "source_hash": source_hash(), "robot_hash": robot_files_hash(self.config.robot)}
+
+    @property
     def key(self) -> str:
-        return task_key(trial_hash(self.config, self.trajectory), self.trajectory, self.solver,
-                        self.seed, self.sim)
+        h = self.hashes
+        return task_key(f"{h['trial_hash']}-{h['source_hash'][:8]}-{h['robot_hash'][:8]}",
+                        self.trajectory, self.solver, self.seed, self.sim)
+
+    @property
+    def identity(self) -> tuple:
+        """The trial regardless of what it depends on: config name, trajectory, solver, seed,
+        plant."""
+        return (self.config.name, self.trajectory, self.solver, self.seed, self.sim)
+
+
+@functools.lru_cache(maxsize=1)
+def source_hash() -> str:
+    """Hash of the Python sources of the wbmpc package that runs (checkout or installed)."""
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(str(path.relative_to(root)).encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+@functools.lru_cache(maxsize=64)
+def _files_hash(files: tuple[tuple[str, float, int], ...]) -> str:
+    digest = hashlib.sha256()
+    for name, _, _ in files:
+        digest.update(name.encode())
+        digest.update(Path(name).read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def robot_files_hash(robot: str) -> str:
+    """Hash of the contents of every file the robot is read from (spec, URDFs, meshes; see
+    :func:`~wbmpc.model.robot.robot_description_files`); ``unreadable`` if they cannot be read."""
+    try:
+        files = robot_description_files(robot)
+        stamps = tuple((str(p), p.stat().st_mtime, p.stat().st_size) for p in files)
+        return _files_hash(stamps)
+    except (WbmpcError, OSError):
+        return "unreadable"
+
+
+def rerun_reason(task: TrialTask, previous: dict | None) -> str:
+    """Why a recorded trial of the same identity was not reused for ``task`` (or that there was
+    none)."""
+    if previous is None:
+        return "not run before"
+    if "source_hash" not in previous:
+        return "recorded by a wbmpc without code hashes"
+    h = task.hashes
+    reasons = [why for field, why in (("trial_hash", "config changed"),
+                                      ("source_hash", "wbmpc's code changed"),
+                                      ("robot_hash", "robot files changed"))
+               if previous.get(field) != h[field]]
+    return ", ".join(reasons) or "recorded with another key"
 
 
 def trial_hash(config: ExperimentConfig, trajectory: str) -> str:
@@ -56,13 +121,16 @@ def trial_hash(config: ExperimentConfig, trajectory: str) -> str:
 
     The config's canonical JSON without what the trial key names separately or what cannot
     change a trial: the other trajectories, the solver list, the seed list, the plant
-    (``simulation.engine``), the gates and the description. So adding a trajectory, a solver
-    or a seed to a config, or tightening a gate, keeps the recorded trials valid for
-    ``--resume``; changing a weight or the trajectory itself does not.
+    (``simulation.engine``), the gates (but ``gates.degraded_share``, which sets a trial's
+    status) and the description. So adding a trajectory, a solver or a seed to a config, or
+    tightening a gate, keeps the recorded trials valid for ``--resume``; changing a weight or the
+    trajectory itself does not.
     """
     data = config.model_dump(mode="json")
+    degraded_share = data["gates"]["degraded_share"]
     for field in ("solvers", "gates", "description"):
         data.pop(field, None)
+    data["degraded_share"] = degraded_share
     data["simulation"].pop("seeds", None)
     data["simulation"].pop("engine", None)
     data["trajectories"] = [t for t in data["trajectories"] if t["name"] == trajectory]
@@ -91,7 +159,7 @@ def make_tasks(configs: list[tuple[str, ExperimentConfig]], solvers: list[str] |
 
 
 def _base_record(task: TrialTask) -> dict:
-    return {"key": task.key, "index": task.index, "config": task.config.name,
+    return {"key": task.key, **task.hashes, "index": task.index, "config": task.config.name,
             "config_path": task.config_path, "config_hash": task.config_hash,
             "robot": task.config.robot, "trajectory": task.trajectory, "solver": task.solver,
             "seed": task.seed, "sim": task.sim}

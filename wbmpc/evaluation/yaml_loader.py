@@ -134,17 +134,23 @@ def load_config_file(path: str | Path) -> ConfigFile:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as err:
         raise ConfigError([(str(path), f"cannot read: {err}")]) from err
-    loader = _StrictLoader(text)
+    loader = None
     try:
+        loader = _StrictLoader(text)  # its reader refuses control characters right away
         node = loader.get_single_node()
         raw = loader.construct_document(node) if node is not None else None
+    except yaml.reader.ReaderError as err:
+        line, column = _line_column(text, err.position)
+        raise ConfigError([(f"{path}:{line}:{column}: (yaml)",
+                            f"malformed YAML: character {err.character!r} is not allowed")]) from err
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None) or getattr(err, "context_mark", None)
         loc = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else f"{path}:1:1"
         problem = getattr(err, "problem", None) or str(err)
         raise ConfigError([(f"{loc}: (yaml)", f"malformed YAML: {problem}")]) from err
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
     if raw is None:
         raise ConfigError([(f"{path}:1:1: (top level)", "empty config file")])
     if not isinstance(raw, dict):
@@ -181,6 +187,12 @@ def _message(error: dict) -> str:
     if kind not in ("missing",) and not isinstance(value, (dict, list)):
         return f"{msg} (got {value!r})"
     return msg
+
+
+def _line_column(text: str, position: int) -> tuple[int, int]:
+    """1-based line and column of a character offset."""
+    before = text[:position]
+    return before.count("\n") + 1, position - (before.rfind("\n") + 1) + 1
 
 
 def load_config(path: str | Path) -> ExperimentConfig:

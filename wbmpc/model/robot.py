@@ -25,7 +25,7 @@ from ..resources import bundled_robot_names, robots_dir
 from .lie import yaw_quaternion
 from .robot_spec import PackageFile, RobotSpec
 
-__all__ = ["Robot", "load_robot", "resolve_robot_spec_path"]
+__all__ = ["Robot", "load_robot", "resolve_robot_spec_path", "robot_description_files"]
 
 
 def resolve_robot_spec_path(robot: str | Path, relative_to: Path | None = None) -> Path:
@@ -258,3 +258,32 @@ def _attach_arm(base_model: pin.Model, spec: RobotSpec, spec_path: Path) -> pin.
             frame.name = f"arm/{frame.name}"
             arm_model.frames[index] = frame
     return pin.appendModel(base_model, arm_model, base_model.getFrameId(arm.mount_frame), mount)
+
+
+def robot_description_files(robot: str | Path, relative_to: Path | None = None) -> list[Path]:
+    """Every file a robot's model is read from: the spec, its URDFs and the mesh files they
+    name that exist (relative to the URDF's folder); sorted, without duplicates.
+
+    Raises:
+        RobotModelError: the spec cannot be found or read.
+    """
+    import xml.etree.ElementTree as ET
+
+    spec_path = resolve_robot_spec_path(robot, relative_to)
+    spec = _read_spec(spec_path)
+    urdfs = [(spec_path.parent / spec.urdf).resolve()]
+    if spec.arm is not None:
+        arm = spec.arm.urdf
+        urdfs.append(arm.resolve() if isinstance(arm, PackageFile) else (spec_path.parent / arm).resolve())
+    files = {spec_path.resolve(), *urdfs}
+    for urdf in urdfs:
+        try:
+            root = ET.parse(urdf).getroot()
+        except (OSError, ET.ParseError):
+            continue  # load_robot reports a broken URDF
+        for mesh in root.iter("mesh"):
+            name = mesh.get("filename", "")
+            candidate = (urdf.parent / name).resolve() if "://" not in name else None
+            if candidate is not None and candidate.is_file():
+                files.add(candidate)
+    return sorted(files)
