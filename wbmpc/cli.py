@@ -204,6 +204,7 @@ def _run_guard(out_dir: Path):
     """The output folder locked for this run, SIGTERM stopping it as Ctrl-C does, and failures of
     the outputs turned into exit codes (2: folder in use, 4: a failing write)."""
     previous = signal.signal(signal.SIGTERM, on_sigterm)
+    previous_int = signal.signal(signal.SIGINT, on_sigterm)
     try:
         with OutputFolderLock(out_dir):
             yield
@@ -217,6 +218,7 @@ def _run_guard(out_dir: Path):
         sys.exit(EXIT_OUTPUT)
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
 
 
 def _read_baseline(baseline: Path | None):

@@ -8,6 +8,8 @@ trial finished first, on the executor, or on a resume.
 
 from __future__ import annotations
 
+import signal
+
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -156,6 +158,7 @@ def evaluate(configs: list[tuple[str, ExperimentConfig]] | list[ExperimentConfig
     executor = executor or LocalExecutor(1)
     finished = len(done)
     interrupted = ""
+    _signals_received.clear()
     try:
         for record in executor.run(todo):
             done[record["key"]] = record
@@ -167,6 +170,9 @@ def evaluate(configs: list[tuple[str, ExperimentConfig]] | list[ExperimentConfig
             finished += 1
             if progress is not None:
                 progress(record, finished, len(tasks))
+            if _signals_received:  # the handler's exception was swallowed (e.g. in a finaliser)
+                interrupted = _signals_received[0]
+                break
     except KeyboardInterrupt as err:
         interrupted = getattr(err, "signal_name", "SIGINT")
     records = [done[t.key] for t in tasks if t.key in done]
@@ -205,8 +211,21 @@ class Terminated(KeyboardInterrupt):
     signal_name = "SIGTERM"
 
 
+_signals_received: list[str] = []
+
+
 def on_sigterm(signum, frame):
-    """A SIGTERM handler that stops a run the way Ctrl-C does (:class:`Terminated`)."""
+    """A SIGTERM / SIGINT handler: stops a run the way Ctrl-C does (:class:`Terminated` for
+    SIGTERM, ``KeyboardInterrupt`` for SIGINT).
+
+    The signal is also recorded, and :func:`evaluate` stops after the trial that is running:
+    Python swallows an exception raised while a finaliser or a ``logging`` lock release runs
+    ("Exception ignored in ..."), so the exception alone can be lost.
+    """
+    if signum == signal.SIGINT:
+        _signals_received.append("SIGINT")
+        raise KeyboardInterrupt()
+    _signals_received.append("SIGTERM")
     raise Terminated()
 
 
