@@ -4,7 +4,8 @@ Rows are matched on (config, trajectory, solver, seed, plant). For every accurac
 signed change ``current - baseline`` is a **regression** when it exceeds both the absolute
 tolerance of its kind (position [m] or rotation [deg]) and ``relative`` times the baseline
 value (:class:`~wbmpc.evaluation.config.RegressionConfig`, per config); an equally large
-decrease is an improvement. A row whose status was ``ok`` and is not any more is a regression.
+decrease is an improvement. A row whose status was ``ok`` and is not any more is a regression,
+and so is a goal row that reached its goal in the baseline and does not now.
 Timing columns are never gated: each row's MPC update time is divided by the median update time
 of the config's reference solver (``riccati`` if it ran, else the first solver) *in the same
 run*, and those ratios are shown next to each other (a run on a slower machine does not look
@@ -27,8 +28,10 @@ __all__ = ["ROW_KEY", "POSITION_COLUMNS", "ROTATION_COLUMNS", "Change", "TableDi
            "read_table", "tolerances_beside", "diff_tables"]
 
 ROW_KEY = ("config", "trajectory", "solver", "seed", "sim")
-POSITION_COLUMNS = ("mu_pos_m", "sigma_pos_m", "max_pos_m")
-ROTATION_COLUMNS = ("mu_rot_deg", "sigma_rot_deg")
+POSITION_COLUMNS = ("mu_pos_m", "sigma_pos_m", "max_pos_m", "final_pos_m", "goal_pos_m")
+ROTATION_COLUMNS = ("mu_rot_deg", "sigma_rot_deg", "final_rot_deg", "goal_rot_deg")
+#: Columns every Table I has; the others above are compared where both tables have them.
+_REQUIRED = ("mu_pos_m", "sigma_pos_m", "max_pos_m", "mu_rot_deg", "sigma_rot_deg")
 
 
 def _row_name(row: tuple) -> str:
@@ -154,7 +157,7 @@ def read_table(path: str | Path) -> tuple[pd.DataFrame, Path]:
         table = pd.read_csv(csv)
     except (OSError, ValueError, pd.errors.ParserError) as err:
         raise ConfigError([(str(csv), f"cannot read the table: {err}")]) from err
-    missing = [c for c in (*ROW_KEY, "status", *POSITION_COLUMNS, *ROTATION_COLUMNS) if c not in table]
+    missing = [c for c in (*ROW_KEY, "status", *_REQUIRED) if c not in table]
     if missing:
         raise ConfigError([(str(csv), f"not a Table I of wbmpc: columns {missing} are missing")])
     return table, csv.parent
@@ -181,6 +184,11 @@ def _reference_times(table: pd.DataFrame) -> dict[str, float]:
     return out
 
 
+def _truthy(value) -> bool:
+    """A goal_success cell as read back from a CSV (True, "True", 1.0) or a record."""
+    return str(value).strip().lower() in ("true", "1", "1.0")
+
+
 def diff_tables(baseline: pd.DataFrame, current: pd.DataFrame,
                 tolerances: dict[str, RegressionConfig] | None = None,
                 default: RegressionConfig = RegressionConfig()) -> TableDiff:
@@ -203,6 +211,8 @@ def diff_tables(baseline: pd.DataFrame, current: pd.DataFrame,
         b = base[row]
         tol = tolerances.get(row[0], default)
         for column in (*POSITION_COLUMNS, *ROTATION_COLUMNS):
+            if column not in b or column not in c:
+                continue
             absolute = tol.position_m if column in POSITION_COLUMNS else tol.rotation_deg
             old, new = float(b[column]), float(c[column])
             if not (np.isfinite(old) or np.isfinite(new)):
@@ -211,6 +221,9 @@ def diff_tables(baseline: pd.DataFrame, current: pd.DataFrame,
             diff.changes.append(Change(row, column, old, new, allowed))
         if b["status"] != c["status"]:
             diff.status_changes.append((row, str(b["status"]), str(c["status"])))
+        elif "goal_success" in b and "goal_success" in c and _truthy(b["goal_success"]) \
+                and not _truthy(c["goal_success"]):
+            diff.status_changes.append((row, "ok", "ok but goal not reached"))
         if has_timing:
             rb, rc = ref_base.get(row[0]), ref_cur.get(row[0])
             if rb and rc:

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ..model.robot import Robot, load_robot
-from .builders import use_compiled
+from ..model.robot import Robot
+from .builders import build_robot, use_compiled
 from .compilation import warm_up
 from .config import ExperimentConfig, config_hash
 from .provenance import machine_description
@@ -69,7 +69,7 @@ def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str
                                                "tail_time": 0.0})
     hash_, machine = config_hash(config), machine_description()
     sim = sim or config.simulation.engine
-    robot = load_robot(config.robot)
+    robot = build_robot(config)
     compile_s = warm_up([(config, solver)])
     for N in steps_list:
         cfg = config.model_copy(update={"mpc": config.mpc.model_copy(update={"steps": int(N)})})

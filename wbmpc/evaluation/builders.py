@@ -25,16 +25,23 @@ from ..costs import (BaseCollision, CostSum, EndEffectorTracking, InputCost, Inp
 from ..errors import ConfigError, RobotModelError
 from ..model.kinematic_model import KinematicModel
 from ..model.lie import heading_rotation
-from ..model.robot import Robot
+from ..model.robot import Robot, load_robot
 from ..sim import PLANT_NAMES, KinematicPlant, Plant, Recorder, TrialMonitor, period_us
 from ..sim.estimator import PROFILES, StateEstimator
 from ..solvers import QPSettings, SolverSettings, make_solver
-from ..tasks.reference import CircleSegment, LineSegment, Segment, Trajectory, WaypointSegment
+from ..tasks.path_file import read_poses
+from ..tasks.reference import (CircleSegment, GoalSegment, LineSegment, Segment, SplineSegment,
+                               Trajectory, WaypointSegment)
 from .config import ExperimentConfig, TrajectoryConfig
 
-__all__ = ["use_compiled", "build_reference", "CostContext", "COST_TERMS", "build_costs",
+__all__ = ["use_compiled", "build_robot", "build_reference", "CostContext", "COST_TERMS", "build_costs",
            "build_ocp", "solver_settings", "build_controller", "build_plant", "build_monitor",
            "build_recorder"]
+
+
+def build_robot(config: ExperimentConfig) -> Robot:
+    """The config's robot, tracking with its ``end_effector_frame`` if one is set."""
+    return load_robot(config.robot, end_effector_frame=config.end_effector_frame)
 
 
 def use_compiled() -> bool:
@@ -46,7 +53,9 @@ def build_reference(traj: TrajectoryConfig, robot: Robot, q0: np.ndarray) -> Tra
     """The end-effector reference of one trajectory for a robot starting at q0.
 
     Approach (minimum jerk, ``approach_time``) from the initial end-effector pose to the start
-    of the path, hold ``settle_time``, the recorded path, hold ``tail_time``.
+    of the path, hold ``settle_time``, the recorded path, hold ``tail_time``. A goal is its own
+    approach: the reference jumps (or ramps) to it at t = 0 and holds it for ``time_limit``,
+    then ``tail_time``.
     """
     ee0 = robot.end_effector_placement(q0)
     p0, R0 = ee0.translation.copy(), ee0.rotation.copy()
@@ -58,55 +67,64 @@ def build_reference(traj: TrajectoryConfig, robot: Robot, q0: np.ndarray) -> Tra
         to_world = lambda v: np.asarray(v, float)  # noqa: E731
         axis = lambda v: np.asarray(v, float)  # noqa: E731
 
-    main: Segment
-    if traj.line is not None:
-        start, end = to_world(traj.line.start), to_world(traj.line.end)
-        main = LineSegment(start, end, R0, speed=traj.line.speed, ramp_time=traj.line.ramp_time,
-                           recorded=True, label="line", run_up=traj.line.run_up)
-        start = main.start  # where the stroke begins (before the scored part with a run-up)
-        start_rotation = R0
-    elif traj.circle is not None:
-        c = traj.circle
-        main = CircleSegment(to_world(c.center), c.radius, axis(c.axis_1), axis(c.axis_2), R0,
-                             speed=c.speed, ramp_time=c.ramp_time, turns=c.turns,
-                             recorded=True, label="circle")
-        start = main.positions(np.zeros(1))[0]
-        start_rotation = R0
-    else:
-        wps = traj.waypoints
-        quat0 = pin.Quaternion(R0).coeffs()
-        quats = []
-        for w in wps:
-            if w.quaternion is None:
-                quats.append(quat0)
-            else:
-                qv = np.asarray(w.quaternion, float)
-                norm = np.linalg.norm(qv)
-                if not norm > 0:
-                    raise ConfigError(f"trajectory {traj.name!r}: waypoint quaternion is zero")
-                qv = qv / norm
-                if traj.frame == "relative":
-                    # relative orientation: applied on top of the initial end-effector orientation
-                    Rw = R0 @ pin.Quaternion(qv[3], qv[0], qv[1], qv[2]).toRotationMatrix()
-                    qv = pin.Quaternion(Rw).coeffs()
-                quats.append(qv)
-        main = WaypointSegment([w.time for w in wps], [to_world(w.position) for w in wps],
-                               np.array(quats), recorded=True, label="waypoints")
-        start = main.positions(np.zeros(1))[0]
-        start_rotation = main.rotations(np.zeros(1))[0]
+    def orientation(quaternion) -> np.ndarray:
+        """World rotation of an (x, y, z, w) quaternion of the config (None: the initial one);
+        relative trajectories apply it on top of the initial end-effector orientation."""
+        if quaternion is None:
+            return R0
+        qv = np.asarray(quaternion, float)
+        norm = np.linalg.norm(qv)
+        if not norm > 0:
+            raise ConfigError(f"trajectory {traj.name!r}: a quaternion is zero")
+        qv = qv / norm
+        R = pin.Quaternion(qv[3], qv[0], qv[1], qv[2]).toRotationMatrix()
+        return R0 @ R if traj.frame == "relative" else R
+
+    def interpolated(times, positions, rotations, label) -> Segment:
+        quats = np.array([pin.Quaternion(R).coeffs() for R in rotations])
+        kind = SplineSegment if traj.interpolation == "smooth" else WaypointSegment
+        return kind(times, positions, quats, recorded=True, label=label)
 
     segments: list[Segment] = []
-    if traj.approach_time > 0:
-        if not np.allclose(start_rotation, R0):
-            raise ConfigError(
-                f"trajectory {traj.name!r}: the approach keeps the initial orientation; "
-                "the first waypoint must have it too")
-        segments.append(LineSegment(p0, start, R0, profile="min_jerk",
-                                    duration=traj.approach_time, label="approach"))
-    if traj.settle_time > 0:
-        segments.append(LineSegment(start, start, start_rotation, profile="min_jerk",
-                                    duration=traj.settle_time, label="settle"))
-    segments.append(main)
+    main: Segment
+    if traj.goal is not None:
+        g = traj.goal
+        main = GoalSegment(p0, R0, to_world(g.position), orientation(g.quaternion),
+                           duration=g.time_limit, transition=g.transition, ramp_time=g.ramp_time,
+                           turn_axis=g.turn_axis, recorded=True, label="goal")
+        segments.append(main)
+    else:
+        if traj.line is not None:
+            main = LineSegment(to_world(traj.line.start), to_world(traj.line.end), R0,
+                               speed=traj.line.speed, ramp_time=traj.line.ramp_time,
+                               recorded=True, label="line", run_up=traj.line.run_up)
+        elif traj.circle is not None:
+            c = traj.circle
+            main = CircleSegment(to_world(c.center), c.radius, axis(c.axis_1), axis(c.axis_2), R0,
+                                 speed=c.speed, ramp_time=c.ramp_time, turns=c.turns,
+                                 recorded=True, label="circle")
+        elif traj.path is not None:
+            data = read_poses(traj.path.file)
+            main = interpolated(data.times, [to_world(p) for p in data.positions],
+                                [orientation(q) for q in data.quaternions], "path")
+        else:
+            wps = traj.waypoints
+            main = interpolated([w.time for w in wps], [to_world(w.position) for w in wps],
+                                [orientation(w.quaternion) for w in wps], "waypoint path")
+        start = main.positions(np.zeros(1))[0]
+        start_rotation = main.rotations(np.zeros(1))[0]
+        if traj.approach_time > 0:
+            if np.allclose(start_rotation, R0, atol=1e-12):
+                segments.append(LineSegment(p0, start, R0, profile="min_jerk",
+                                            duration=traj.approach_time, label="approach"))
+            else:  # the path starts in another orientation: turn while approaching it
+                segments.append(GoalSegment(p0, R0, start, start_rotation, traj.approach_time,
+                                            transition="ramp", ramp_time=traj.approach_time,
+                                            label="approach"))
+        if traj.settle_time > 0:
+            segments.append(LineSegment(start, start, start_rotation, profile="min_jerk",
+                                        duration=traj.settle_time, label="settle"))
+        segments.append(main)
     if traj.tail_time > 0:
         end_p = main.positions(np.array([main.duration]))[0]
         end_R = main.rotations(np.array([main.duration]))[0]
@@ -279,6 +297,11 @@ def build_monitor(config: ExperimentConfig, robot: Robot) -> TrialMonitor:
 
 
 def build_recorder(config: ExperimentConfig, reference: Trajectory, robot: Robot) -> Recorder:
-    """``recording.poses`` poses uniform in time over the reference's recorded interval."""
-    t_a, t_b = reference.recorded_interval
-    return Recorder(np.linspace(t_a, t_b, config.recording.poses), robot.nq)
+    """``recording.poses`` poses uniform in time over the scored window
+    (``recording.window``), and one more at the end of the trajectory when it ends later (the
+    final pose, after the tail)."""
+    t_a, t_b, _ = reference.window(config.recording.window)
+    targets = np.linspace(t_a, t_b, config.recording.poses)
+    if reference.t_end > t_b + 1e-9:
+        targets = np.append(targets, reference.t_end)
+    return Recorder(targets, robot.nq)

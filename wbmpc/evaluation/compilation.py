@@ -17,8 +17,8 @@ from __future__ import annotations
 import time
 from collections.abc import Iterable
 
-from ..model.robot import load_robot
-from .builders import use_compiled
+
+from .builders import build_robot, use_compiled
 from .config import ExperimentConfig
 
 __all__ = ["warm_up"]
@@ -51,7 +51,7 @@ def warm_up(pairs: Iterable[tuple[ExperimentConfig, str]]) -> float:
             "recording": config.recording.model_copy(update={"poses": 2}),
             "validation": config.validation.model_copy(update={"collision": False})})
         try:
-            run_trial(short, config.trajectories[0], solver, robot=load_robot(config.robot),
+            run_trial(short, config.trajectories[0], solver, robot=build_robot(config),
                       sim="kinematic", until_s=_WARM_UP_S)
         except Exception:  # noqa: BLE001 - the batch layer: the trial itself will report it
             continue

@@ -205,6 +205,56 @@ class WaypointConfig(StrictModel):
         None, description="(x, y, z, w); default: the initial end-effector orientation")
 
 
+class GoalToleranceConfig(StrictModel):
+    """When a goal counts as reached (OCS2's test: every position axis and every quaternion
+    component within 1e-2); also the band of the settling time."""
+
+    position_m: PositiveFloat = Field(0.01, description="per position axis [m]")
+    quaternion: PositiveFloat = Field(0.01, description="per quaternion component (sign-aligned)")
+
+
+class GoalConfig(StrictModel):
+    """Reach a pose and hold it: the reference jumps (or ramps) to it at the start."""
+
+    position: Vector3 = Field(description="goal position [m] (frame: the trajectory's)")
+    quaternion: tuple[float, float, float, float] | None = Field(
+        None, description="(x, y, z, w); default: the initial end-effector orientation")
+    time_limit: PositiveFloat = Field(description="when the goal is checked [s]")
+    transition: Literal["jump", "ramp"] = Field("jump", description="how the reference gets there")
+    ramp_time: float = Field(0.0, ge=0, description="minimum-jerk ramp duration [s] (ramp)")
+    turn_axis: Vector3 | None = Field(
+        None, description="world-frame axis the ramp turns about in the positive sense (the "
+        "short or the long way round); default: the shortest turn, which is ill-defined near a "
+        "half turn, where a 1e-3 rad difference in the start flips its direction")
+    tolerance: GoalToleranceConfig = GoalToleranceConfig()
+
+    @model_validator(mode="after")
+    def _ramp(self):
+        if self.transition == "ramp" and not 0 < self.ramp_time <= self.time_limit:
+            raise ValueError(f"a ramp needs 0 < ramp_time <= time_limit (got {self.ramp_time} s)")
+        if self.quaternion is not None and not sum(q * q for q in self.quaternion) > 0:
+            raise ValueError("the goal quaternion is zero")
+        if self.turn_axis is not None:
+            if self.transition != "ramp":
+                raise ValueError("turn_axis shapes a ramp: set transition: ramp")
+            if not sum(a * a for a in self.turn_axis) > 0:
+                raise ValueError("turn_axis is zero")
+        return self
+
+
+class PathConfig(StrictModel):
+    """Timed poses from a file (CSV or NPZ; see :mod:`wbmpc.tasks.path_file`)."""
+
+    file: str = Field(description="the poses file (relative to the config's folder)")
+
+    @model_validator(mode="after")
+    def _readable(self):
+        from ..tasks.path_file import read_poses
+
+        read_poses(self.file)  # raises PathFileError (a ValueError) naming file:row:column
+        return self
+
+
 class TrajectoryConfig(StrictModel):
     """One task: an approach from the initial pose, then the recorded path, then a hold.
 
@@ -221,13 +271,19 @@ class TrajectoryConfig(StrictModel):
     tail_time: float = Field(1.0, ge=0, description="hold at the end [s]")
     line: LineConfig | None = None
     circle: CircleConfig | None = None
-    waypoints: list[WaypointConfig] | None = None
+    waypoints: list[WaypointConfig] | None = Field(None, max_length=10_000)
+    goal: GoalConfig | None = None
+    path: PathConfig | None = None
+    interpolation: Literal["smooth", "linear"] = Field(
+        "smooth", description="waypoints and paths: C2 splines resting at both ends (smooth) or "
+                              "straight segments with slerp (linear)")
 
     @model_validator(mode="after")
     def _exactly_one(self):
-        given = [k for k in ("line", "circle", "waypoints") if getattr(self, k) is not None]
+        kinds = ("line", "circle", "waypoints", "goal", "path")
+        given = [k for k in kinds if getattr(self, k) is not None]
         if len(given) != 1:
-            raise ValueError(f"give exactly one of line, circle, waypoints (got {given or 'none'})")
+            raise ValueError(f"give exactly one of {', '.join(kinds)} (got {given or 'none'})")
         if self.waypoints is not None:
             if len(self.waypoints) < 2:
                 raise ValueError("waypoints needs at least two entries")
@@ -242,7 +298,9 @@ class TrajectoryConfig(StrictModel):
     @property
     def duration(self) -> float:
         """Simulated time [s] of the whole trajectory: approach, settle, path (with its speed
-        ramps and run-up), tail."""
+        ramps and run-up), tail; a goal has no approach or settling (the goal is the task)."""
+        if self.goal is not None:
+            return self.goal.time_limit + self.tail_time
         holds = self.approach_time + self.settle_time + self.tail_time
         if self.line is not None:
             line = self.line
@@ -252,11 +310,19 @@ class TrajectoryConfig(StrictModel):
         if self.circle is not None:
             c = self.circle
             return holds + 2 * 3.141592653589793 * c.radius * c.turns / c.speed + c.ramp_time
+        if self.path is not None:
+            from ..tasks.path_file import read_poses
+
+            return holds + float(read_poses(self.path.file).times[-1])
         return holds + self.waypoints[-1].time
 
 
 class RecordingConfig(StrictModel):
     poses: int = Field(200, ge=2, le=MAX_POSES, description="end-effector poses recorded per trajectory")
+    window: Literal["scored", "path", "all"] = Field(
+        "scored", description="the scored part: 'scored' (a line's constant-speed part, a whole "
+                              "circle / waypoint path / file path, a goal's time limit), 'path' "
+                              "(the whole path with its ramps and run-up), 'all' (from t = 0)")
 
 
 class RegressionConfig(StrictModel):
@@ -274,6 +340,8 @@ class GatesConfig(StrictModel):
     mu_pos_m: PositiveFloat | None = Field(None, description="mean position error [m]")
     mu_rot_deg: PositiveFloat | None = Field(None, description="mean rotation error [deg]")
     qp_failures: int | None = Field(None, ge=0, description="failed QP solves per trial")
+    goal_success: bool = Field(False, description="a goal row that does not reach its goal "
+                                                  "(within its tolerance, no contact) fails")
     degraded_share: float = Field(
         0.05, ge=0, le=1, description="a trial with more than this share of failed MPC updates "
                                       "is degraded (and fails the run unless allowed)")
@@ -288,6 +356,9 @@ class ExperimentConfig(StrictModel):
     name: str = Field(min_length=1)
     description: str = ""
     robot: str = "mabi_mobile"
+    end_effector_frame: str | None = Field(
+        None, min_length=1,
+        description="the frame that tracks the task (default: the robot spec's end_effector_frame)")
     solvers: tuple[str, ...] = Field(("riccati",), min_length=1, max_length=100)
     mpc: MPCConfig = MPCConfig()
     weights: WeightsConfig = WeightsConfig()

@@ -48,6 +48,12 @@ def validate_config_file(cf: ConfigFile, solvers: list[str] | None = None) -> No
     except OSError as err:
         issues.append((cf.location(("robot",)), f"cannot read the robot description: {err}"))
         raise ConfigError(issues) from None
+    if config.end_effector_frame is not None:
+        try:
+            robot = load_robot(config.robot, end_effector_frame=config.end_effector_frame)
+        except WbmpcError as err:
+            issues.append((cf.location(("end_effector_frame",)), str(err)))
+            raise ConfigError(issues) from None
     if len(config.weights.input) != robot.nu:
         issues.append((cf.location(("weights", "input")),
                        f"needs {robot.nu} values for robot {robot.spec.name!r}, got "

@@ -100,6 +100,17 @@ def check_gates(config: ExperimentConfig, table: pd.DataFrame) -> list[str]:
             if not (value <= limit):
                 failures.append(f"{config.name}/{row['trajectory']}/{row['solver']}/seed {row['seed']}: "
                                 f"{metric} = {value:.6g} > gate {limit:g}")
+    if config.gates.goal_success and "goal_success" in rows:
+        goal_names = {t.name for t in config.trajectories if t.goal is not None}
+        for _, row in rows[rows["trajectory"].isin(goal_names)].iterrows():
+            if row["goal_success"] is not True and row["goal_success"] != 1:
+                failures.append(
+                    f"{config.name}/{row['trajectory']}/{row['solver']}/seed {row['seed']}: goal not "
+                    f"reached (max axis error {row['goal_pos_axis_m'] * 1e3:.3g} mm, max quaternion "
+                    f"component error {row['goal_quat_comp']:.3g}, collision steps "
+                    f"{row['collision_steps']})")
+    elif config.gates.goal_success and any(t.goal is not None for t in config.trajectories):
+        failures.append(f"{config.name}: gate goal_success set but no goal row was scored")
     return failures
 
 

@@ -106,10 +106,10 @@ def plot_base_collision(config, folder: Path) -> Path:
     from matplotlib.patches import Circle, Rectangle
 
     from ..costs import BaseCollision, RelaxedBarrier
-    from ..model.robot import load_robot
+    from .builders import build_robot
 
     plt = _pyplot()
-    robot = load_robot(config.robot)
+    robot = build_robot(config)
     spec = robot.spec.base
     reach = config.base_collision.reach or spec.reach
     cost = BaseCollision(config.weights.base_collision, spec.footprint, reach,

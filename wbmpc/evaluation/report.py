@@ -27,12 +27,38 @@ def _fmt(value, scale=1.0, digits=3) -> str:
 
 
 def _table1_markdown(table: pd.DataFrame) -> str:
-    lines = ["| trajectory | solver | seed | μ pos [mm] | σ pos [mm] | μ rot [°] | σ rot [°] | max pos [mm] | status |",
-             "|---|---|---|---:|---:|---:|---:|---:|---|"]
+    lines = ["| trajectory | solver | seed | μ pos [mm] | σ pos [mm] | μ rot [°] | σ rot [°] | max pos [mm] "
+             "| final pos [mm] | final rot [°] | status |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
     for _, r in table.iterrows():
         lines.append(f"| {r['trajectory']} | {r['solver']} | {r['seed']} | {_fmt(r['mu_pos_m'], 1e3)} | "
                      f"{_fmt(r['sigma_pos_m'], 1e3)} | {_fmt(r['mu_rot_deg'])} | {_fmt(r['sigma_rot_deg'])} | "
-                     f"{_fmt(r['max_pos_m'], 1e3)} | {r['status']} |")
+                     f"{_fmt(r['max_pos_m'], 1e3)} | {_fmt(r.get('final_pos_m'), 1e3)} | "
+                     f"{_fmt(r.get('final_rot_deg'))} | {r['status']} |")
+    return "\n".join(lines)
+
+
+def _scored_markdown(records: list[dict]) -> str:
+    """What each trajectory's Table I row scored (one line per trajectory)."""
+    seen: dict[str, str] = {}
+    for r in records:
+        if r.get("scored_window") and r["trajectory"] not in seen:
+            seen[r["trajectory"]] = r["scored_window"]
+    return "\n".join(f"- {name}: {what}" for name, what in seen.items())
+
+
+def _goal_markdown(table: pd.DataFrame) -> str:
+    lines = ["| trajectory | solver | seed | max axis error [mm] | max quaternion component error "
+             "| position error [mm] | rotation error [°] | settled at [s] | overshoot [mm] "
+             "| EE path [m] | base path [m] | reached |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    for _, r in table.iterrows():
+        reached = "yes" if str(r["goal_success"]).lower() in ("true", "1", "1.0") else "**no**"
+        lines.append(f"| {r['trajectory']} | {r['solver']} | {r['seed']} | {_fmt(r['goal_pos_axis_m'], 1e3, 2)} | "
+                     f"{_fmt(r['goal_quat_comp'], 1, 4)} | {_fmt(r['goal_pos_m'], 1e3, 2)} | "
+                     f"{_fmt(r['goal_rot_deg'], 1, 3)} | {_fmt(r['goal_settle_s'], 1, 2)} | "
+                     f"{_fmt(r['goal_overshoot_m'], 1e3, 2)} | {_fmt(r['ee_path_m'], 1, 3)} | "
+                     f"{_fmt(r['base_path_m'], 1, 3)} | {reached} |")
     return "\n".join(lines)
 
 
@@ -62,6 +88,18 @@ def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failure
                 "Mean (μ) and standard deviation (σ) of the end-effector position and rotation "
                 "errors over the recorded poses of each trajectory (the paper's Table I).", "",
                 _table1_markdown(rows), ""]
+        scored = _scored_markdown([r for r in records if r.get("config") == name])
+        if scored:
+            out += ["Scored (the final pose is taken at the end of the trajectory, after the hold):",
+                    "", scored, ""]
+        if "goal_success" in rows:
+            goals = rows[rows["goal_pos_axis_m"].notna()] if "goal_pos_axis_m" in rows else rows[:0]
+            if len(goals):
+                out += [f"### Goals: {name}", "",
+                        "At the time limit (the recorded pose nearest it); settled: from when every "
+                        "pose stays within the goal tolerance; overshoot: past the goal along the "
+                        "approach; reached: within the tolerance at the time limit and no contact.",
+                        "", _goal_markdown(goals), ""]
     bad = table[table["status"] != "ok"]
     if len(bad):
         out += ["## Trials that did not complete", ""]

@@ -8,11 +8,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..model.lie import heading_rotation
-from ..model.robot import Robot, load_robot
+from ..model.robot import Robot
 from ..sim import run_closed_loop
-from .builders import build_controller, build_monitor, build_plant, build_recorder, build_reference
+from ..tasks.reference import GoalSegment
+from .builders import (build_controller, build_monitor, build_plant, build_recorder,
+                       build_reference, build_robot)
 from .config import ExperimentConfig, TrajectoryConfig
-from .statistics import tracking_errors
+from .statistics import goal_metrics, tracking_errors
 
 __all__ = ["TrialResult", "run_trial", "heading_frame"]
 
@@ -26,7 +28,8 @@ class TrialResult:
         status: ``ok``, ``degraded`` (more than ``gates.degraded_share`` of the MPC updates
             failed and kept the previous plan) or the reason it did not complete (see
             :class:`~wbmpc.sim.closed_loop.ClosedLoopResult`).
-        record_times: (M,) times of the recorded poses [s].
+        record_times: (M,) times of the scored poses [s] (the ``recording.poses`` samples of
+            the scored window; the final pose after the tail is in ``extra_metrics``).
         position_errors: (M,) [m]; rotation_errors: (M,) [deg].
         ee_positions, reference_positions: (M, 3) recorded (true) and desired positions [m].
         ee_positions_est: (M, 3) end-effector positions of the state estimate the MPC had [m].
@@ -37,8 +40,9 @@ class TrialResult:
         heading_frame: (4, 3) origin [m] and axes (rows: forward, left, up) of the frame the
             trajectory was commanded in (the initial end-effector position and base heading);
             the wall plane of the airbrush lines is spanned by its left and up axes.
-        extra_metrics: Validation figures (estimate errors, clearance, realtime factor, pitch,
-            estimation profile), JSON-able.
+        scored_window: Which part of the trajectory was scored, in words, with its times.
+        extra_metrics: Validation figures (final pose errors, goal metrics for a goal, estimate
+            errors, clearance, realtime factor, pitch, estimation profile), JSON-able.
     """
 
     trajectory: str
@@ -58,6 +62,7 @@ class TrialResult:
     wall_time_s: float
     heading_frame: np.ndarray = field(default_factory=lambda: np.eye(4, 3))
     ee_positions_est: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    scored_window: str = ""
     extra_metrics: dict = field(default_factory=dict)
 
 
@@ -79,7 +84,7 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
     """
     wall0 = time.perf_counter()
     seed = config.simulation.seeds[0] if seed is None else seed
-    robot = robot or load_robot(config.robot)
+    robot = robot or build_robot(config)
     plant = build_plant(config, robot, sim, seed, gui)
     try:
         x0 = plant.reset(robot.initial_configuration())
@@ -94,27 +99,41 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
         plant.close()
 
     rec = loop.recorder
-    times = rec.times[:rec.count]
-    pos_err, rot_err, ee_pos, ref_pos = tracking_errors(robot, reference, times, rec.true_states[:rec.count])
-    est_pos, est_rot, ee_est, _ = tracking_errors(robot, reference, times, rec.measured_states[:rec.count])
+    n_all = rec.count
+    n_scored = min(n_all, config.recording.poses)  # the rest: the final pose after the tail
+    times = rec.times[:n_all]
+    pos_err, rot_err, ee_pos, ref_pos = tracking_errors(robot, reference, times, rec.true_states[:n_all])
+    est_pos, est_rot, ee_est, _ = tracking_errors(robot, reference, times[:n_scored],
+                                                  rec.measured_states[:n_scored])
     wall = time.perf_counter() - wall0
     noise = plant.estimator.profile.name if plant.estimator is not None else "ideal"
+    t_a, t_b, what = reference.window(config.recording.window)
     metrics = {
+        "final_pos_m": float(pos_err[-1]) if n_all else float("nan"),
+        "final_rot_deg": float(rot_err[-1]) if n_all else float("nan"),
+    }
+    if trajectory.goal is not None:
+        goal = next(s for s in reference.segments if isinstance(s, GoalSegment))
+        metrics.update(goal_metrics(robot, goal, times, rec.true_states[:n_all],
+                                    trajectory.goal.time_limit, trajectory.goal.tolerance,
+                                    contact=monitor.collision_metrics()["collision_steps"] > 0))
+    metrics.update({
         "mu_pos_est_m": float(np.mean(est_pos)) if len(est_pos) else float("nan"),
         "mu_rot_est_deg": float(np.mean(est_rot)) if len(est_rot) else float("nan"),
         **monitor.collision_metrics(),
         "realtime_factor": loop.sim_time_s / wall if wall > 0 else float("nan"),
         "max_base_pitch_deg": monitor.max_pitch_deg,
         "noise": noise,
-    }
+    })
     timing = loop.timings_ms
     status = loop.status
     if status == "ok" and len(timing) and loop.qp_failures / len(timing) > config.gates.degraded_share:
         status = "degraded"  # the MPC kept stale plans too often for the figures to mean much
     return TrialResult(
         trajectory=trajectory.name, solver=solver, status=status,
-        record_times=times, position_errors=pos_err, rotation_errors=rot_err,
-        ee_positions=ee_pos, reference_positions=ref_pos,
+        record_times=times[:n_scored], position_errors=pos_err[:n_scored],
+        rotation_errors=rot_err[:n_scored], ee_positions=ee_pos[:n_scored],
+        reference_positions=ref_pos[:n_scored], scored_window=f"{what}, {t_a:.3f}-{t_b:.3f} s",
         update_ms=timing[:, 0], linearize_ms=timing[:, 1], solve_ms=timing[:, 2],
         qp_ms=timing[:, 3], qp_failures=loop.qp_failures, sim_time_s=loop.sim_time_s,
         wall_time_s=wall, heading_frame=heading_frame(robot, loop.x0), ee_positions_est=ee_est,

@@ -124,7 +124,8 @@ def trial_hash(config: ExperimentConfig, trajectory: str) -> str:
     (``simulation.engine``), the gates (but ``gates.degraded_share``, which sets a trial's
     status) and the description. So adding a trajectory, a solver or a seed to a config, or
     tightening a gate, keeps the recorded trials valid for ``--resume``; changing a weight or the
-    trajectory itself does not.
+    trajectory itself does not. A trajectory read from a poses file includes the file's content
+    (editing the file invalidates its trials; moving it does not).
     """
     data = config.model_dump(mode="json")
     degraded_share = data["gates"]["degraded_share"]
@@ -134,6 +135,12 @@ def trial_hash(config: ExperimentConfig, trajectory: str) -> str:
     data["simulation"].pop("seeds", None)
     data["simulation"].pop("engine", None)
     data["trajectories"] = [t for t in data["trajectories"] if t["name"] == trajectory]
+    for t in data["trajectories"]:
+        if t.get("path"):
+            try:
+                t["path"] = {"sha256": hashlib.sha256(Path(t["path"]["file"]).read_bytes()).hexdigest()}
+            except OSError:
+                pass  # unreadable now: keyed by its name (the trial itself reports the problem)
     blob = json.dumps(data, sort_keys=True).encode()
     return hashlib.sha256(blob).hexdigest()[:12]
 
@@ -202,7 +209,7 @@ def run_task(task: TrialTask) -> dict:
     record.update({
         "status": trial.status, "error": "",
         **table1_statistics(trial.position_errors, trial.rotation_errors),
-        "qp_failures": int(trial.qp_failures),
+        "qp_failures": int(trial.qp_failures), "scored_window": trial.scored_window,
         "mpc_step_ms_median": step_median, "mpc_step_ms_p95": step_p95, "qp_ms_median": qp_median,
         **trial.extra_metrics,
         "sim_time_s": trial.sim_time_s, "wall_time_s": trial.wall_time_s,

@@ -110,12 +110,23 @@ def _location(path: Path, positions: dict, loc: tuple, mappings: frozenset = fro
 
 
 def _resolve_paths(raw: dict, folder: Path) -> dict:
-    """Relative file paths of the config (a robot given as a path) against its folder."""
+    """Relative file paths of the config (a robot given as a path, a trajectory's poses file)
+    against its folder."""
     robot = raw.get("robot")
     if isinstance(robot, str) and (robot.endswith((".yaml", ".yml")) or "/" in robot):
         candidate = Path(robot)
         if not candidate.is_absolute():
             raw = dict(raw, robot=str((folder / candidate).resolve()))
+    trajectories = raw.get("trajectories")
+    if isinstance(trajectories, list):
+        resolved = []
+        for item in trajectories:
+            path = item.get("path") if isinstance(item, dict) else None
+            if isinstance(path, dict) and isinstance(path.get("file"), str) and path["file"] \
+                    and not Path(path["file"]).is_absolute():
+                item = dict(item, path=dict(path, file=str((folder / path["file"]).resolve())))
+            resolved.append(item)
+        raw = dict(raw, trajectories=resolved)
     return raw
 
 

@@ -159,8 +159,12 @@ class Robot:
         return self.model.getFrameId(name)
 
 
-def load_robot(robot: str | Path, relative_to: Path | None = None) -> Robot:
+def load_robot(robot: str | Path, relative_to: Path | None = None,
+               end_effector_frame: str | None = None) -> Robot:
     """Load and validate a robot by bundled name or spec path.
+
+    ``end_effector_frame`` replaces the spec's end-effector frame (the frame the task is tracked
+    with), e.g. a wrist frame instead of the tool tip.
 
     Raises:
         RobotModelError: the spec or URDF is missing or malformed, a named frame or joint
@@ -169,6 +173,8 @@ def load_robot(robot: str | Path, relative_to: Path | None = None) -> Robot:
     """
     spec_path = resolve_robot_spec_path(robot, relative_to)
     spec = _read_spec(spec_path)
+    if end_effector_frame is not None and end_effector_frame != spec.end_effector_frame:
+        spec = spec.model_copy(update={"end_effector_frame": end_effector_frame})
     urdf_path = (spec_path.parent / spec.urdf).resolve()
     full = _build_urdf_model(urdf_path, pin.JointModelFreeFlyer())
     if spec.arm is not None:
@@ -183,7 +189,9 @@ def load_robot(robot: str | Path, relative_to: Path | None = None) -> Robot:
     for frame in (spec.base_frame, spec.end_effector_frame):
         if not full.existFrame(frame):
             names = ", ".join(f.name for f in full.frames)
-            raise RobotModelError(f"{spec_path}: frame {frame!r} not in the model; frames: {names}")
+            which = "frame" if frame == end_effector_frame else f"{spec_path}: frame"
+            raise RobotModelError(f"{which} {frame!r} not in the model of {spec.name!r}; "
+                                  f"frames: {names}")
 
     locked = [full.getJointId(n) for n in joint_names[1:] if n not in spec.arm_joints]
     model = pin.buildReducedModel(full, locked, pin.neutral(full)) if locked else full

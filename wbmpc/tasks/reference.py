@@ -24,6 +24,8 @@ __all__ = [
     "LineSegment",
     "CircleSegment",
     "WaypointSegment",
+    "SplineSegment",
+    "GoalSegment",
     "Trajectory",
     "smooth_speed_profile",
     "minimum_jerk_profile",
@@ -226,6 +228,138 @@ class WaypointSegment(Segment):
         return self._slerp(np.clip(tau, 0.0, self.duration)).as_matrix()
 
 
+def _resting_spline(times: np.ndarray, values: np.ndarray):
+    """The quintic spline through ``values`` (M, d) at ``times`` (M,) with zero first and second
+    derivatives at both ends (scipy's ``make_interp_spline``, k = 5): C^4 between the ends, and
+    C^2 where it meets a hold. Two points: the minimum-jerk polynomial between them."""
+    from scipy.interpolate import make_interp_spline
+
+    rest = [(1, np.zeros(values.shape[1])), (2, np.zeros(values.shape[1]))]
+    return make_interp_spline(times, values, k=5, bc_type=(rest, rest))
+
+
+@dataclass
+class SplineSegment(Segment):
+    r"""Timed poses joined by a smooth curve that starts and ends at rest.
+
+    Position: the quintic spline through the waypoints with zero velocity and acceleration at
+    the first and last one (:func:`_resting_spline`): C^4 along the path and C^2 where it meets
+    the holds before and after it, so neither the velocity nor the acceleration steps.
+    Orientation: the rotation relative to the first pose as a rotation vector
+    ``r_i = log(R_0^T R_i)``, unwrapped from one waypoint to the next (each ``r_i`` the
+    representative closest to ``r_{i-1}``), interpolated by the same kind of spline,
+    ``R(t) = R_0 exp(r(t))``: it passes through every waypoint's orientation and starts and
+    ends with zero angular velocity and acceleration.
+
+    ``times`` [s] local (first 0, strictly increasing), ``positions_`` (M, 3) [m],
+    ``quaternions`` (M, 4) as (x, y, z, w).
+    """
+
+    times: np.ndarray
+    positions_: np.ndarray
+    quaternions: np.ndarray
+    recorded: bool = False
+    label: str = ""
+
+    def __post_init__(self):
+        self.times = np.asarray(self.times, float)
+        self.positions_ = np.asarray(self.positions_, float)
+        if len(self.times) < 2 or self.times[0] != 0 or np.any(np.diff(self.times) <= 0):
+            raise ValueError("waypoint times must start at 0 and increase strictly (>= 2 waypoints)")
+        self.duration = float(self.times[-1])
+        rotations = Rotation.from_quat(np.asarray(self.quaternions, float))
+        self._R0 = rotations[0]
+        vectors = (self._R0.inv() * rotations).as_rotvec()
+        for i in range(1, len(vectors)):  # unwrap: the representative nearest the previous one
+            v = vectors[i]
+            angle = np.linalg.norm(v)
+            previous = np.linalg.norm(vectors[i - 1])
+            if angle > 1e-12:
+                axis = v / angle
+            elif previous > 1e-12:  # the identity: 2 pi k about any axis; take the previous one's
+                axis = vectors[i - 1] / previous
+            else:
+                continue
+            candidates = [v + k * 2 * math.pi * axis for k in (-2, -1, 0, 1, 2)]
+            vectors[i] = min(candidates, key=lambda c: np.linalg.norm(c - vectors[i - 1]))
+        self._position = _resting_spline(self.times, self.positions_)
+        self._rotvec = _resting_spline(self.times, vectors)
+        self.length = float(np.sum(np.linalg.norm(np.diff(self.positions(
+            np.linspace(0.0, self.duration, 200 * len(self.times))), axis=0), axis=1)))
+
+    def positions(self, tau):
+        return self._position(np.clip(tau, 0.0, self.duration))
+
+    def rotations(self, tau):
+        r = self._rotvec(np.clip(np.asarray(tau, float), 0.0, self.duration))
+        return (self._R0 * Rotation.from_rotvec(r)).as_matrix()
+
+
+@dataclass
+class GoalSegment(Segment):
+    r"""A pose to reach and hold: the reference jumps to the goal at the start (``transition``
+    ``jump``), or moves there rest to rest in ``ramp_time`` [s] (``ramp``), then holds it until
+    ``duration`` (the task's time limit) [s].
+
+    The ramp is minimum jerk in position, :math:`p(s) = p_0 + s (p_g - p_0)`, and turns about
+    one fixed axis with the same timing, :math:`R(s) = R_0 \exp(s\,[\omega]_\times)` with
+    :math:`\exp([\omega]_\times) = R_0^\top R_g`: the shortest turn
+    (:math:`\omega = \log(R_0^\top R_g)`, :math:`|\omega| \le \pi`), or, given
+    ``turn_axis`` (world frame), the turn that is positive about it (the long way round if the
+    shortest one is negative).
+    """
+
+    start: np.ndarray
+    start_rotation: np.ndarray
+    goal: np.ndarray
+    goal_rotation: np.ndarray
+    duration: float
+    transition: str = "jump"
+    ramp_time: float = 0.0
+    turn_axis: np.ndarray | None = None
+    recorded: bool = False
+    label: str = ""
+
+    def __post_init__(self):
+        self.start = np.asarray(self.start, float)
+        self.goal = np.asarray(self.goal, float)
+        if not self.duration > 0:
+            raise ValueError("a goal needs a positive time limit")
+        if self.transition not in ("jump", "ramp"):
+            raise ValueError(f"unknown goal transition {self.transition!r}; valid: jump, ramp")
+        if self.transition == "ramp" and not 0 < self.ramp_time <= self.duration:
+            raise ValueError("a goal ramp needs 0 < ramp_time <= time_limit")
+        R0 = np.asarray(self.start_rotation, float)
+        omega = Rotation.from_matrix(R0.T @ np.asarray(self.goal_rotation, float)).as_rotvec()
+        if self.turn_axis is not None:
+            axis_local = R0.T @ (np.asarray(self.turn_axis, float)
+                                 / np.linalg.norm(self.turn_axis))
+            angle = float(np.linalg.norm(omega))
+            if angle > 0 and omega @ axis_local < 0:  # the other way round: 2 pi - angle
+                omega = -(2 * np.pi - angle) / angle * omega
+            elif angle == 0:
+                omega = np.zeros(3)
+        self.turn = omega
+        self.length = float(np.linalg.norm(self.goal - self.start))
+
+    def _progress(self, tau):
+        tau = np.asarray(tau, float)
+        if self.transition == "jump":
+            return np.ones_like(tau)
+        return minimum_jerk_profile(tau, 1.0, self.ramp_time)
+
+    def positions(self, tau):
+        s = self._progress(tau)
+        return self.start + s[:, None] * (self.goal - self.start)
+
+    def rotations(self, tau):
+        s = np.clip(self._progress(tau), 0.0, 1.0)
+        if self.transition == "jump":
+            return np.broadcast_to(np.asarray(self.goal_rotation, float), (len(s), 3, 3)).copy()
+        turns = Rotation.from_rotvec(s[:, None] * self.turn[None, :]).as_matrix()
+        return np.einsum("ij,njk->nik", np.asarray(self.start_rotation, float), turns)
+
+
 # ------------------------------------------------------------------ compiled sampling
 # Every line, hold and circle of a trajectory as one row of a table, sampled by one kernel.
 _CRUISE, _MIN_JERK, _HOLD, _CIRCLE = 0.0, 1.0, 2.0, 3.0
@@ -334,6 +468,33 @@ class Trajectory(Reference):
     @property
     def t_end(self) -> float:
         return float(self.boundaries[-1])
+
+    def window(self, kind: str = "scored") -> tuple[float, float, str]:
+        """The time interval [s] scored for ``kind`` and what it is, in words:
+
+        - ``scored``: the recorded segments' scored part (a line's constant-speed part with a
+          run-up, a whole circle or waypoint path, a goal's time limit);
+        - ``path``: the recorded segments whole (a line with its run-up and speed ramps);
+        - ``all``: the whole trajectory, approach included.
+        """
+        rec = [s for s in self.segments if s.recorded]
+        if kind == "all" or not rec:
+            return float(self.boundaries[0]), self.t_end, "the whole trajectory"
+        if kind == "path":
+            indices = [i for i, s in enumerate(self.segments) if s.recorded]
+            first, last = indices[0], indices[-1]
+            return (float(self.boundaries[first]), float(self.boundaries[last + 1]),
+                    f"the whole {rec[0].label} with its ramps")
+        if kind != "scored":
+            raise ValueError(f"unknown window {kind!r}; valid: scored, path, all")
+        segment = rec[0]
+        if isinstance(segment, LineSegment) and segment.run_up:
+            what = "the constant-speed part of the line"
+        elif isinstance(segment, GoalSegment):
+            what = "the goal's time limit"
+        else:
+            what = f"the whole {segment.label}"
+        return (*self.recorded_interval, what)
 
     def recorded_length(self) -> float:
         """Path length [m] of the recorded segments (lines and circles)."""
