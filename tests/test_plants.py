@@ -155,9 +155,12 @@ class LaggyPlant:
 
 
 def _mean_error(mabi, reference, recorder):
-    p_ref, _ = reference.sample(recorder.times)
+    """Mean position error [m] over the scored poses (the recorder's first
+    ``recording.poses``; the one after them is the pose after the tail)."""
+    n = CONFIG.recording.poses
+    p_ref, _ = reference.sample(recorder.times[:n])
     return float(np.mean([np.linalg.norm(mabi.end_effector_placement(q).translation - p)
-                          for q, p in zip(recorder.true_states, p_ref)]))
+                          for q, p in zip(recorder.true_states[:n], p_ref)]))
 
 
 @pytest.mark.parametrize("tau", [1e-5, 0.05])
