@@ -198,6 +198,16 @@ class CircleSegment(Segment):
         return np.broadcast_to(self.rotation, (len(tau), 3, 3)).copy()
 
 
+def _check_waypoints(segment) -> None:
+    """Arrays of a waypoint segment's ``times`` and ``positions_``, its times checked (from 0,
+    strictly increasing, at least two) and its ``duration`` set [s]."""
+    segment.times = np.asarray(segment.times, float)
+    segment.positions_ = np.asarray(segment.positions_, float)
+    if len(segment.times) < 2 or segment.times[0] != 0 or np.any(np.diff(segment.times) <= 0):
+        raise ValueError("waypoint times must start at 0 and increase strictly (>= 2 waypoints)")
+    segment.duration = float(segment.times[-1])
+
+
 @dataclass
 class WaypointSegment(Segment):
     """Timed poses, linearly interpolated in position and by slerp in orientation.
@@ -213,11 +223,7 @@ class WaypointSegment(Segment):
     label: str = ""
 
     def __post_init__(self):
-        self.times = np.asarray(self.times, float)
-        self.positions_ = np.asarray(self.positions_, float)
-        if len(self.times) < 2 or self.times[0] != 0 or np.any(np.diff(self.times) <= 0):
-            raise ValueError("waypoint times must start at 0 and increase strictly (>= 2 waypoints)")
-        self.duration = float(self.times[-1])
+        _check_waypoints(self)
         self._slerp = Slerp(self.times, Rotation.from_quat(np.asarray(self.quaternions, float)))
 
     def positions(self, tau):
@@ -262,11 +268,7 @@ class SplineSegment(Segment):
     label: str = ""
 
     def __post_init__(self):
-        self.times = np.asarray(self.times, float)
-        self.positions_ = np.asarray(self.positions_, float)
-        if len(self.times) < 2 or self.times[0] != 0 or np.any(np.diff(self.times) <= 0):
-            raise ValueError("waypoint times must start at 0 and increase strictly (>= 2 waypoints)")
-        self.duration = float(self.times[-1])
+        _check_waypoints(self)
         rotations = Rotation.from_quat(np.asarray(self.quaternions, float))
         self._R0 = rotations[0]
         vectors = (self._R0.inv() * rotations).as_rotvec()
