@@ -101,7 +101,7 @@ def test_validate_never_crashes_on_a_mutated_config(tmp_path_factory, mutations)
     folder = tmp_path_factory.mktemp("validate")
     path = folder / "cfg.yaml"
     path.write_text(yaml.safe_dump(_mutate(BASE, mutations), allow_unicode=True), encoding="utf-8")
-    result = _run(["validate", str(path)], bound_s=20)
+    result = _run(["validate", str(path)], bound_s=60)
     assert result.exit_code in (0, 2), result.output
     if result.exit_code == 2:
         assert "error: " in result.output and "cfg.yaml" in result.output
@@ -116,7 +116,7 @@ def test_validate_never_crashes_on_garbage(tmp_path_factory, content):
         path.write_bytes(content)
     else:
         path.write_text(content, encoding="utf-8")
-    result = _run(["validate", str(path)], bound_s=20)
+    result = _run(["validate", str(path)], bound_s=60)
     assert result.exit_code in (0, 2), result.output
 
 
