@@ -23,6 +23,7 @@ import pandas as pd
 
 from ..errors import ConfigError
 from .config import ExperimentConfig, RegressionConfig
+from .statistics import goal_reached
 
 __all__ = ["ROW_KEY", "POSITION_COLUMNS", "ROTATION_COLUMNS", "Change", "TableDiff",
            "read_table", "tolerances_beside", "diff_tables"]
@@ -184,11 +185,6 @@ def _reference_times(table: pd.DataFrame) -> dict[str, float]:
     return out
 
 
-def _truthy(value) -> bool:
-    """A goal_success cell as read back from a CSV (True, "True", 1.0) or a record."""
-    return str(value).strip().lower() in ("true", "1", "1.0")
-
-
 def diff_tables(baseline: pd.DataFrame, current: pd.DataFrame,
                 tolerances: dict[str, RegressionConfig] | None = None,
                 default: RegressionConfig = RegressionConfig()) -> TableDiff:
@@ -221,8 +217,8 @@ def diff_tables(baseline: pd.DataFrame, current: pd.DataFrame,
             diff.changes.append(Change(row, column, old, new, allowed))
         if b["status"] != c["status"]:
             diff.status_changes.append((row, str(b["status"]), str(c["status"])))
-        elif "goal_success" in b and "goal_success" in c and _truthy(b["goal_success"]) \
-                and not _truthy(c["goal_success"]):
+        elif "goal_success" in b and "goal_success" in c and goal_reached(b["goal_success"]) \
+                and not goal_reached(c["goal_success"]):
             diff.status_changes.append((row, "ok", "ok but goal not reached"))
         if has_timing:
             rb, rc = ref_base.get(row[0]), ref_cur.get(row[0])

@@ -23,7 +23,7 @@ from .compilation import warm_up
 from .config import ExperimentConfig
 from .executors import LocalExecutor
 from .record_store import RecordStore
-from .statistics import median_p95
+from .statistics import goal_reached, median_p95
 from .trial_tasks import make_tasks, rerun_reason
 
 __all__ = ["TABLE1_COLUMNS", "TIMING_COLUMNS", "SOLVERS_COLUMNS", "EvaluationResult", "evaluate",
@@ -103,7 +103,7 @@ def check_gates(config: ExperimentConfig, table: pd.DataFrame) -> list[str]:
     if config.gates.goal_success and "goal_success" in rows:
         goal_names = {t.name for t in config.trajectories if t.goal is not None}
         for _, row in rows[rows["trajectory"].isin(goal_names)].iterrows():
-            if row["goal_success"] is not True and row["goal_success"] != 1:
+            if not goal_reached(row["goal_success"]):
                 failures.append(
                     f"{config.name}/{row['trajectory']}/{row['solver']}/seed {row['seed']}: goal not "
                     f"reached (max axis error {row['goal_pos_axis_m'] * 1e3:.3g} mm, max quaternion "

@@ -17,6 +17,7 @@ from .config import ExperimentConfig, config_hash
 from .evaluate import check_gates, table_from_records, timing_summary
 from .provenance import display_path, provenance
 from .record_store import RecordStore, write_csv_atomic, write_text_atomic
+from .statistics import goal_reached
 
 __all__ = ["write_outputs", "rebuild_report"]
 
@@ -53,7 +54,7 @@ def _goal_markdown(table: pd.DataFrame) -> str:
              "| EE path [m] | base path [m] | reached |",
              "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for _, r in table.iterrows():
-        reached = "yes" if str(r["goal_success"]).lower() in ("true", "1", "1.0") else "**no**"
+        reached = "yes" if goal_reached(r["goal_success"]) else "**no**"
         lines.append(f"| {r['trajectory']} | {r['solver']} | {r['seed']} | {_fmt(r['goal_pos_axis_m'], 1e3, 2)} | "
                      f"{_fmt(r['goal_quat_comp'], 1, 4)} | {_fmt(r['goal_pos_m'], 1e3, 2)} | "
                      f"{_fmt(r['goal_rot_deg'], 1, 3)} | {_fmt(r['goal_settle_s'], 1, 2)} | "

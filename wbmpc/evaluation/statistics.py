@@ -9,8 +9,8 @@ from ..model.lie import rotation_angle_deg
 from ..model.robot import Robot
 from ..tasks.reference import GoalSegment, Reference
 
-__all__ = ["tracking_errors", "table1_statistics", "goal_metrics", "quaternion_component_error",
-           "median_p95"]
+__all__ = ["tracking_errors", "table1_statistics", "goal_metrics", "goal_reached",
+           "quaternion_component_error", "median_p95"]
 
 
 def tracking_errors(robot: Robot, reference: Reference, times: np.ndarray, states: np.ndarray):
@@ -110,6 +110,12 @@ def goal_metrics(robot: Robot, goal: GoalSegment, times: np.ndarray, states: np.
         "base_path_m": float(np.sum(np.linalg.norm(np.diff(base, axis=0), axis=1))),
         "goal_success": bool(inside[k] and not contact),
     }
+
+
+def goal_reached(value) -> bool:
+    """Whether a ``goal_success`` cell says yes: a record's bool, or a table's cell read back from
+    CSV (True, "True", 1, 1.0)."""
+    return str(value).strip().lower() in ("true", "1", "1.0")
 
 
 def median_p95(*samples) -> tuple[float, float]:
