@@ -198,23 +198,11 @@ class CircleSegment(Segment):
         return np.broadcast_to(self.rotation, (len(tau), 3, 3)).copy()
 
 
-def _check_waypoints(segment) -> None:
-    """Arrays of a waypoint segment's ``times`` and ``positions_``, its times checked (from 0,
-    strictly increasing, at least two) and its ``duration`` set [s]."""
-    segment.times = np.asarray(segment.times, float)
-    segment.positions_ = np.asarray(segment.positions_, float)
-    if len(segment.times) < 2 or segment.times[0] != 0 or np.any(np.diff(segment.times) <= 0):
-        raise ValueError("waypoint times must start at 0 and increase strictly (>= 2 waypoints)")
-    segment.duration = float(segment.times[-1])
-
-
 @dataclass
-class WaypointSegment(Segment):
-    """Timed poses, linearly interpolated in position and by slerp in orientation.
-
-    ``times`` [s] are local (first 0, strictly increasing), ``positions`` (M, 3) [m],
-    ``quaternions`` (M, 4) as (x, y, z, w).
-    """
+class _TimedPoses(Segment):
+    """Fields shared by the waypoint segments: ``times`` [s] local (first 0, strictly
+    increasing, at least two), ``positions_`` (M, 3) [m], ``quaternions`` (M, 4) as
+    (x, y, z, w); ``duration`` is the last time [s]."""
 
     times: np.ndarray
     positions_: np.ndarray
@@ -223,7 +211,23 @@ class WaypointSegment(Segment):
     label: str = ""
 
     def __post_init__(self):
-        _check_waypoints(self)
+        self.times = np.asarray(self.times, float)
+        self.positions_ = np.asarray(self.positions_, float)
+        if len(self.times) < 2 or self.times[0] != 0 or np.any(np.diff(self.times) <= 0):
+            raise ValueError("waypoint times must start at 0 and increase strictly (>= 2 waypoints)")
+        self.duration = float(self.times[-1])
+
+
+@dataclass
+class WaypointSegment(_TimedPoses):
+    """Timed poses, linearly interpolated in position and by slerp in orientation.
+
+    ``times`` [s] are local (first 0, strictly increasing), ``positions`` (M, 3) [m],
+    ``quaternions`` (M, 4) as (x, y, z, w).
+    """
+
+    def __post_init__(self):
+        super().__post_init__()
         self._slerp = Slerp(self.times, Rotation.from_quat(np.asarray(self.quaternions, float)))
 
     def positions(self, tau):
@@ -245,7 +249,7 @@ def _resting_spline(times: np.ndarray, values: np.ndarray):
 
 
 @dataclass
-class SplineSegment(Segment):
+class SplineSegment(_TimedPoses):
     r"""Timed poses joined by a smooth curve that starts and ends at rest.
 
     Position: the quintic spline through the waypoints with zero velocity and acceleration at
@@ -261,14 +265,8 @@ class SplineSegment(Segment):
     ``quaternions`` (M, 4) as (x, y, z, w).
     """
 
-    times: np.ndarray
-    positions_: np.ndarray
-    quaternions: np.ndarray
-    recorded: bool = False
-    label: str = ""
-
     def __post_init__(self):
-        _check_waypoints(self)
+        super().__post_init__()
         rotations = Rotation.from_quat(np.asarray(self.quaternions, float))
         self._R0 = rotations[0]
         vectors = (self._R0.inv() * rotations).as_rotvec()
