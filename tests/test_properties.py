@@ -101,10 +101,20 @@ def test_validate_never_crashes_on_a_mutated_config(tmp_path_factory, mutations)
     folder = tmp_path_factory.mktemp("validate")
     path = folder / "cfg.yaml"
     path.write_text(yaml.safe_dump(_mutate(BASE, mutations), allow_unicode=True), encoding="utf-8")
-    result = _run(["validate", str(path)], bound_s=60)
+    result = _run(["validate", str(path)], bound_s=20)
     assert result.exit_code in (0, 2), result.output
     if result.exit_code == 2:
         assert "error: " in result.output and "cfg.yaml" in result.output
+
+
+def test_a_yaml_alias_inside_its_own_anchor_is_exit_2_not_a_recursion(tmp_path):
+    """What the mutation test found: ``name: &a [*a]`` (a list that contains itself)."""
+    path = tmp_path / "cfg.yaml"
+    path.write_text("name: &a\n- *a\ntrajectories:\n- name: x\n  line: {start: [0, 0, 0], "
+                    "end: [0, 1, 0]}\n")
+    result = _run(["validate", str(path)], bound_s=20)
+    assert result.exit_code == 2
+    assert "cfg.yaml:1:7: name.0:" in result.output and "never ends" in result.output
 
 
 @settings(max_examples=50, derandomize=True, deadline=None, database=None,
@@ -116,7 +126,7 @@ def test_validate_never_crashes_on_garbage(tmp_path_factory, content):
         path.write_bytes(content)
     else:
         path.write_text(content, encoding="utf-8")
-    result = _run(["validate", str(path)], bound_s=60)
+    result = _run(["validate", str(path)], bound_s=20)
     assert result.exit_code in (0, 2), result.output
 
 

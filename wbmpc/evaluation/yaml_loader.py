@@ -67,21 +67,36 @@ class ConfigFile:
         return _location(self.path, self.positions, loc, self.mappings)
 
 
-def _node_positions(node, path=(), out=None, keys=None, mappings=None):
-    """Positions of every value node, of every mapping key (``keys``), and the mapping paths."""
+class _RecursiveNode(Exception):
+    """A YAML alias inside the node its anchor names (``a: &x [*x]``): a structure without end."""
+
+    def __init__(self, path: tuple, node):
+        super().__init__(path)
+        self.path, self.node = path, node
+
+
+def _node_positions(node, path=(), out=None, keys=None, mappings=None, ancestors=frozenset()):
+    """Positions of every value node, of every mapping key (``keys``), and the mapping paths.
+
+    Raises:
+        _RecursiveNode: a node contains itself through an alias.
+    """
     out = {} if out is None else out
     keys = {} if keys is None else keys
     mappings = set() if mappings is None else mappings
+    if id(node) in ancestors:
+        raise _RecursiveNode(path, node)
     out[path] = (node.start_mark.line + 1, node.start_mark.column + 1)
+    inside = ancestors | {id(node)}
     if isinstance(node, yaml.MappingNode):
         mappings.add(path)
         for key_node, value_node in node.value:
             sub = path + (key_node.value,)
             keys[sub] = (key_node.start_mark.line + 1, key_node.start_mark.column + 1)
-            _node_positions(value_node, sub, out, keys, mappings)
+            _node_positions(value_node, sub, out, keys, mappings, inside)
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
-            _node_positions(item, path + (i,), out, keys, mappings)
+            _node_positions(item, path + (i,), out, keys, mappings, inside)
     return out, keys, mappings
 
 
@@ -167,7 +182,14 @@ def load_config_file(path: str | Path) -> ConfigFile:
     if not isinstance(raw, dict):
         raise ConfigError([(f"{path}:1:1: (top level)",
                             f"the top level must be a mapping, not {type(raw).__name__}")])
-    values, keys, mappings = _node_positions(node)
+    try:
+        values, keys, mappings = _node_positions(node)
+    except _RecursiveNode as err:
+        mark = err.node.start_mark
+        dotted = ".".join(str(p) for p in err.path) or "(top level)"
+        raise ConfigError([(f"{path}:{mark.line + 1}:{mark.column + 1}: {dotted}",
+                            "a YAML alias inside the node its anchor names: the structure never "
+                            "ends")]) from None
     raw = _resolve_paths(raw, path.parent)
     try:
         config = ExperimentConfig.model_validate(raw)
