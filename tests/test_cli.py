@@ -182,7 +182,8 @@ def test_outputs_of_evaluate(reference_run):
     for needle in ("pin ", "coal ", "pybullet ", "qpsolvers ", "git commit", "config hash", "command"):
         assert needle in report, needle
     plots = sorted(p.name for p in (reference_run / "plots").iterdir())
-    assert plots == ["tiny_base_collision.png", "tiny_riccati_errors.png", "tiny_riccati_wall.png"]
+    assert plots == ["tiny_base_collision.png", *[f"tiny_dash_{i}_motion.gif" for i in range(4)],
+                     "tiny_riccati_errors.png", "tiny_riccati_wall.png"]
 
 
 def test_report_rebuilds_the_same_table(reference_run, tmp_path):

@@ -26,7 +26,8 @@ LAYERS = [
 ]
 #: Third-party packages only the batch tool (and the CLI) may import.
 TOP_ONLY = {"pandas": "evaluation", "click": "cli", "matplotlib": "evaluation", "rich": "cli",
-            "distributed": "evaluation", "dask": "evaluation", "threadpoolctl": "evaluation"}
+            "distributed": "evaluation", "dask": "evaluation", "threadpoolctl": "evaluation",
+            "meshcat": "evaluation", "umsgpack": "evaluation", "selenium": "evaluation"}
 
 
 def layer_of(module: str) -> int:

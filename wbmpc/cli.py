@@ -30,7 +30,7 @@ from .evaluation.evaluate import evaluate as run_evaluation
 from .evaluation.evaluate import (EvaluationResult, failed_rows, on_sigterm, run_notes,
                                   table_from_records)
 from .evaluation.executors import DaskExecutor, LocalExecutor
-from .evaluation.provenance import machine_description, provenance
+from .evaluation.provenance import display_path, machine_description, provenance
 from .evaluation.record_store import OutputFolderLock, write_csv_atomic, write_text_atomic
 from .evaluation.report import rebuild_report, write_outputs
 from .evaluation.trial_tasks import make_tasks
@@ -327,6 +327,35 @@ def validate(configs):
         n = len(make_tasks([(str(cf.path), cf.config)]))
         click.echo(f"{cf.path}: ok ({cf.config.name}: {len(cf.config.trajectories)} trajectories, "
                    f"{n} trials)")
+
+
+@main.command()
+@click.argument("out_dir", type=click.Path(path_type=Path, exists=True, file_okay=False))
+@click.option("--trial", default=None, help="Replay only this trial: a trajectory name, or "
+              "CONFIG/TRAJECTORY[/SOLVER[/SEED]] [default: the first trial of each trajectory].")
+@click.option("--out", "out_file", type=click.Path(path_type=Path, dir_okay=False), default=None,
+              help="Write the one chosen replay here [default: OUT_DIR/replays/NAME.html].")
+def replay(out_dir, trial, out_file):
+    """Write a 3D replay of recorded trials: a self-contained HTML file that opens from disk.
+
+    The robot posed from the recorded base pose and joints at recording.motion_hz over the whole
+    trial, the reference and end-effector paths, the closest collision pair; play / pause, a time
+    slider, speed, camera orbit; time, errors and clearance shown. Needs meshcat
+    (pip install 'wbmpc[replay]'). Exit 2 for a folder, trial or record that cannot be replayed.
+    """
+    from .evaluation.replay import MISSING_VIEWER, ReplayError, write_replays
+
+    try:
+        written = write_replays(out_dir, trial, out_file)
+    except ReplayError as err:
+        _fail_input(str(err))
+    except ImportError:
+        _fail_input(MISSING_VIEWER)
+    except OSError as err:
+        click.echo(f"error: {OutputError(getattr(err, 'filename', None) or out_dir, err)}", err=True)
+        sys.exit(EXIT_OUTPUT)
+    for path in written:
+        click.echo(f"wrote {display_path(path)} ({path.stat().st_size / 1e6:.1f} MB)")
 
 
 @main.command()

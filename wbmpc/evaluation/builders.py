@@ -26,7 +26,8 @@ from ..errors import ConfigError, RobotModelError
 from ..model.kinematic_model import KinematicModel
 from ..model.lie import heading_rotation
 from ..model.robot import Robot, load_robot
-from ..sim import PLANT_NAMES, KinematicPlant, Plant, Recorder, TrialMonitor, period_us
+from ..sim import (PLANT_NAMES, KinematicPlant, MotionLog, Plant, Recorder, TrialMonitor,
+                   period_us)
 from ..sim.estimator import PROFILES, StateEstimator
 from ..solvers import QPSettings, SolverSettings, make_solver
 from ..tasks.path_file import read_poses
@@ -34,7 +35,7 @@ from ..tasks.reference import (CircleSegment, GoalSegment, LineSegment, Segment,
                                Trajectory, WaypointSegment)
 from .config import ExperimentConfig, TrajectoryConfig
 
-__all__ = ["use_compiled", "build_robot", "build_reference", "CostContext", "COST_TERMS", "build_costs",
+__all__ = ["use_compiled", "build_robot", "build_reference", "build_motion_log", "CostContext", "COST_TERMS", "build_costs",
            "build_ocp", "solver_settings", "build_controller", "build_plant", "build_monitor",
            "build_recorder"]
 
@@ -305,3 +306,10 @@ def build_recorder(config: ExperimentConfig, reference: Trajectory, robot: Robot
     if reference.t_end > t_b + 1e-9:
         targets = np.append(targets, reference.t_end)
     return Recorder(targets, robot.nq)
+
+
+def build_motion_log(config: ExperimentConfig, reference: Trajectory, robot: Robot) -> MotionLog | None:
+    """The true configuration at ``recording.motion_hz`` from t = 0 to the end (None at 0 Hz)."""
+    if config.recording.motion_hz <= 0:
+        return None
+    return MotionLog(config.recording.motion_hz, reference.t_end, robot.nq)

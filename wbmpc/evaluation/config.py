@@ -323,6 +323,8 @@ class RecordingConfig(StrictModel):
         "scored", description="the scored part: 'scored' (a line's constant-speed part, a whole "
                               "circle / waypoint path / file path, a goal's time limit), 'path' "
                               "(the whole path with its ramps and run-up), 'all' (from t = 0)")
+    motion_hz: float = Field(25.0, ge=0, le=1000, description="rate of the true configuration "
+                             "kept for replays, over the whole trial [Hz] (0: none)")
 
 
 class RegressionConfig(StrictModel):

@@ -39,7 +39,7 @@ TABLE1_COLUMNS = [
 #: Wall-clock measurements: the only columns that differ between two runs of the same config.
 TIMING_COLUMNS = ["mpc_step_ms_median", "mpc_step_ms_p95", "qp_ms_median", "realtime_factor"]
 #: Record fields that never go to table1.csv (time series, bookkeeping).
-_NOT_IN_TABLE = {"series", "key", "index", "config_path", "error", "sim_time_s", "wall_time_s",
+_NOT_IN_TABLE = {"series", "motion", "key", "index", "config_path", "error", "sim_time_s", "wall_time_s",
                  "blas_threads", "compiled", "trial_hash", "source_hash", "robot_hash"}
 
 

@@ -6,7 +6,9 @@
 - ``{config}_{solver}_errors.png``: position [mm] and rotation [deg] error over time per
   trajectory, during the recorded (scored) part;
 - ``{config}_base_collision.png``: the base-collision cost over the planar end-effector
-  position in the base frame, log scale, with the footprint (the paper's Fig. 1a).
+  position in the base frame, log scale, with the footprint (the paper's Fig. 1a);
+- ``{config}_{trajectory}_motion.gif``: the robot over the whole trial, from the motion log
+  (:func:`animate_record`).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_records", "plot_base_collision"]
+__all__ = ["plot_records", "plot_base_collision", "animate_record"]
 
 
 def _pyplot():
@@ -141,4 +143,77 @@ def plot_base_collision(config, folder: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+    return path
+
+
+def animate_record(record: dict, robot, reference, path: Path, frames: int = 24) -> Path:
+    """A short GIF of one trial, rendered off-screen with matplotlib 3D: the kinematic chain
+    (base origin, every joint origin, the end effector) as a stick figure, the base footprint
+    at its pose, the reference path and the end-effector trail; ``frames`` frames spread
+    evenly over the motion log (time in the title) at 6 frames per second."""
+    import pinocchio as pin
+    from PIL import Image
+
+    from .record_store import decode_motion
+
+    plt = _pyplot()
+    times, states = decode_motion(record["motion"])
+    picks = np.unique(np.linspace(0, len(times) - 1, min(frames, len(times))).round().astype(int))
+    data = robot.model.createData()
+    chains, ees, bases = [], [], []
+    length, width = robot.spec.base.footprint
+    corners = np.array([[length, width, 0], [length, -width, 0], [-length, -width, 0],
+                        [-length, width, 0], [length, width, 0]]) / [2, 2, 1]
+    for k in picks:
+        q = states[k]
+        pin.forwardKinematics(robot.model, data, q)
+        pin.updateFramePlacements(robot.model, data)
+        joints = [data.oMi[j].translation.copy() for j in range(1, robot.model.njoints)]
+        ee = data.oMf[robot.ee_frame_id].translation.copy()
+        chains.append(np.array(joints + [ee]))
+        ees.append(ee)
+        base = data.oMi[1]
+        bases.append((base.rotation @ corners.T).T + base.translation)
+    ref, _ = reference.sample(np.linspace(0.0, reference.t_end, 300))
+    everything = np.vstack([np.vstack(chains), ref, np.vstack(bases)])
+    centre = (everything.max(0) + everything.min(0)) / 2
+    half = max(float((everything.max(0) - everything.min(0)).max()) / 2, 0.3)
+
+    fig = plt.figure(figsize=(4.8, 4.0))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(*ref.T, color="tab:blue", lw=1, label="reference")
+    trail, = ax.plot([], [], [], color="tab:orange", lw=1.5, label="end effector")
+    footprint, = ax.plot([], [], [], color="0.3", lw=1.5)
+    chain, = ax.plot([], [], [], "-o", color="0.2", ms=3, lw=2)
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(max(0.0, centre[2] - half), max(0.0, centre[2] - half) + 2 * half)
+    ax.set_xlabel("x [m]", fontsize=7)
+    ax.set_ylabel("y [m]", fontsize=7)
+    ax.set_zlabel("z [m]", fontsize=7)
+    ax.grid(False)  # the 3D grid is most of a frame's drawing time
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(plt.MaxNLocator(3))
+        axis.set_tick_params(labelsize=6)
+    ax.legend(loc="upper left", fontsize=7)
+    title = ax.set_title("", fontsize=9)
+
+    def draw(i):
+        points = np.array(ees[:i + 1])
+        trail.set_data_3d(points[:, 0], points[:, 1], points[:, 2])
+        footprint.set_data_3d(bases[i][:, 0], bases[i][:, 1], bases[i][:, 2])
+        chain.set_data_3d(chains[i][:, 0], chains[i][:, 1], chains[i][:, 2])
+        title.set_text(f"{record['trajectory']} ({record['solver']}): t = {times[picks[i]]:.1f} s")
+        return trail, footprint, chain, title
+
+    images = []
+    fig.set_dpi(70)
+    for i in range(len(picks)):  # one draw per frame (matplotlib's writers draw twice)
+        draw(i)
+        fig.canvas.draw()
+        images.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3]).quantize(64))
+    plt.close(fig)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    images[0].save(path, save_all=True, append_images=images[1:], duration=round(1000 / 6), loop=0)
     return path

@@ -8,17 +8,36 @@ through a temporary file and a rename, so a reader never sees half of one.
 
 from __future__ import annotations
 
+import base64
 import fcntl
 import json
 import os
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from ..errors import OutputBusyError
 
-__all__ = ["RecordStore", "OutputFolderLock", "write_text_atomic", "write_csv_atomic"]
+__all__ = ["RecordStore", "OutputFolderLock", "write_text_atomic", "write_csv_atomic",
+           "encode_motion", "decode_motion"]
+
+
+def encode_motion(rate_hz: float, times: np.ndarray, states: np.ndarray) -> dict:
+    """A trial's motion log as JSON: times [s] to 1 us, states (K, nq) as little-endian float32
+    in base64 (1e-7 relative: 0.1 um at 1 m), about 5 bytes per value instead of ~20 as text."""
+    states = np.ascontiguousarray(states, dtype="<f4")
+    return {"rate_hz": float(rate_hz), "time_s": np.round(np.asarray(times, float), 6).tolist(),
+            "nq": int(states.shape[1]) if states.ndim == 2 else 0,
+            "states_f32_b64": base64.b64encode(states.tobytes()).decode("ascii")}
+
+
+def decode_motion(data: dict) -> tuple[np.ndarray, np.ndarray]:
+    """``(times (K,) [s], states (K, nq))`` of :func:`encode_motion`'s output."""
+    times = np.asarray(data["time_s"], float)
+    raw = np.frombuffer(base64.b64decode(data["states_f32_b64"]), dtype="<f4")
+    return times, raw.astype(float).reshape(len(times), int(data["nq"]))
 
 
 class OutputFolderLock:

@@ -77,8 +77,72 @@ def _timing_markdown(records: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _views_markdown(views: dict, config: str) -> list[str]:
+    """Links to the replay and the animation of each trajectory of ``config``."""
+    entries = [(traj, v) for (c, traj), v in views.get("trials", {}).items() if c == config]
+    if not entries:
+        return []
+    lines = []
+    for traj, v in entries:
+        parts = []
+        if v.get("replay"):
+            parts.append(f"[3D replay]({v['replay']})")
+        if v.get("animation"):
+            parts.append(f"[animation]({v['animation']})")
+        lines.append(f"- {traj} ({v['solver']}): " + " · ".join(parts))
+    out = ["Motion of each trajectory (the first solver and seed; `wbmpc replay DIR --trial NAME` "
+           "for any other trial):", "", *lines, ""]
+    if not views.get("viewer"):
+        out += ["(3D replays need meshcat: `pip install 'wbmpc[replay]'`, then `wbmpc replay DIR`.)", ""]
+    return out
+
+
+def _write_views(out_dir: Path, records: list[dict], config_map: dict[str, dict]) -> dict:
+    """One GIF animation (plots/) and, with meshcat installed, one 3D replay (replays/) per
+    (config, trajectory) with a motion log. Returns the links for the report (relative to
+    ``out_dir``) and whether the viewer was available."""
+    from ..errors import WbmpcError
+    from .builders import build_reference, build_robot
+    from .plots import _safe, animate_record
+    from .record_store import decode_motion
+    from .replay import replay_file_name, replay_html, select_records
+
+    try:
+        import meshcat  # noqa: F401
+        viewer = True
+    except ImportError:
+        viewer = False
+    trials: dict[tuple[str, str], dict] = {}
+    robots: dict[str, object] = {}
+    for record in select_records(records):
+        dump = config_map.get(record.get("config_hash"))
+        if dump is None:
+            continue
+        config = ExperimentConfig.model_validate(dump)
+        trajectory = next((t for t in config.trajectories if t.name == record["trajectory"]), None)
+        try:
+            robot = robots.get(record["config_hash"]) or build_robot(config)
+        except WbmpcError:
+            continue  # the robot's files moved since the run: no views, the tables stand
+        robots[record["config_hash"]] = robot
+        if trajectory is None:
+            continue
+        _, states = decode_motion(record["motion"])
+        reference = build_reference(trajectory, robot, states[0])
+        gif = Path("plots") / f"{_safe(record['config'])}_{_safe(record['trajectory'])}_motion.gif"
+        animate_record(record, robot, reference, out_dir / gif)
+        entry = {"solver": record["solver"], "animation": gif.as_posix()}
+        if viewer:
+            page = Path("replays") / replay_file_name(record)
+            (out_dir / page).parent.mkdir(parents=True, exist_ok=True)
+            write_text_atomic(replay_html(record, config, robot), out_dir / page)
+            entry["replay"] = page.as_posix()
+        trials[(record["config"], record["trajectory"])] = entry
+    return {"trials": trials, "viewer": viewer}
+
+
 def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failures: list[str],
-                     prov: dict, run_notes: list[str] | None = None) -> str:
+                     prov: dict, run_notes: list[str] | None = None, views: dict | None = None) -> str:
     table = table_from_records(records)
     out = ["# wbmpc evaluation report", ""]
     if run_notes:
@@ -93,6 +157,7 @@ def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failure
         if scored:
             out += ["Scored (the final pose is taken at the end of the trajectory, after the hold):",
                     "", scored, ""]
+        out += _views_markdown(views or {}, name)
         if "goal_success" in rows:
             goals = rows[rows["goal_pos_axis_m"].notna()] if "goal_pos_axis_m" in rows else rows[:0]
             if len(goals):
@@ -153,14 +218,16 @@ def write_outputs(out_dir: Path, records: list[dict], configs: list[ExperimentCo
         gate_failures += check_gates(c, table)
     prov = prov or provenance(command)
     write_text_atomic(json.dumps(prov, indent=1), out_dir / "provenance.json")
-    write_text_atomic(_report_markdown(records, config_map, gate_failures, prov, run_notes),
-                      out_dir / "report.md")
     written = {"table1": out_dir / "table1.csv", "report": out_dir / "report.md", "plots": []}
+    views = None
     if plots:
         from .plots import plot_base_collision, plot_records
         written["plots"] = plot_records(records, out_dir / "plots")
         for c in configs:
             written["plots"].append(plot_base_collision(c, out_dir / "plots"))
+        views = _write_views(out_dir, records, config_map)
+    write_text_atomic(_report_markdown(records, config_map, gate_failures, prov, run_notes, views),
+                      out_dir / "report.md")
     return written
 
 

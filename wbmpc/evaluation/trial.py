@@ -11,8 +11,8 @@ from ..model.lie import heading_rotation
 from ..model.robot import Robot
 from ..sim import run_closed_loop
 from ..tasks.reference import GoalSegment
-from .builders import (build_controller, build_monitor, build_plant, build_recorder,
-                       build_reference, build_robot)
+from .builders import (build_controller, build_monitor, build_motion_log, build_plant,
+                       build_recorder, build_reference, build_robot)
 from .config import ExperimentConfig, TrajectoryConfig
 from .statistics import goal_metrics, tracking_errors
 
@@ -41,6 +41,8 @@ class TrialResult:
             trajectory was commanded in (the initial end-effector position and base heading);
             the wall plane of the airbrush lines is spanned by its left and up axes.
         scored_window: Which part of the trajectory was scored, in words, with its times.
+        motion_times, motion_states: (K,) [s] and (K, nq): the true configuration at
+            ``recording.motion_hz`` over the whole trial (empty at 0 Hz), for replays.
         extra_metrics: Validation figures (final pose errors, goal metrics for a goal, estimate
             errors, clearance, realtime factor, pitch, estimation profile), JSON-able.
     """
@@ -63,6 +65,8 @@ class TrialResult:
     heading_frame: np.ndarray = field(default_factory=lambda: np.eye(4, 3))
     ee_positions_est: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     scored_window: str = ""
+    motion_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    motion_states: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     extra_metrics: dict = field(default_factory=dict)
 
 
@@ -91,10 +95,11 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
         reference = build_reference(trajectory, robot, x0)
         controller = build_controller(config, robot, reference, solver)
         monitor = build_monitor(config, robot)
+        motion = build_motion_log(config, reference, robot)
         loop = run_closed_loop(controller, plant, reference, build_recorder(config, reference, robot),
                                monitor, config.mpc.rate_hz, config.mpc.policy_rate_hz,
                                apply_after_compute=config.simulation.apply_after_compute,
-                               until_s=until_s)
+                               until_s=until_s, motion=motion)
     finally:
         plant.close()
 
@@ -134,6 +139,8 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
         record_times=times[:n_scored], position_errors=pos_err[:n_scored],
         rotation_errors=rot_err[:n_scored], ee_positions=ee_pos[:n_scored],
         reference_positions=ref_pos[:n_scored], scored_window=f"{what}, {t_a:.3f}-{t_b:.3f} s",
+        motion_times=motion.times.copy() if motion is not None else np.zeros(0),
+        motion_states=motion.states.copy() if motion is not None else np.zeros((0, robot.nq)),
         update_ms=timing[:, 0], linearize_ms=timing[:, 1], solve_ms=timing[:, 2],
         qp_ms=timing[:, 3], qp_failures=loop.qp_failures, sim_time_s=loop.sim_time_s,
         wall_time_s=wall, heading_frame=heading_frame(robot, loop.x0), ee_positions_est=ee_est,

@@ -20,6 +20,7 @@ import numpy as np
 from ..errors import WbmpcError
 from ..model.robot import robot_description_files
 from .config import ExperimentConfig, config_hash
+from .record_store import encode_motion
 from .statistics import median_p95, table1_statistics
 
 __all__ = ["TrialTask", "make_tasks", "run_task", "failed_record", "task_key", "trial_hash",
@@ -225,5 +226,7 @@ def run_task(task: TrialTask) -> dict:
             "update_ms": np.round(trial.update_ms, 4).tolist(),
             "qp_ms": np.round(trial.qp_ms, 4).tolist(),
         },
+        "motion": (encode_motion(config.recording.motion_hz, trial.motion_times, trial.motion_states)
+                   if len(trial.motion_times) else None),
     })
     return record

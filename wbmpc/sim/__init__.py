@@ -6,12 +6,12 @@ from .collision_checker import CollisionChecker
 from .estimator import PROFILES, NoiseProfile, StateEstimator
 from .kinematic_plant import KinematicPlant
 from .plant import Plant, PlantSample, period_us
-from .recorder import Recorder
+from .recorder import MotionLog, Recorder
 from .trial_monitor import TrialMonitor
 
 #: Names of the plants (``simulation.engine``, ``--sim``); the PyBullet plant is imported on use.
 PLANT_NAMES = ("kinematic", "pybullet")
 
 __all__ = ["Plant", "PlantSample", "period_us", "PLANT_NAMES", "KinematicPlant", "NoiseProfile",
-           "PROFILES", "StateEstimator", "CollisionChecker", "TrialMonitor", "Recorder",
+           "PROFILES", "StateEstimator", "CollisionChecker", "TrialMonitor", "Recorder", "MotionLog",
            "ClosedLoopResult", "run_closed_loop"]

@@ -31,7 +31,7 @@ import numpy as np
 from ..control.mpc import ModelPredictiveController
 from ..tasks.reference import Trajectory
 from .plant import Plant, period_us
-from .recorder import Recorder
+from .recorder import MotionLog, Recorder
 from .trial_monitor import TrialMonitor
 
 __all__ = ["ClosedLoopResult", "run_closed_loop"]
@@ -65,11 +65,14 @@ class ClosedLoopResult:
 def run_closed_loop(controller: ModelPredictiveController, plant: Plant, reference: Trajectory,
                     recorder: Recorder, monitor: TrialMonitor, mpc_rate_hz: float,
                     policy_rate_hz: float, apply_after_compute: bool = False,
-                    until_s: float | None = None) -> ClosedLoopResult:
+                    until_s: float | None = None,
+                    motion: MotionLog | None = None) -> ClosedLoopResult:
     """Run ``controller`` against ``plant`` from time 0 to the end of ``reference``.
 
     The plant must be reset (its state at time 0 is where the loop starts). ``until_s``: stop
-    after this much simulated time [s] (benchmarks).
+    after this much simulated time [s] (benchmarks). ``motion``: a log of the true
+    configuration over the whole trial (replays), fed at the physics step where each sample is
+    due.
 
     Raises:
         ValueError: a rate without a whole-microsecond period, or one whose period is not a
@@ -118,6 +121,8 @@ def run_closed_loop(controller: ModelPredictiveController, plant: Plant, referen
             monitor.check(x_true)
         while recorder.due(t):
             recorder.record(plant.sample(recorder.next_target))
+        while motion is not None and motion.due(t):
+            motion.record(t, x_true)  # the state at this step (nothing advanced it yet)
         plant.advance_to(t_us + step_us)
     if status == "ok" and not (recorder.finite and np.all(np.isfinite(plant.true_state()))):
         status = "diverged"

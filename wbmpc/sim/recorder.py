@@ -6,7 +6,7 @@ import numpy as np
 
 from .plant import PlantSample
 
-__all__ = ["Recorder"]
+__all__ = ["Recorder", "MotionLog"]
 
 
 class Recorder:
@@ -48,3 +48,39 @@ class Recorder:
     @property
     def finite(self) -> bool:
         return bool(np.all(np.isfinite(self.true_states[:self.count])))
+
+
+class MotionLog:
+    """The true configuration at a fixed rate over the whole trial, for replays.
+
+    Takes ``plant.true_state()`` only (never a measurement: the estimator's noise stream is
+    the same with or without a log).
+
+    Attributes:
+        rate_hz: Sampling rate [Hz]; ``times`` (M,) [s], ``states`` (M, nq): the samples taken.
+    """
+
+    def __init__(self, rate_hz: float, t_end: float, nq: int):
+        self.rate_hz = float(rate_hz)
+        n = int(np.floor(t_end * self.rate_hz + 1e-9)) + 1
+        self.targets = np.arange(n) / self.rate_hz
+        self._times = np.empty(n)
+        self._states = np.empty((n, nq))
+        self.count = 0
+
+    def due(self, t: float) -> bool:
+        """Whether the next sample is due at or before t [s] (to 1 ns)."""
+        return self.count < len(self.targets) and self.targets[self.count] <= t + 1e-9
+
+    def record(self, t: float, true_state: np.ndarray) -> None:
+        self._times[self.count] = t
+        self._states[self.count] = true_state
+        self.count += 1
+
+    @property
+    def times(self) -> np.ndarray:
+        return self._times[:self.count]
+
+    @property
+    def states(self) -> np.ndarray:
+        return self._states[:self.count]

@@ -1,0 +1,343 @@
+"""A recorded trial replayed in 3D: one self-contained HTML file.
+
+The scene is meshcat's three.js viewer (``pip install 'wbmpc[replay]'``) with everything in the
+file: the viewer's script, the robot's collision geometry (placed by pinocchio's
+``MeshcatVisualizer``), the reference and end-effector paths, and one animation of every link,
+the end effector and the closest pair of checked collision objects at the trial's motion-log
+rate (``recording.motion_hz``, from t = 0 to the end of the tail). It opens from disk: no
+server, no network.
+
+The page shows the time, the position and rotation error against the reference and the
+clearance with its closest pair, and has play / pause, a time slider and a speed choice
+(meshcat's own panel, top right, orbits and pans the camera). Scripts and tests use
+``window.wbmpcReplay``: ``ready``, ``duration`` [s], ``seek(t)``, ``time()``, ``play()``,
+``pause()`` and ``eePosition()`` (world frame [m], read back from the scene).
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import RobotModelError, WbmpcError
+from ..model.robot import Robot
+from ..sim import CollisionChecker
+from .builders import build_reference, build_robot
+from .config import ExperimentConfig
+from .record_store import RecordStore, decode_motion, write_text_atomic
+from .statistics import tracking_errors
+
+__all__ = ["ReplayError", "replay_html", "select_records", "write_replays", "MISSING_VIEWER"]
+
+MISSING_VIEWER = ("the 3D replay needs meshcat's viewer: pip install 'wbmpc[replay]' "
+                  "(or pip install meshcat)")
+
+
+class ReplayError(WbmpcError):
+    """A run folder or a record that cannot be replayed (the message says why)."""
+
+
+class _CollectingWindow:
+    """Stands in for meshcat's ZMQ window: keeps every command, packed, in order."""
+
+    def __init__(self):
+        import umsgpack
+
+        self._pack = umsgpack.packb
+        self.commands: list[bytes] = []
+
+    def send(self, command):
+        self.commands.append(self._pack(command.lower()))
+
+
+def _scene_geometry(robot: Robot):
+    """``(model, collision geometry, checker or None)`` to draw: the collision model of the
+    validation where the robot has one, else a sphere at every joint and the base footprint as
+    a box (a robot assembled from two URDFs)."""
+    try:
+        checker = CollisionChecker(robot)
+        return checker.model, checker.geom, checker
+    except RobotModelError:
+        pass
+    import coal
+
+    geom = pin.GeometryModel()
+    length, width = robot.spec.base.footprint
+    geom.addGeometryObject(pin.GeometryObject("base_box", 1, 0, pin.SE3(
+        np.eye(3), np.array([0.0, 0.0, 0.15])), coal.Box(length, width, 0.3)))
+    for jid in range(2, robot.model.njoints):
+        geom.addGeometryObject(pin.GeometryObject(f"joint_{robot.model.names[jid]}", jid, 0,
+                                                  pin.SE3.Identity(), coal.Sphere(0.05)))
+    return robot.model, geom, None
+
+
+def _closest_pairs(checker: CollisionChecker, states: np.ndarray):
+    """Per state: the closest checked pair's index, its distance [m] and nearest points [m]."""
+    index = np.zeros(len(states), int)
+    distance = np.zeros(len(states))
+    points = np.zeros((len(states), 2, 3))
+    for k, q in enumerate(states):
+        i = pin.computeDistances(checker.model, checker.data, checker.geom, checker.geom_data, q)
+        result = checker.geom_data.distanceResults[i]
+        index[k], distance[k] = i, result.min_distance
+        points[k] = result.getNearestPoint1(), result.getNearestPoint2()
+    return index, distance, points
+
+
+def _translation(p) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = p
+    return T
+
+
+def replay_html(record: dict, config: ExperimentConfig, robot: Robot | None = None) -> str:
+    """The HTML replay of one trial record (with a motion log) of ``config``.
+
+    Raises:
+        ReplayError: the record has no motion log or its trajectory is not in the config.
+        ImportError: meshcat is not installed (:data:`MISSING_VIEWER` says what to install).
+    """
+    import meshcat
+    import meshcat.geometry as g
+    from meshcat.animation import Animation
+    from pinocchio.visualize import MeshcatVisualizer
+
+    if not record.get("motion"):
+        raise ReplayError(f"trial {_name(record)} has no motion log (run it again with "
+                          "recording.motion_hz > 0)")
+    trajectory = next((t for t in config.trajectories if t.name == record["trajectory"]), None)
+    if trajectory is None:
+        raise ReplayError(f"trial {_name(record)}: trajectory not in config {config.name!r}")
+    robot = robot or build_robot(config)
+    times, states = decode_motion(record["motion"])
+    rate = float(record["motion"]["rate_hz"])
+    reference = build_reference(trajectory, robot, states[0])
+    pos_err, rot_err, ee_pos, ref_pos = tracking_errors(robot, reference, times, states)
+
+    window = _CollectingWindow()
+    vis = meshcat.Visualizer(window=window)
+    model, geom, checker = _scene_geometry(robot)
+    viz = MeshcatVisualizer(model, None, geom)
+    viz.initViewer(viewer=vis)
+    viz.loadViewerModel(rootNodeName="robot", visual_color=[0.75, 0.75, 0.8, 1.0])
+    path_ref, _ = reference.sample(np.linspace(0.0, reference.t_end, 600))
+    vis["wbmpc/reference"].set_object(g.Line(g.PointsGeometry(path_ref.T.astype(np.float32)),
+                                             g.LineBasicMaterial(color=0x2060ff, linewidth=2)))
+    vis["wbmpc/ee_path"].set_object(g.Line(g.PointsGeometry(ee_pos.T.astype(np.float32)),
+                                           g.LineBasicMaterial(color=0xff8000, linewidth=2)))
+    vis["wbmpc/ee"].set_object(g.Sphere(0.015), g.MeshLambertMaterial(color=0xff8000))
+    pair_names: list[str] = []
+    clearance = np.full(len(states), np.nan)
+    closest = np.zeros(len(states), int)
+    if checker is not None:
+        closest, clearance, points = _closest_pairs(checker, states)
+        pair_names = [f"{a} - {b}" for a, b in checker.pairs]
+        for end in ("a", "b"):
+            vis[f"wbmpc/closest/{end}"].set_object(g.Sphere(0.02),
+                                                   g.MeshLambertMaterial(color=0xff0000))
+
+    animation = Animation(default_framerate=rate)
+    for k, q in enumerate(states):
+        with animation.at_frame(vis, k) as frame:
+            viz.viewer = frame
+            viz.display(q)
+            frame["wbmpc/ee"].set_transform(_translation(ee_pos[k]))
+            if checker is not None:
+                frame["wbmpc/closest/a"].set_transform(_translation(points[k, 0]))
+                frame["wbmpc/closest/b"].set_transform(_translation(points[k, 1]))
+    viz.viewer = vis
+    vis.set_animation(animation, play=True)
+
+    data = {
+        "title": _name(record), "rate": rate, "times": np.round(times, 6).tolist(),
+        "posErrMm": np.round(pos_err * 1e3, 3).tolist(), "rotErrDeg": np.round(rot_err, 4).tolist(),
+        "clearanceMm": [None if not np.isfinite(c) else round(float(c) * 1e3, 2) for c in clearance],
+        "closest": closest.tolist(), "pairs": pair_names,
+        "status": record.get("status", ""),
+    }
+    return _page(window.commands, data)
+
+
+def _name(record: dict) -> str:
+    return (f"{record.get('config')}/{record.get('trajectory')}/{record.get('solver')}/"
+            f"seed {record.get('seed')}")
+
+
+def _page(commands: list[bytes], data: dict) -> str:
+    import meshcat
+
+    script = (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text(encoding="utf-8")
+    encoded = json.dumps([base64.b64encode(c).decode("ascii") for c in commands])
+    return _TEMPLATE.replace("@TITLE@", _html_escape(data["title"])) \
+        .replace("@VIEWER@", script.replace("</script", "<\\/script")) \
+        .replace("@COMMANDS@", encoded).replace("@DATA@", json.dumps(data))
+
+
+def _html_escape(text: str) -> str:
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+_TEMPLATE = """<!DOCTYPE html>
+<html>
+<head><meta charset="utf-8"><title>wbmpc replay: @TITLE@</title>
+<style>
+body { margin: 0; font: 13px sans-serif; }
+#meshcat-pane { width: 100vw; height: 100vh; overflow: hidden; }
+#wbmpc-panel { position: absolute; left: 8px; top: 8px; padding: 6px 10px; background: rgba(255,255,255,0.85);
+  border-radius: 4px; }
+#wbmpc-panel input[type=range] { width: 320px; vertical-align: middle; }
+</style></head>
+<body>
+<div id="meshcat-pane"></div>
+<div id="wbmpc-panel">
+  <div><b>@TITLE@</b></div>
+  <div><button id="wbmpc-play">play</button>
+    <input id="wbmpc-time" type="range" min="0" step="0.001" value="0">
+    speed <select id="wbmpc-speed"><option>0.25</option><option>0.5</option><option selected>1</option>
+    <option>2</option><option>4</option><option>10</option></select></div>
+  <div id="wbmpc-readout"></div>
+  <div style="color:#2060ff">&#9473; reference</div><div style="color:#ff8000">&#9473; end effector</div>
+  <div style="color:#ff0000">&#9679; closest pair</div>
+</div>
+<script>@VIEWER@</script>
+<script>
+(function () {
+  const started = performance.now();
+  const viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+  const viewerReady = performance.now();
+  function bytes(text) {
+    const raw = atob(text);
+    const out = new Uint8Array(raw.length);
+    for (let i = 0; i < raw.length; i++) { out[i] = raw.charCodeAt(i); }
+    return out;
+  }
+  for (const c of @COMMANDS@) { viewer.handle_command_bytearray(bytes(c)); }
+  const sceneReady = performance.now();
+  const D = @DATA@;
+  const anim = viewer.animator;
+  anim.pause();
+  anim.seek(0);
+  const THREE = MeshCat.THREE;
+  const slider = document.getElementById("wbmpc-time");
+  const readout = document.getElementById("wbmpc-readout");
+  const play = document.getElementById("wbmpc-play");
+  const duration = D.times.length ? D.times[D.times.length - 1] : 0;
+  slider.max = duration;
+  function now() { return anim.actions.reduce((acc, a) => Math.max(acc, a.time), 0); }
+  function frameAt(t) { return Math.max(0, Math.min(D.times.length - 1, Math.round(t * D.rate))); }
+  function show() {
+    const t = now();
+    const k = frameAt(t);
+    let text = "t = " + t.toFixed(2) + " s of " + duration.toFixed(2) + " s; position error " +
+      D.posErrMm[k].toFixed(2) + " mm; rotation error " + D.rotErrDeg[k].toFixed(3) + " deg";
+    if (D.clearanceMm[k] !== null) {
+      text += "; clearance " + D.clearanceMm[k].toFixed(1) + " mm (" + D.pairs[D.closest[k]] + ")";
+    }
+    readout.textContent = text;
+    if (anim.playing) { slider.value = t; }
+    play.textContent = anim.playing ? "pause" : "play";
+    requestAnimationFrame(show);
+  }
+  play.onclick = () => { if (anim.playing) { anim.pause(); } else { anim.play(); } };
+  slider.oninput = () => { anim.pause(); anim.seek(parseFloat(slider.value)); };
+  document.getElementById("wbmpc-speed").onchange = (e) => { anim.mixer.timeScale = parseFloat(e.target.value); };
+  window.wbmpcReplay = {
+    duration: duration,
+    time: now,
+    seek: (t) => { anim.pause(); anim.seek(t); slider.value = t; viewer.render(); },
+    play: () => anim.play(),
+    pause: () => anim.pause(),
+    eePosition: () => {
+      viewer.scene.updateMatrixWorld(true);
+      const v = new THREE.Vector3();
+      viewer.scene_tree.find(["meshcat", "wbmpc", "ee"]).object.getWorldPosition(v);
+      v.applyMatrix4(new THREE.Matrix4().copy(viewer.scene.matrixWorld).invert());
+      return [v.x, v.y, v.z];
+    },
+    ready: true,
+    loadMs: performance.now(),
+    timing: { scriptStartMs: started, viewerMs: viewerReady - started, sceneMs: sceneReady - viewerReady },
+  };
+  show();
+})();
+</script>
+</body>
+</html>
+"""
+
+
+def select_records(records: list[dict], trial: str | None = None) -> list[dict]:
+    """The records to replay: every one whose ``config/trajectory/solver/seed`` name, or
+    trajectory name, is ``trial``; without ``trial``, the first of each (config, trajectory).
+    Only records with a motion log count."""
+    with_motion = [r for r in records if r.get("motion")]
+    if trial is not None:
+        return [r for r in with_motion
+                if trial in (r.get("trajectory"), f"{r.get('config')}/{r.get('trajectory')}",
+                             f"{r.get('config')}/{r.get('trajectory')}/{r.get('solver')}",
+                             _name(r).replace("/seed ", "/"))]
+    seen, out = set(), []
+    for r in with_motion:
+        key = (r.get("config"), r.get("trajectory"))
+        if key not in seen:
+            seen.add(key)
+            out.append(r)
+    return out
+
+
+def replay_file_name(record: dict) -> str:
+    """``CONFIG_TRAJECTORY_SOLVER_seedN.html``."""
+    return (f"{record.get('config')}_{record.get('trajectory')}_{record.get('solver')}_"
+            f"seed{record.get('seed')}.html")
+
+
+def write_replays(run_dir: Path, trial: str | None = None, out: Path | None = None) -> list[Path]:
+    """Write the replays of a run folder (``trials.jsonl``, ``configs.json``): one per
+    trajectory, or those of ``trial``, into ``run_dir/replays/`` (``out``: one file, when one
+    record is chosen).
+
+    Raises:
+        ReplayError: no trials.jsonl / configs.json, no record with a motion log, no record
+            named ``trial`` (the message lists the names), or ``out`` with several records.
+        ImportError: meshcat is not installed.
+    """
+    run_dir = Path(run_dir)
+    store, configs_file = run_dir / "trials.jsonl", run_dir / "configs.json"
+    for needed in (store, configs_file):
+        if not needed.is_file():
+            raise ReplayError(f"{needed}: not found (replay reads a folder written by wbmpc evaluate)")
+    records = RecordStore(store).read()
+    try:
+        config_map = {h: ExperimentConfig.model_validate(c)
+                      for h, c in json.loads(configs_file.read_text(encoding="utf-8")).items()}
+    except (ValueError, TypeError) as err:
+        raise ReplayError(f"{configs_file}: not a configs.json of wbmpc: {err}") from err
+    if not any(r.get("motion") for r in records):
+        raise ReplayError(f"{store}: no trial has a motion log (written since recording.motion_hz; "
+                          "run the experiment again)")
+    chosen = select_records(records, trial)
+    if not chosen:
+        names = sorted({_name(r).replace("/seed ", "/") for r in records if r.get("motion")})
+        raise ReplayError(f"no trial {trial!r} in {store}; trials: {', '.join(names)}")
+    if out is not None and len(chosen) > 1:
+        raise ReplayError(f"--out names one file but {len(chosen)} trials match; choose one with --trial")
+    written = []
+    robots: dict[str, Robot] = {}
+    for record in chosen:
+        config = config_map.get(record.get("config_hash"))
+        if config is None:
+            raise ReplayError(f"trial {_name(record)}: its config is not in {configs_file}")
+        try:
+            robot = robots.get(record["config_hash"]) or build_robot(config)
+        except WbmpcError as err:
+            raise ReplayError(f"trial {_name(record)}: {err}") from err
+        robots[record["config_hash"]] = robot
+        target = Path(out) if out is not None else run_dir / "replays" / replay_file_name(record)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(replay_html(record, config, robot), target)
+        written.append(target)
+    return written
