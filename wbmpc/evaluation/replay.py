@@ -42,7 +42,9 @@ class ReplayError(WbmpcError):
 
 
 class _CollectingWindow:
-    """Stands in for meshcat's ZMQ window: keeps every command, packed, in order."""
+    """Stands in for meshcat's ZMQ window: keeps every command, packed, in order. Floats are
+    packed as float32 (1e-7 relative: 0.1 um at 1 m), half the bytes of meshcat's float64, so
+    the page is smaller and opens faster."""
 
     def __init__(self):
         import umsgpack
@@ -51,7 +53,7 @@ class _CollectingWindow:
         self.commands: list[bytes] = []
 
     def send(self, command):
-        self.commands.append(self._pack(command.lower()))
+        self.commands.append(self._pack(command.lower(), force_float_precision="single"))
 
 
 def _scene_geometry(robot: Robot):
