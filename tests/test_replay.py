@@ -186,3 +186,22 @@ def test_the_replay_plays_in_a_headless_browser_and_its_scene_matches_the_record
 
     errors = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
     assert not errors, errors
+
+
+def test_without_meshcat_replay_is_exit_2_naming_the_extra_and_the_report_says_so(runs, tmp_path,
+                                                                                  monkeypatch):
+    import sys
+
+    from wbmpc.evaluation.report import rebuild_report
+
+    copy = tmp_path / "run"
+    shutil.copytree(runs["with"], copy)
+    shutil.rmtree(copy / "replays")
+    monkeypatch.setitem(sys.modules, "meshcat", None)  # as if it were not installed
+    result = CliRunner().invoke(main, ["replay", str(copy)])
+    assert result.exit_code == 2 and "pip install 'wbmpc[replay]'" in result.output
+    assert not (copy / "replays").exists()
+    rebuild_report(copy)
+    report = (copy / "report.md").read_text()
+    assert "[animation](plots/" in report and "[3D replay]" not in report
+    assert "3D replays need meshcat" in report

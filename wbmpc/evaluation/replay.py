@@ -338,8 +338,9 @@ def write_replays(run_dir: Path, trial: str | None = None, out: Path | None = No
         except WbmpcError as err:
             raise ReplayError(f"trial {_name(record)}: {err}") from err
         robots[record["config_hash"]] = robot
+        html = replay_html(record, config, robot)  # first: a missing viewer leaves no folder
         target = Path(out) if out is not None else run_dir / "replays" / replay_file_name(record)
         target.parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(replay_html(record, config, robot), target)
+        write_text_atomic(html, target)
         written.append(target)
     return written
