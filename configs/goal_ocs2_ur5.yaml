@@ -1,6 +1,6 @@
 # The OCS2 goal test of configs/goal_ocs2.yaml for the UR5 on a differential-drive base (OCS2's
 # ridgeback_ur5 case of the same test uses this goal too, tracking tool0 as here). Kinematic
-# plant only: the PyBullet plant needs a single-URDF robot and this one is assembled from two.
+# plant (the arm comes from a second URDF; wbmpc merges the two for the physics plants).
 name: goal_ocs2_ur5
 description: OCS2's goal test for the UR5 on a differential-drive base (10 s, 1e-2 per axis and quaternion component).
 robot: ur5_diffdrive

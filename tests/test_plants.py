@@ -19,9 +19,9 @@ CONFIG = ExperimentConfig.model_validate({
                       "line": {"start": [0.0, 0.03, 0.0], "end": [0.0, -0.03, 0.0],
                                "speed": 0.03, "ramp_time": 1.0}}],
 })
-#: How closely each plant executes a command: the kinematic plant exactly, PyBullet through
-#: wheel friction, a sprung base and velocity servos.
-TOLERANCE = {"kinematic": 1e-9, "pybullet": 0.05}
+#: How closely each plant executes a command: the kinematic plant exactly, PyBullet and MuJoCo
+#: through wheel friction, a sprung base and velocity servos.
+TOLERANCE = {"kinematic": 1e-9, "pybullet": 0.05, "mujoco": 0.05}
 
 
 @pytest.fixture(params=PLANT_NAMES)

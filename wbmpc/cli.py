@@ -49,14 +49,15 @@ def _fail_input(messages: list[str] | str) -> None:
     sys.exit(EXIT_INPUT)
 
 
-def _load_all(paths, solvers=None, check_models=True):
-    """Load and validate every config; exit 2 listing every problem of every file."""
+def _load_all(paths, solvers=None, check_models=True, sim=None):
+    """Load and validate every config (``sim``: the --sim override of the plant); exit 2
+    listing every problem of every file."""
     loaded, problems = [], []
     for path in paths:
         try:
             cf = load_config_file(path)
             if check_models:
-                validate_config_file(cf, list(solvers) if solvers else None)
+                validate_config_file(cf, list(solvers) if solvers else None, sim=sim)
             loaded.append(cf)
         except ConfigError as err:
             problems += [f"{loc}: {msg}" if loc else msg for loc, msg in err.issues]
@@ -264,7 +265,7 @@ def evaluate(configs, solvers, sim, out_dir, workers, resume, executor, schedule
     finished trials are kept, --resume completes the run).
     """
     prov = provenance()  # before any output is written (the output folder may be tracked by git)
-    loaded = _load_all(_default_paths(configs), solvers)
+    loaded = _load_all(_default_paths(configs), solvers, sim=sim)
     base = _read_baseline(baseline)
     _check_gui(gui, workers, executor)
     _prepare_out_dir(out_dir)
@@ -475,7 +476,7 @@ def compare(configs, solver_list, sim, out_dir, workers, resume, executor, sched
     codes as for evaluate (3 also when a named solver is not usable here).
     """
     prov = provenance()
-    loaded = _load_all(_default_paths(configs))
+    loaded = _load_all(_default_paths(configs), sim=sim)
     pairs = [(str(cf.path), cf.config) for cf in loaded]
     names = _solver_names(solver_list, any(c.limits.any_hard for _, c in pairs))
     try:

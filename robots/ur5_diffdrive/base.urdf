@@ -1,7 +1,9 @@
 <?xml version="1.0"?>
 <!-- A generic differential-drive base for the UR5 of example-robot-data (attached by wbmpc
      at the frame "arm_mount"). Units: metres, kilograms. Masses and inertias are plausible
-     estimates (uniform boxes and cylinders). -->
+     estimates (uniform boxes and cylinders). Four castors (spheres of 0.05 m and 3 kg on vertical
+     prismatic joints, +-0.03 m) touch the ground level with the wheels at 0: the physics plants
+     spring them (as on the MabiMobile); the MPC's model locks them. -->
 <robot name="ur5_diffdrive_base">
   <link name="base_link">
     <inertial>
@@ -29,6 +31,7 @@
     <child link="LEFT_WHEEL"/>
     <origin xyz="0 0.25 0.075" rpy="-1.570796327 0 0"/>
     <axis xyz="0 0 1"/>
+    <limit effort="80" velocity="10"/>
   </joint>
   <link name="RIGHT_WHEEL">
     <inertial>
@@ -45,6 +48,75 @@
     <child link="RIGHT_WHEEL"/>
     <origin xyz="0 -0.25 0.075" rpy="-1.570796327 0 0"/>
     <axis xyz="0 0 1"/>
+    <limit effort="80" velocity="10"/>
+  </joint>
+  <link name="CASTOR_FL">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="3.0"/>
+      <inertia ixx="0.003" ixy="0" ixz="0" iyy="0.003" iyz="0" izz="0.003"/>
+    </inertial>
+    <collision>
+      <geometry><sphere radius="0.05"/></geometry>
+    </collision>
+  </link>
+  <joint name="CASTOR_FL_SUSPENSION" type="prismatic">
+    <parent link="base_link"/>
+    <child link="CASTOR_FL"/>
+    <origin xyz="0.27 0.18 0.0" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-0.03" upper="0.03" effort="2000" velocity="1"/>
+  </joint>
+  <link name="CASTOR_FR">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="3.0"/>
+      <inertia ixx="0.003" ixy="0" ixz="0" iyy="0.003" iyz="0" izz="0.003"/>
+    </inertial>
+    <collision>
+      <geometry><sphere radius="0.05"/></geometry>
+    </collision>
+  </link>
+  <joint name="CASTOR_FR_SUSPENSION" type="prismatic">
+    <parent link="base_link"/>
+    <child link="CASTOR_FR"/>
+    <origin xyz="0.27 -0.18 0.0" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-0.03" upper="0.03" effort="2000" velocity="1"/>
+  </joint>
+  <link name="CASTOR_RL">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="3.0"/>
+      <inertia ixx="0.003" ixy="0" ixz="0" iyy="0.003" iyz="0" izz="0.003"/>
+    </inertial>
+    <collision>
+      <geometry><sphere radius="0.05"/></geometry>
+    </collision>
+  </link>
+  <joint name="CASTOR_RL_SUSPENSION" type="prismatic">
+    <parent link="base_link"/>
+    <child link="CASTOR_RL"/>
+    <origin xyz="-0.27 0.18 0.0" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-0.03" upper="0.03" effort="2000" velocity="1"/>
+  </joint>
+  <link name="CASTOR_RR">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="3.0"/>
+      <inertia ixx="0.003" ixy="0" ixz="0" iyy="0.003" iyz="0" izz="0.003"/>
+    </inertial>
+    <collision>
+      <geometry><sphere radius="0.05"/></geometry>
+    </collision>
+  </link>
+  <joint name="CASTOR_RR_SUSPENSION" type="prismatic">
+    <parent link="base_link"/>
+    <child link="CASTOR_RR"/>
+    <origin xyz="-0.27 -0.18 0.0" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-0.03" upper="0.03" effort="2000" velocity="1"/>
   </joint>
   <link name="arm_mount"/>
   <joint name="ARM_MOUNT" type="fixed">

@@ -22,7 +22,7 @@ from ..control.mpc import ModelPredictiveController
 from ..control.ocp import HardBounds, OptimalControlProblem
 from ..costs import (BaseCollision, CostSum, EndEffectorTracking, InputCost, InputLimits,
                      InputRegularization, JointPositionLimits, RelaxedBarrier, StateCost)
-from ..errors import ConfigError, RobotModelError
+from ..errors import ConfigError, RobotModelError, WbmpcError
 from ..model.kinematic_model import KinematicModel
 from ..model.lie import heading_rotation
 from ..model.robot import Robot, load_robot
@@ -161,7 +161,7 @@ def _base_collision(c: CostContext) -> StateCost:
 
 
 def _input(c: CostContext) -> InputCost:
-    return InputRegularization(1.0, np.asarray(c.config.weights.input))
+    return InputRegularization(1.0, input_weights(c.config, c.robot))
 
 
 def _joint_velocity(c: CostContext) -> InputCost | None:
@@ -205,12 +205,25 @@ def _hard_bounds(config: ExperimentConfig, robot: Robot) -> HardBounds:
     return HardBounds(**bounds)
 
 
+def input_weights(config: ExperimentConfig, robot: Robot) -> np.ndarray:
+    """The diagonal of R (``weights.input``; ones when not given), one per input of the robot.
+
+    Raises:
+        ConfigError: ``weights.input`` has the wrong number of values for the robot.
+    """
+    given = config.weights.input
+    if given is None:
+        return np.ones(robot.nu)
+    if len(given) != robot.nu:
+        raise ConfigError([("weights.input", f"needs {robot.nu} values for robot "
+                                              f"{robot.spec.name!r}, got {len(given)}")])
+    return np.asarray(given, dtype=float)
+
+
 def build_ocp(config: ExperimentConfig, robot: Robot, reference: Trajectory) -> OptimalControlProblem:
     """The paper's OCP (eq. 3-4) with the config's weights, limits and horizon."""
-    w, mpc = config.weights, config.mpc
-    if len(w.input) != robot.nu:
-        raise ConfigError([("weights.input", f"needs {robot.nu} values for robot "
-                                              f"{robot.spec.name!r}, got {len(w.input)}")])
+    mpc = config.mpc
+    input_weights(config, robot)
     return OptimalControlProblem(KinematicModel(robot, mpc.twist_frame, compiled=use_compiled()),
                                  build_costs(config, robot, reference), mpc.steps,
                                  mpc.horizon / mpc.steps, terminal_weight=mpc.terminal_weight,
@@ -247,16 +260,35 @@ def _kinematic_plant(config: ExperimentConfig, robot: Robot, seed: int, gui: boo
     return KinematicPlant(KinematicModel(robot, config.mpc.twist_frame, compiled=use_compiled()), step)
 
 
-def _pybullet_plant(config: ExperimentConfig, robot: Robot, seed: int, gui: bool) -> Plant:
+def _estimator(config: ExperimentConfig, robot: Robot, seed: int) -> StateEstimator:
     from dataclasses import replace
-
-    from ..sim.pybullet_plant import PyBulletPlant
 
     sim = config.simulation
     profile = PROFILES[sim.noise]
     if sim.latency_s is not None:
         profile = replace(profile, latency_s=sim.latency_s)
-    estimator = StateEstimator(profile, seed, 1.0 / sim.physics_hz, robot.n_arm)
+    return StateEstimator(profile, seed, 1.0 / sim.physics_hz, robot.n_arm)
+
+
+def _mujoco_plant(config: ExperimentConfig, robot: Robot, seed: int, gui: bool) -> Plant:
+    from ..sim.mujoco_plant import MuJoCoPlant
+
+    if gui:
+        raise WbmpcError("--gui is PyBullet's window; the MuJoCo plant runs without one "
+                         "(wbmpc replay shows any run in a browser)")
+    sim = config.simulation
+    return MuJoCoPlant(robot, physics_hz=sim.physics_hz,
+                       suspension_stiffness=sim.suspension_stiffness,
+                       suspension_damping=sim.suspension_damping,
+                       arm_effort_scale=sim.arm_effort_scale,
+                       estimator=_estimator(config, robot, seed), settle_time=sim.settle_time)
+
+
+def _pybullet_plant(config: ExperimentConfig, robot: Robot, seed: int, gui: bool) -> Plant:
+    from ..sim.pybullet_plant import PyBulletPlant
+
+    sim = config.simulation
+    estimator = _estimator(config, robot, seed)
     return PyBulletPlant(robot, physics_hz=sim.physics_hz, gui=gui,
                          suspension_stiffness=sim.suspension_stiffness,
                          suspension_damping=sim.suspension_damping,
@@ -267,15 +299,34 @@ def _pybullet_plant(config: ExperimentConfig, robot: Robot, seed: int, gui: bool
 _PLANTS: dict[str, Callable[[ExperimentConfig, Robot, int, bool], Plant]] = {
     "kinematic": _kinematic_plant,
     "pybullet": _pybullet_plant,
+    "mujoco": _mujoco_plant,
 }
+
+
+def check_physics_model(robot: Robot, sim: str) -> None:
+    """Load the robot into the physics engine ``sim`` (nothing for ``kinematic``), so that what
+    the engine cannot load (a mesh format, a missing effort limit, MuJoCo not installed) is
+    found before any trial runs.
+
+    Raises:
+        WbmpcError: the engine cannot load the robot (the message says why and what to do).
+    """
+    if sim == "mujoco":
+        from ..sim.mujoco_plant import build_mujoco_model
+
+        build_mujoco_model(robot)
+    elif sim == "pybullet":
+        from ..sim.pybullet_plant import PyBulletPlant
+
+        PyBulletPlant(robot, settle_time=0.0).close()
 
 
 def build_plant(config: ExperimentConfig, robot: Robot, sim: str | None = None, seed: int = 0,
                 gui: bool = False) -> Plant:
     """The plant ``sim`` (default: ``simulation.engine``) for ``robot``, not yet reset.
 
-    The kinematic plant integrates the MPC's own model exactly and measures exactly; PyBullet is
-    physics with the config's state-estimation profile, seeded by ``seed``.
+    The kinematic plant integrates the MPC's own model exactly and measures exactly; PyBullet and
+    MuJoCo are physics with the config's state-estimation profile, seeded by ``seed``.
     """
     name = sim or config.simulation.engine
     try:

@@ -109,7 +109,9 @@ class WeightsConfig(StrictModel):
     joint_position: float = Field(1e-3, ge=0)
     joint_velocity: float = Field(1e-3, ge=0)
     base_collision: float = Field(1e-3, ge=0)
-    input: tuple[float, ...] = Field((1.0,) * 8, description="diagonal of R")
+    input: tuple[float, ...] | None = Field(
+        None, description="diagonal of R, one value per input [v, omega, qdot_arm...] "
+                          "(default: 1 for every input of the robot)")
 
 
 class BarrierConfig(StrictModel):

@@ -13,14 +13,21 @@ from ..errors import ConfigError, WbmpcError
 from ..model.robot import load_robot
 from ..sim import period_us
 from ..solvers import check_solver
-from .builders import build_reference
+from ..sim.collision_checker import CollisionChecker
+from .builders import build_reference, check_physics_model
 from .yaml_loader import ConfigFile
 
 __all__ = ["validate_config_file"]
 
 
-def validate_config_file(cf: ConfigFile, solvers: list[str] | None = None) -> None:
-    """Check ``cf`` against the robot model and the solver registry (all problems at once)."""
+def validate_config_file(cf: ConfigFile, solvers: list[str] | None = None,
+                         sim: str | None = None) -> None:
+    """Check ``cf`` against the robot model and the solver registry (all problems at once).
+
+    Every geometry the trials will load is loaded here: the robot's meshes (load_robot), the
+    collision model of the validation (convex hulls of its meshes) and the physics engine's model
+    of the robot for ``sim`` (default: ``simulation.engine``).
+    """
     config, issues = cf.config, []
     hard = config.limits.any_hard
     if solvers is None:
@@ -54,10 +61,21 @@ def validate_config_file(cf: ConfigFile, solvers: list[str] | None = None) -> No
         except WbmpcError as err:
             issues.append((cf.location(("end_effector_frame",)), str(err)))
             raise ConfigError(issues) from None
-    if len(config.weights.input) != robot.nu:
+    if config.weights.input is not None and len(config.weights.input) != robot.nu:
         issues.append((cf.location(("weights", "input")),
                        f"needs {robot.nu} values for robot {robot.spec.name!r}, got "
                        f"{len(config.weights.input)}"))
+    if config.validation.collision:
+        try:
+            CollisionChecker(robot)
+        except WbmpcError as err:
+            issues.append((cf.location(("validation", "collision")), str(err)))
+    engine = sim or config.simulation.engine
+    try:
+        check_physics_model(robot, engine)
+    except WbmpcError as err:
+        where = cf.location(("simulation", "engine")) if sim is None else cf.location(())
+        issues.append((where, f"--sim {engine}: {err}" if sim else str(err)))
     span = min(u - lo for lo, u in zip(robot.arm_q_lower, robot.arm_q_upper))
     if 2 * config.barrier.joint_margin >= span:
         issues.append((cf.location(("barrier", "joint_margin")),

@@ -24,6 +24,8 @@ from ..errors import RobotModelError
 from ..resources import bundled_robot_names, robots_dir
 from .lie import yaw_quaternion
 from .robot_spec import PackageFile, RobotSpec
+from .urdf_assembly import (arm_urdf_path, assemble_urdf, package_search_dirs, resolve_mesh,
+                            urdf_mesh_files)
 
 __all__ = ["Robot", "load_robot", "resolve_robot_spec_path", "robot_description_files"]
 
@@ -103,6 +105,7 @@ class Robot:
     input_lower: np.ndarray
     input_upper: np.ndarray
     urdf_path: Path
+    description_urdf: Path
 
     @property
     def nq(self) -> int:
@@ -245,7 +248,20 @@ def load_robot(robot: str | Path, relative_to: Path | None = None,
         input_lower=-input_upper,
         input_upper=input_upper,
         urdf_path=urdf_path,
+        description_urdf=_description_urdf(spec, spec_path, urdf_path),
     )
+
+
+def _description_urdf(spec: RobotSpec, spec_path: Path, urdf_path: Path) -> Path:
+    """``urdf_path`` if the engines can load it as it is, else the assembled URDF (an arm from a
+    second file, or package:// meshes); every mesh is checked to exist either way."""
+    search = package_search_dirs(spec, spec_path)
+    urdfs = [urdf_path] + ([arm_urdf_path(spec, spec_path)] if spec.arm is not None else [])
+    for urdf in urdfs:
+        urdf_mesh_files(urdf, search)
+    if spec.arm is None and "package://" not in urdf_path.read_text():
+        return urdf_path
+    return assemble_urdf(spec, spec_path)
 
 
 def _attach_arm(base_model: pin.Model, spec: RobotSpec, spec_path: Path) -> pin.Model:
@@ -258,8 +274,8 @@ def _attach_arm(base_model: pin.Model, spec: RobotSpec, spec_path: Path) -> pin.
         raise RobotModelError(f"{spec_path}: arm.mount_frame {arm.mount_frame!r} not in the base; frames: {names}")
     mount = _rpy_placement(arm.mount_xyz, arm.mount_rpy)
     # Frames whose names clash with the base's (both URDFs usually have a "base_link") are
-    # renamed "arm/NAME" so pinocchio can merge the two trees.
-    base_names = {f.name for f in base_model.frames}
+    # renamed "arm/NAME" so pinocchio can merge the two trees; so is an arm link "world".
+    base_names = {f.name for f in base_model.frames} | {"world"}  # as urdf_assembly does
     for index in range(len(arm_model.frames)):
         frame = arm_model.frames[index]
         if frame.name in base_names and frame.name != "universe":
@@ -284,14 +300,15 @@ def robot_description_files(robot: str | Path, relative_to: Path | None = None) 
         arm = spec.arm.urdf
         urdfs.append(arm.resolve() if isinstance(arm, PackageFile) else (spec_path.parent / arm).resolve())
     files = {spec_path.resolve(), *urdfs}
+    search = package_search_dirs(spec, spec_path)
     for urdf in urdfs:
         try:
             root = ET.parse(urdf).getroot()
         except (OSError, ET.ParseError):
             continue  # load_robot reports a broken URDF
         for mesh in root.iter("mesh"):
-            name = mesh.get("filename", "")
-            candidate = (urdf.parent / name).resolve() if "://" not in name else None
-            if candidate is not None and candidate.is_file():
-                files.add(candidate)
+            try:
+                files.add(resolve_mesh(mesh.get("filename", ""), urdf, search))
+            except RobotModelError:
+                continue  # load_robot reports a missing mesh
     return sorted(files)

@@ -81,6 +81,9 @@ class RobotSpec(StrictModel):
     description: str = ""
     urdf: str
     arm: ArmAttachment | None = None
+    package_dirs: tuple[str, ...] = Field(
+        (), description="folders holding the ROS packages that package:// mesh URIs name "
+                        "(relative to the robot.yaml); ROS_PACKAGE_PATH is searched after them")
     base_frame: str
     end_effector_frame: str
     arm_joints: tuple[str, ...]

@@ -1,4 +1,4 @@
-"""Where the controller runs: the Plant protocol, the kinematic and PyBullet plants, state
+"""Where the controller runs: the Plant protocol, the kinematic, PyBullet and MuJoCo plants, state
 estimation, coal collision checks, and the one closed loop over any plant."""
 
 from .closed_loop import ClosedLoopResult, run_closed_loop
@@ -9,8 +9,9 @@ from .plant import Plant, PlantSample, period_us
 from .recorder import MotionLog, Recorder
 from .trial_monitor import TrialMonitor
 
-#: Names of the plants (``simulation.engine``, ``--sim``); the PyBullet plant is imported on use.
-PLANT_NAMES = ("kinematic", "pybullet")
+#: Names of the plants (``simulation.engine``, ``--sim``); the physics plants are imported on use
+#: (MuJoCo is an optional extra: ``wbmpc[mujoco]``).
+PLANT_NAMES = ("kinematic", "pybullet", "mujoco")
 
 __all__ = ["Plant", "PlantSample", "period_us", "PLANT_NAMES", "KinematicPlant", "NoiseProfile",
            "PROFILES", "StateEstimator", "CollisionChecker", "TrialMonitor", "Recorder", "MotionLog",

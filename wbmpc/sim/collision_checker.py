@@ -1,8 +1,10 @@
 """Arm-base and arm-arm collision validation with coal (through pinocchio's geometry model).
 
-The collision objects are the URDF's collision primitives (cylinders, boxes, spheres,
-capsules; a mesh is refused: distance queries on raw meshes cost milliseconds per
-configuration). Checked pairs:
+The collision objects are the URDF's collision geometry (of the whole robot: an arm from a
+second URDF included, :attr:`~wbmpc.model.robot.Robot.description_urdf`): primitives as they are,
+meshes as their convex hulls (coal computes the hull with qhull; a hull pair costs some 13 µs
+against milliseconds for the raw triangle meshes, and coal gives hulls a penetration depth,
+which it does not give BVH meshes). Checked pairs:
 
 - every arm link against every non-arm link (the base body, its wheels and castors),
 - every pair of arm links that are not adjacent in the kinematic chain,
@@ -27,6 +29,35 @@ __all__ = ["CollisionChecker"]
 _PRIMITIVES = (coal.Box, coal.Cylinder, coal.Sphere, coal.Capsule, coal.Cone, coal.Ellipsoid)
 
 
+def _attached_arm_root(robot: Robot) -> str | None:
+    """The link the first arm joint turns against, for an arm attached from a second URDF
+    (None for a single-URDF robot, whose arm-base pairs are all checked)."""
+    if robot.spec.arm is None:
+        return None
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(robot.description_urdf).getroot()
+    for joint in root.findall("joint"):
+        if joint.get("name") == robot.spec.arm_joints[0]:
+            return joint.find("parent").get("link")
+    return None
+
+
+def convex_hull(geometry, what: str):
+    """The convex hull (coal ``ConvexBase``) of a coal mesh (``BVHModel``) or convex geometry.
+
+    Raises:
+        RobotModelError: the geometry is neither (``what`` names it in the message).
+    """
+    if isinstance(geometry, coal.ConvexBase):
+        return geometry
+    if not isinstance(geometry, coal.BVHModelBase):
+        raise RobotModelError(f"{what} is a {type(geometry).__name__}, neither a primitive "
+                              "nor a mesh")
+    geometry.buildConvexHull(True, "Qt")
+    return geometry.convex
+
+
 class CollisionChecker:
     """Minimum distance between the checked link pairs of a robot at a configuration.
 
@@ -36,18 +67,17 @@ class CollisionChecker:
     """
 
     def __init__(self, robot: Robot):
-        if robot.spec.arm is not None:
-            raise RobotModelError(
-                f"robot {robot.spec.name!r}: collision validation needs a single-URDF robot "
-                "(the arm is attached from another file)")
-        urdf = str(robot.urdf_path)
+        urdf = str(robot.description_urdf)
         full = pin.buildModelFromUrdf(urdf, pin.JointModelFreeFlyer())
-        geom = pin.buildGeomFromUrdf(full, urdf, pin.GeometryType.COLLISION)
-        for obj in geom.geometryObjects:
+        try:
+            geom = pin.buildGeomFromUrdf(full, urdf, pin.GeometryType.COLLISION)
+        except (ValueError, RuntimeError) as err:
+            raise RobotModelError(f"{urdf}: pinocchio could not load the collision geometry "
+                                  f"(of {robot.spec_path}): {err}") from err
+        for index, obj in enumerate(geom.geometryObjects):
             if not isinstance(obj.geometry, _PRIMITIVES):
-                raise RobotModelError(
-                    f"{urdf}: collision object {obj.name!r} is a {type(obj.geometry).__name__}; "
-                    "collision validation takes primitives only (cylinder, box, sphere, capsule)")
+                obj.geometry = convex_hull(obj.geometry, f"{urdf}: collision object {obj.name!r}")
+                geom.geometryObjects[index] = obj
         arm_joints = set(robot.spec.arm_joints)
         locked = [full.getJointId(n) for n in list(full.names)[2:] if n not in arm_joints]
         if locked:
@@ -62,6 +92,13 @@ class CollisionChecker:
         arm_joint_ids = {model.getJointId(n) for n in arm_joints}
         objects = geom.geometryObjects
 
+        # the root link of an arm attached from a second URDF rides on the base body, but it is
+        # the link the first arm joint turns against
+        arm_root = _attached_arm_root(robot)
+
+        def frame_name(obj) -> str:
+            return model.frames[obj.parentFrame].name
+
         def chain_index(obj) -> int:  # 0 for the base body (free-flyer), k for the k-th arm joint
             return obj.parentJoint - 1 if obj.parentJoint in arm_joint_ids else 0
 
@@ -74,6 +111,8 @@ class CollisionChecker:
                     continue  # base parts against each other: one rigid body
                 if ia and ib and abs(ia - ib) <= 1:
                     continue  # adjacent arm links
+                if {ia, ib} == {0, 1} and arm_root in (frame_name(a), frame_name(b)):
+                    continue  # an attached arm's own base link and its first link: adjacent
                 candidates.append(pin.CollisionPair(i, j))
         for pair in candidates:
             geom.addCollisionPair(pair)

@@ -26,12 +26,12 @@ import math
 import os
 
 import numpy as np
-import pinocchio as pin
 import pybullet
 
 from ..errors import WbmpcError
 from ..model.robot import Robot
 from .estimator import PROFILES, StateEstimator
+from .physical_robot import castor_joints, standing_configuration
 from .plant import PlantSample, period_us
 
 __all__ = ["PyBulletPlant", "gui_available"]
@@ -67,8 +67,6 @@ class PyBulletPlant:
         if robot.spec.base.wheel_joints is None:
             raise WbmpcError(f"robot {robot.spec.name!r} names no wheel_joints; the PyBullet "
                              "plant drives the base through its wheels")
-        if robot.spec.arm is not None:
-            raise WbmpcError(f"robot {robot.spec.name!r}: the PyBullet plant needs a single-URDF robot")
         self.robot = robot
         self.step_us = period_us(physics_hz, "simulation.physics_hz")
         self.physics_dt = 1.0 / physics_hz
@@ -85,7 +83,7 @@ class PyBulletPlant:
         plane = pybullet.createCollisionShape(pybullet.GEOM_PLANE, physicsClientId=c)
         self.ground = pybullet.createMultiBody(0, plane, physicsClientId=c)
         pybullet.changeDynamics(self.ground, -1, lateralFriction=1.0, physicsClientId=c)
-        urdf = str(robot.urdf_path)
+        urdf = str(robot.description_urdf)
         if not os.path.isfile(urdf):
             raise WbmpcError(f"URDF not found: {urdf}")
         try:
@@ -105,10 +103,21 @@ class PyBulletPlant:
             [pybullet.getJointInfo(self.body, j, physicsClientId=c)[10] for j in self.arm])
         self.wheels = [self.joint_index[n] for n in spec.base.wheel_joints]
         self.wheel_effort = np.array([pybullet.getJointInfo(self.body, j, physicsClientId=c)[10] for j in self.wheels])
-        self.castors = [j for n, j in self.joint_index.items()
-                        if pybullet.getJointInfo(self.body, j, physicsClientId=c)[2] == pybullet.JOINT_PRISMATIC
-                        and j not in self.arm]
+        if np.any(self.wheel_effort <= 0):
+            raise WbmpcError(f"{robot.description_urdf}: the wheel joints {list(spec.base.wheel_joints)} "
+                             "need a positive <limit effort=...> (the drive torque, N m); "
+                             f"got {self.wheel_effort.tolist()}")
+        self.castors = [self.joint_index[n] for n in castor_joints(robot)]
+        # joints neither arm, wheel nor castor (e.g. a gripper's fingers): held where the MPC's
+        # model locks them (0)
+        self.held = [j for j in self.joint_index.values()
+                     if j not in self.arm + self.wheels + self.castors
+                     and pybullet.getJointInfo(self.body, j, physicsClientId=c)[2] != pybullet.JOINT_FIXED]
         self.stiffness, self.damping = suspension_stiffness, suspension_damping
+        for j in self.castors:
+            check_castor_damping(robot, pybullet.getJointInfo(self.body, j, physicsClientId=c)[1].decode(),
+                                 pybullet.getDynamicsInfo(self.body, j, physicsClientId=c)[0],
+                                 suspension_damping, self.physics_dt)
         self.radius, self.track = spec.base.wheel_radius, spec.base.track_width
         inertial = pybullet.getDynamicsInfo(self.body, -1, physicsClientId=c)
         self._com_in_base = (inertial[3], inertial[4])  # base COM frame in the URDF base frame
@@ -125,6 +134,10 @@ class PyBulletPlant:
         for j in range(-1, pybullet.getNumJoints(self.body, physicsClientId=c)):
             pybullet.changeDynamics(self.body, j, linearDamping=0.0, angularDamping=0.0,
                                     physicsClientId=c)
+        for j in self.held:
+            effort = pybullet.getJointInfo(self.body, j, physicsClientId=c)[10]
+            pybullet.setJointMotorControl2(self.body, j, pybullet.POSITION_CONTROL, targetPosition=0.0,
+                                           force=effort if effort > 0 else 100.0, physicsClientId=c)
         # the drive controller ramps wheel speeds at most at this rate [rad/s^2]
         self._wheel_rate = (None if base_acceleration_limit is None
                             else base_acceleration_limit / self.radius * self.physics_dt)
@@ -136,11 +149,7 @@ class PyBulletPlant:
         """Stand the robot on its wheels at q's planar pose and arm configuration, hold it still
         for ``settle_time`` [s] (the suspension settles), and start the clock: returns the true
         state at time 0."""
-        q_start = np.array(q, dtype=float)
-        wheel = _child_link(self.robot, self.robot.spec.base.wheel_joints[0])
-        wheel_z = self.robot.frame_placement(q_start, wheel).translation[2] - q_start[2]
-        q_start[2] = self.robot.spec.base.wheel_radius - wheel_z
-        self.place(q_start)
+        self.place(standing_configuration(self.robot, q))
         self.command(np.zeros(self.robot.nu))
         for _ in range(int(round(self.settle_time / self.physics_dt))):
             self.step()
@@ -173,7 +182,7 @@ class PyBulletPlant:
         pybullet.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=c)
         for j, value in zip(self.arm, q[7:]):
             pybullet.resetJointState(self.body, j, float(value), 0.0, physicsClientId=c)
-        for j in self.wheels + self.castors:
+        for j in self.wheels + self.castors + self.held:
             pybullet.resetJointState(self.body, j, 0.0, 0.0, physicsClientId=c)
         self._state = None
 
@@ -247,12 +256,20 @@ class PyBulletPlant:
             pass
 
 
-def _child_link(robot: Robot, joint: str) -> str:
-    """Name of the link a (locked) joint of the URDF moves (its child frame)."""
-    model = robot.model
-    if model.existFrame(joint, pin.FrameType.FIXED_JOINT):
-        idx = model.getFrameId(joint, pin.FrameType.FIXED_JOINT)
-        for child in model.frames:
-            if child.parentFrame == idx and child.type == pin.FrameType.BODY:
-                return child.name
-    raise WbmpcError(f"robot {robot.spec.name!r}: no link found below the wheel joint {joint!r}")
+def check_castor_damping(robot: Robot, joint: str, mass: float, damping: float, dt: float) -> None:
+    """Refuse a castor spring-damper the explicit step makes unstable.
+
+    The damper force ``-d * zdot`` is applied once per physics step, which damps the castor's
+    own velocity by the factor ``1 - d dt / m`` per step: beyond ``d dt / m = 2`` it grows
+    instead (a castor of 1.5 kg at d = 4000 N s/m, 1 kHz: 2.7, the robot jumps off the ground).
+
+    Raises:
+        WbmpcError: ``d dt / m >= 1.9``, naming the castor, its mass and what would work.
+    """
+    ratio = damping * dt / max(mass, 1e-12)
+    if ratio >= 1.9:
+        raise WbmpcError(
+            f"robot {robot.spec.name!r}: castor {joint!r} ({mass:g} kg) is unstable at "
+            f"simulation.suspension_damping = {damping:g} N s/m and {1 / dt:g} Hz "
+            f"(damping * dt / mass = {ratio:.2f} >= 1.9): lower the damping below "
+            f"{1.9 * mass / dt:g}, raise simulation.physics_hz, or give the castor more mass")
