@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from typing import Annotated, Literal
 
 from pydantic import Field, field_validator, model_validator
@@ -173,7 +174,7 @@ class LineConfig(StrictModel):
 
     @model_validator(mode="after")
     def _nonzero(self):
-        if sum((a - b) ** 2 for a, b in zip(self.start, self.end)) == 0:
+        if tuple(self.start) == tuple(self.end):
             raise ValueError("line start and end coincide (zero-length trajectory)")
         return self
 
@@ -306,7 +307,7 @@ class TrajectoryConfig(StrictModel):
         holds = self.approach_time + self.settle_time + self.tail_time
         if self.line is not None:
             line = self.line
-            length = sum((a - b) ** 2 for a, b in zip(line.start, line.end)) ** 0.5
+            length = math.dist(line.start, line.end)  # scaled: no overflow on huge values
             ramps = 2 * line.ramp_time if line.run_up else line.ramp_time
             return holds + length / line.speed + ramps
         if self.circle is not None:

@@ -137,7 +137,8 @@ def build_mujoco_model(robot: Robot, physics_hz: float = 1000.0,
     for name, effort in driven:  # torque [N m] set by MuJoCoPlant's servo law every step
         actuator = spec.add_actuator(name=f"servo/{name}", target=name,
                                      trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        actuator.set_to_motor()
+        actuator.gaintype, actuator.biastype = mujoco.mjtGain.mjGAIN_FIXED, mujoco.mjtBias.mjBIAS_NONE
+        actuator.gainprm[0] = 1.0  # a motor: force = ctrl
         actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
         actuator.ctrlrange = [-effort, effort]
     held = [j.name for j in spec.joints if j.type != mujoco.mjtJoint.mjJNT_FREE
