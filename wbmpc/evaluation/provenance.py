@@ -14,7 +14,8 @@ from ..solvers.qp.backends import BACKEND_INFO
 
 __all__ = ["provenance", "machine_description", "display_path"]
 
-_PACKAGES = ["wbmpc", "pin", "coal", "pybullet", "qpsolvers", "numpy", "scipy", "pandas", "pydantic"]
+_PACKAGES = ["wbmpc", "pin", "coal", "pybullet", "mujoco", "example-robot-data", "qpsolvers", "numpy", "scipy",
+             "pandas", "pydantic"]
 
 
 def _version(dist: str) -> str | None:
