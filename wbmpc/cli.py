@@ -267,6 +267,9 @@ def evaluate(configs, solvers, sim, out_dir, workers, resume, executor, schedule
     prov = provenance()  # before any output is written (the output folder may be tracked by git)
     loaded = _load_all(_default_paths(configs), solvers, sim=sim)
     base = _read_baseline(baseline)
+    if gui and "mujoco" in {sim or cf.config.simulation.engine for cf in loaded}:
+        _fail_input("--gui opens PyBullet's window; the MuJoCo plant has none (run without "
+                    "--gui; wbmpc replay DIR shows any finished run in a browser)")
     _check_gui(gui, workers, executor)
     _prepare_out_dir(out_dir)
     engine = _executor(executor, workers, scheduler, gui)
