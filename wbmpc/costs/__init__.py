@@ -5,6 +5,7 @@ from .base_collision import BaseCollision
 from .cost import CostTerm, InputCost, StateCost
 from .cost_sum import CostSum
 from .end_effector_tracking import EndEffectorTracking
+from .environment_collision import EnvironmentCollision
 from .input_regularization import InputRegularization
 from .joint_limits import InputLimits, JointPositionLimits
 
@@ -18,5 +19,6 @@ __all__ = [
     "JointPositionLimits",
     "InputLimits",
     "BaseCollision",
+    "EnvironmentCollision",
     "InputRegularization",
 ]

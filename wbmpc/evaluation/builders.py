@@ -20,12 +20,14 @@ import pinocchio as pin
 
 from ..control.mpc import ModelPredictiveController
 from ..control.ocp import HardBounds, OptimalControlProblem
-from ..costs import (BaseCollision, CostSum, EndEffectorTracking, InputCost, InputLimits,
-                     InputRegularization, JointPositionLimits, RelaxedBarrier, StateCost)
+from ..costs import (BaseCollision, CostSum, EndEffectorTracking, EnvironmentCollision, InputCost,
+                     InputLimits, InputRegularization, JointPositionLimits, RelaxedBarrier,
+                     StateCost)
 from ..errors import ConfigError, RobotModelError, WbmpcError
 from ..model.kinematic_model import KinematicModel
 from ..model.lie import heading_rotation
 from ..model.robot import Robot, load_robot
+from ..model.scene import Obstacle, Scene, SceneDistances
 from ..sim import (PLANT_NAMES, KinematicPlant, MotionLog, Plant, Recorder, TrialMonitor,
                    period_us)
 from ..sim.estimator import PROFILES, StateEstimator
@@ -135,12 +137,14 @@ def build_reference(traj: TrajectoryConfig, robot: Robot, q0: np.ndarray) -> Tra
 
 
 class CostContext(NamedTuple):
-    """What a cost term is built from: the config, the robot, the reference, the barrier."""
+    """What a cost term is built from: the config, the robot, the reference, the barrier, the
+    scene (empty without ``environment``)."""
 
     config: ExperimentConfig
     robot: Robot
     reference: Trajectory
     barrier: RelaxedBarrier
+    scene: Scene = Scene()
 
 
 def _end_effector(c: CostContext) -> StateCost:
@@ -171,7 +175,16 @@ def _joint_velocity(c: CostContext) -> InputCost | None:
                        c.barrier)
 
 
-#: The paper's cost terms (eq. 4) by the ``weights:`` key that scales them, in evaluation order.
+def _environment_collision(c: CostContext) -> StateCost | None:
+    env = c.config.environment
+    if env is None or not env.cost or not c.scene:
+        return None
+    return EnvironmentCollision(env.weight, SceneDistances(c.robot, c.scene), RelaxedBarrier(env.delta),
+                                margin=env.margin, activation=env.activation)
+
+
+#: The paper's cost terms (eq. 4) by the ``weights:`` key that scales them, in evaluation order,
+#: then the obstacle term (``environment:``).
 #: A builder returns None when the config enforces that limit as a hard QP constraint instead.
 COST_TERMS: dict[str, Callable[[CostContext], StateCost | InputCost | None]] = {
     "end_effector": _end_effector,
@@ -179,12 +192,14 @@ COST_TERMS: dict[str, Callable[[CostContext], StateCost | InputCost | None]] = {
     "base_collision": _base_collision,
     "input": _input,
     "joint_velocity": _joint_velocity,
+    "environment_collision": _environment_collision,
 }
 
 
-def build_costs(config: ExperimentConfig, robot: Robot, reference: Trajectory) -> CostSum:
+def build_costs(config: ExperimentConfig, robot: Robot, reference: Trajectory,
+                scene: Scene = Scene()) -> CostSum:
     """The named, weighted cost terms of ``config`` (:data:`COST_TERMS`)."""
-    context = CostContext(config, robot, reference, RelaxedBarrier(config.barrier.delta))
+    context = CostContext(config, robot, reference, RelaxedBarrier(config.barrier.delta), scene)
     costs = CostSum()
     for name, build in COST_TERMS.items():
         term = build(context)
@@ -220,12 +235,13 @@ def input_weights(config: ExperimentConfig, robot: Robot) -> np.ndarray:
     return np.asarray(given, dtype=float)
 
 
-def build_ocp(config: ExperimentConfig, robot: Robot, reference: Trajectory) -> OptimalControlProblem:
+def build_ocp(config: ExperimentConfig, robot: Robot, reference: Trajectory,
+              scene: Scene = Scene()) -> OptimalControlProblem:
     """The paper's OCP (eq. 3-4) with the config's weights, limits and horizon."""
     mpc = config.mpc
     input_weights(config, robot)
     return OptimalControlProblem(KinematicModel(robot, mpc.twist_frame, compiled=use_compiled()),
-                                 build_costs(config, robot, reference), mpc.steps,
+                                 build_costs(config, robot, reference, scene), mpc.steps,
                                  mpc.horizon / mpc.steps, terminal_weight=mpc.terminal_weight,
                                  hard_bounds=_hard_bounds(config, robot))
 
@@ -243,9 +259,9 @@ def solver_settings(config: ExperimentConfig, **overrides) -> SolverSettings:
 
 
 def build_controller(config: ExperimentConfig, robot: Robot, reference: Trajectory,
-                     solver_name: str) -> ModelPredictiveController:
+                     solver_name: str, scene: Scene = Scene()) -> ModelPredictiveController:
     """MPC with the named solver; the first plan is solved to convergence."""
-    ocp = build_ocp(config, robot, reference)
+    ocp = build_ocp(config, robot, reference, scene)
     solver = make_solver(solver_name, ocp, solver_settings(config))
     initial = make_solver(solver_name, ocp, solver_settings(
         config, max_iterations=50, tolerance=1e-8, line_search=True))
@@ -336,16 +352,49 @@ def build_plant(config: ExperimentConfig, robot: Robot, sim: str | None = None, 
     return build(config, robot, seed, gui)
 
 
-def build_monitor(config: ExperimentConfig, robot: Robot) -> TrialMonitor:
-    """Joint-limit and pitch checks, and coal collision checks if ``validation.collision``."""
+def build_scene(config: ExperimentConfig, robot: Robot, x0: np.ndarray) -> Scene:
+    """The obstacles of ``environment:`` placed for a robot that starts at x0 (the plant's true
+    initial state): ``relative`` poses from the initial end-effector position along the base
+    heading, ``world`` poses with z above the floor the wheels stand on."""
+    env = config.environment
+    if env is None:
+        return Scene()
+    origin = robot.end_effector_placement(x0).translation
+    heading = heading_rotation(x0)
+    floor = _floor_height(robot, x0)
+    obstacles = []
+    for o in env.obstacles:
+        R = pin.rpy.rpyToMatrix(*o.rpy)
+        if o.frame == "relative":
+            placement = pin.SE3(heading @ R, origin + heading @ np.asarray(o.position, float))
+        else:
+            placement = pin.SE3(R, np.asarray(o.position, float) + [0.0, 0.0, floor])
+        obstacles.append(Obstacle(o.name, o.shape, tuple(o.size), placement))
+    return Scene(tuple(obstacles))
+
+
+def _floor_height(robot: Robot, x0: np.ndarray) -> float:
+    """World height [m] of the floor under the robot at x0: the driven wheels' lowest point (a
+    robot without wheel joints: its base frame)."""
+    if robot.spec.base.wheel_joints is None:
+        return float(x0[2])
+    from ..sim.physical_robot import wheel_child_link
+
+    wheel = wheel_child_link(robot, robot.spec.base.wheel_joints[0])
+    return float(robot.frame_placement(x0, wheel).translation[2] - robot.spec.base.wheel_radius)
+
+
+def build_monitor(config: ExperimentConfig, robot: Robot, scene: Scene = Scene()) -> TrialMonitor:
+    """Joint-limit and pitch checks, coal collision checks if ``validation.collision``, and
+    the robot's clearance to the scene's obstacles."""
     checker = None
     if config.validation.collision:
         from ..sim.collision_checker import CollisionChecker
         try:
             checker = CollisionChecker(robot)
         except RobotModelError:
-            checker = None  # e.g. an arm attached from another URDF: not checked
-    return TrialMonitor(robot, checker)
+            checker = None  # a collision model coal cannot load: not checked
+    return TrialMonitor(robot, checker, SceneDistances(robot, scene) if scene else None)
 
 
 def build_recorder(config: ExperimentConfig, reference: Trajectory, robot: Robot) -> Recorder:

@@ -24,6 +24,7 @@ __all__ = [
     "MPCConfig",
     "WeightsConfig",
     "config_hash",
+    "canonical_dump",
 ]
 
 PositiveFloat = Annotated[float, Field(gt=0)]
@@ -339,6 +340,65 @@ class RegressionConfig(StrictModel):
     relative: float = Field(0.10, ge=0, description="relative tolerance (share of the baseline value)")
 
 
+#: Size values per obstacle shape (what ``size`` holds, in metres).
+OBSTACLE_SIZES = {"box": ("x", "y", "z"), "sphere": ("radius",), "cylinder": ("radius", "length"),
+                  "capsule": ("radius", "length"), "plane": ()}
+
+
+class ObstacleConfig(StrictModel):
+    """A static obstacle: a shape at a pose.
+
+    ``frame: world``: x, y in the world frame, z above the floor the wheels stand on;
+    ``relative``: offsets from the initial end-effector position along the initial base heading
+    axes (x forward, y left, z up), as for trajectories. A ``plane`` is the half-space below its
+    local x-y plane (its local z axis is the outward normal): ``rpy: [0, -1.5708, 0]`` makes a
+    wall facing the robot at ``position``.
+    """
+
+    name: str = Field(min_length=1)
+    shape: Literal["box", "sphere", "cylinder", "capsule", "plane"]
+    size: tuple[PositiveFloat, ...] = Field(
+        (), max_length=3, description="box: x y z edges; sphere: radius; cylinder, capsule: "
+                                      "radius, length (local z); plane: none [m]")
+    position: Vector3
+    rpy: Vector3 = Field((0.0, 0.0, 0.0), description="roll, pitch, yaw [rad] (R = Rz Ry Rx)")
+    frame: Literal["world", "relative"] = "world"
+
+    @model_validator(mode="after")
+    def _size_fits_shape(self):
+        names = OBSTACLE_SIZES[self.shape]
+        if len(self.size) != len(names):
+            want = f"[{', '.join(names)}]" if names else "no size"
+            raise ValueError(f"a {self.shape} takes size {want}, got {list(self.size)}")
+        return self
+
+
+class EnvironmentConfig(StrictModel):
+    """The obstacles of the task and the collision cost that keeps the robot off them."""
+
+    obstacles: list[ObstacleConfig] = Field(min_length=1, max_length=100)
+    cost: bool = Field(True, description="the environment-collision cost in the MPC (false: "
+                                         "the obstacles are only in the plant and the checks)")
+    weight: float = Field(1e-2, ge=0, description="weight of the environment-collision cost")
+    margin: float = Field(0.05, ge=0, description="clearance the barrier keeps [m]")
+    activation: PositiveFloat = Field(
+        0.25, description="a robot-obstacle pair enters the cost closer than this [m]")
+    delta: PositiveFloat = Field(0.01, description="relaxed-barrier threshold of the cost [m]")
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        names = [o.name for o in self.obstacles]
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        problems = []
+        if dupes:
+            problems.append(f"obstacle names must be unique: {dupes}")
+        if not self.activation > self.margin:
+            problems.append(f"activation ({self.activation} m) must exceed margin ({self.margin} m)")
+        if problems:
+            raise ValueError("; ".join(problems))
+        return self
+
+
 class GatesConfig(StrictModel):
     """CI thresholds on every Table I row (None: no gate); a miss makes ``evaluate`` exit 1."""
 
@@ -374,6 +434,7 @@ class ExperimentConfig(StrictModel):
     validation: ValidationConfig = ValidationConfig()
     recording: RecordingConfig = RecordingConfig()
     trajectories: list[TrajectoryConfig] = Field(min_length=1, max_length=MAX_TRAJECTORIES)
+    environment: EnvironmentConfig | None = None
     gates: GatesConfig = GatesConfig()
 
     @model_validator(mode="after")
@@ -389,5 +450,14 @@ class ExperimentConfig(StrictModel):
 
 def config_hash(config: ExperimentConfig) -> str:
     """Stable short hash of a validated config (its canonical JSON)."""
-    blob = json.dumps(config.model_dump(mode="json"), sort_keys=True).encode()
+    blob = json.dumps(canonical_dump(config), sort_keys=True).encode()
     return hashlib.sha256(blob).hexdigest()[:12]
+
+
+def canonical_dump(config: ExperimentConfig) -> dict:
+    """The config as JSON data for hashing: optional sections that are absent (``environment``)
+    are left out, so that a config without them hashes as it did before they existed."""
+    data = config.model_dump(mode="json")
+    if data.get("environment") is None:
+        data.pop("environment", None)
+    return data

@@ -9,15 +9,36 @@ rate without a whole-microsecond period, a trajectory that cannot be built.
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..errors import ConfigError, WbmpcError
 from ..model.robot import load_robot
+from ..model.scene import SceneDistances
 from ..sim import period_us
 from ..solvers import check_solver
 from ..sim.collision_checker import CollisionChecker
-from .builders import build_reference, check_physics_model
+from .builders import build_reference, build_scene, check_physics_model
 from .yaml_loader import ConfigFile
 
 __all__ = ["validate_config_file"]
+
+
+def _obstacles_clear_of_the_robot(cf: ConfigFile, robot) -> list:
+    """An issue for every obstacle that touches or overlaps the robot at its initial
+    configuration (the robot could never start)."""
+    x0 = robot.initial_configuration()
+    scene = build_scene(cf.config, robot, x0)
+    checks = SceneDistances(robot, scene)
+    distances = checks.distances(x0)
+    issues = []
+    for b, obstacle in enumerate(scene.obstacles):
+        a = int(np.argmin(distances[:, b]))
+        if distances[a, b] <= 0.0:
+            issues.append((cf.location(("environment", "obstacles", b)),
+                           f"obstacle {obstacle.name!r} overlaps the robot at its initial "
+                           f"configuration (signed distance {distances[a, b]:.3f} m to "
+                           f"{checks.robot_objects[a]})"))
+    return issues
 
 
 def validate_config_file(cf: ConfigFile, solvers: list[str] | None = None,
@@ -76,6 +97,8 @@ def validate_config_file(cf: ConfigFile, solvers: list[str] | None = None,
     except WbmpcError as err:
         where = cf.location(("simulation", "engine")) if sim is None else cf.location(())
         issues.append((where, f"--sim {engine}: {err}" if sim else str(err)))
+    if config.environment is not None:
+        issues += _obstacles_clear_of_the_robot(cf, robot)
     span = min(u - lo for lo, u in zip(robot.arm_q_lower, robot.arm_q_upper))
     if 2 * config.barrier.joint_margin >= span:
         issues.append((cf.location(("barrier", "joint_margin")),

@@ -12,7 +12,7 @@ from ..model.robot import Robot
 from ..sim import run_closed_loop
 from ..tasks.reference import GoalSegment
 from .builders import (build_controller, build_monitor, build_motion_log, build_plant,
-                       build_recorder, build_reference, build_robot)
+                       build_recorder, build_reference, build_robot, build_scene)
 from .config import ExperimentConfig, TrajectoryConfig
 from .statistics import goal_metrics, tracking_errors
 
@@ -92,9 +92,12 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
     plant = build_plant(config, robot, sim, seed, gui)
     try:
         x0 = plant.reset(robot.initial_configuration())
+        scene = build_scene(config, robot, x0)
+        if scene and hasattr(plant, "set_scene"):
+            plant.set_scene(scene)  # the obstacles appear at t = 0, after the settling
         reference = build_reference(trajectory, robot, x0)
-        controller = build_controller(config, robot, reference, solver)
-        monitor = build_monitor(config, robot)
+        controller = build_controller(config, robot, reference, solver, scene)
+        monitor = build_monitor(config, robot, scene)
         motion = build_motion_log(config, reference, robot)
         loop = run_closed_loop(controller, plant, reference, build_recorder(config, reference, robot),
                                monitor, config.mpc.rate_hz, config.mpc.policy_rate_hz,

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import WbmpcError
 from ..model.robot import robot_description_files
-from .config import ExperimentConfig, config_hash
+from .config import ExperimentConfig, canonical_dump, config_hash
 from .record_store import encode_motion
 from .statistics import median_p95, table1_statistics
 
@@ -128,7 +128,7 @@ def trial_hash(config: ExperimentConfig, trajectory: str) -> str:
     trajectory itself does not. A trajectory read from a poses file includes the file's content
     (editing the file invalidates its trials; moving it does not).
     """
-    data = config.model_dump(mode="json")
+    data = canonical_dump(config)
     degraded_share = data["gates"]["degraded_share"]
     for field in ("solvers", "gates", "description"):
         data.pop(field, None)

@@ -17,16 +17,14 @@ returns the minimum signed distance [m] over the pairs (negative: penetration de
 
 from __future__ import annotations
 
-import coal
 import numpy as np
 import pinocchio as pin
 
-from ..errors import RobotModelError
+from ..model.collision_model import robot_collision_model
 from ..model.robot import Robot
 
 __all__ = ["CollisionChecker"]
 
-_PRIMITIVES = (coal.Box, coal.Cylinder, coal.Sphere, coal.Capsule, coal.Cone, coal.Ellipsoid)
 
 
 def _attached_arm_root(robot: Robot) -> str | None:
@@ -43,21 +41,6 @@ def _attached_arm_root(robot: Robot) -> str | None:
     return None
 
 
-def convex_hull(geometry, what: str):
-    """The convex hull (coal ``ConvexBase``) of a coal mesh (``BVHModel``) or convex geometry.
-
-    Raises:
-        RobotModelError: the geometry is neither (``what`` names it in the message).
-    """
-    if isinstance(geometry, coal.ConvexBase):
-        return geometry
-    if not isinstance(geometry, coal.BVHModelBase):
-        raise RobotModelError(f"{what} is a {type(geometry).__name__}, neither a primitive "
-                              "nor a mesh")
-    geometry.buildConvexHull(True, "Qt")
-    return geometry.convex
-
-
 class CollisionChecker:
     """Minimum distance between the checked link pairs of a robot at a configuration.
 
@@ -67,25 +50,8 @@ class CollisionChecker:
     """
 
     def __init__(self, robot: Robot):
-        urdf = str(robot.description_urdf)
-        full = pin.buildModelFromUrdf(urdf, pin.JointModelFreeFlyer())
-        try:
-            geom = pin.buildGeomFromUrdf(full, urdf, pin.GeometryType.COLLISION)
-        except (ValueError, RuntimeError) as err:
-            raise RobotModelError(f"{urdf}: pinocchio could not load the collision geometry "
-                                  f"(of {robot.spec_path}): {err}") from err
-        for index, obj in enumerate(geom.geometryObjects):
-            if not isinstance(obj.geometry, _PRIMITIVES):
-                obj.geometry = convex_hull(obj.geometry, f"{urdf}: collision object {obj.name!r}")
-                geom.geometryObjects[index] = obj
+        model, geom = robot_collision_model(robot)
         arm_joints = set(robot.spec.arm_joints)
-        locked = [full.getJointId(n) for n in list(full.names)[2:] if n not in arm_joints]
-        if locked:
-            model, geom = pin.buildReducedModel(full, geom, locked, pin.neutral(full))
-        else:
-            model = full
-        if list(model.names) != list(robot.model.names):
-            raise RobotModelError("collision model and MPC model disagree on the joints")
         self.model, self.geom = model, geom
         self.data = model.createData()
 

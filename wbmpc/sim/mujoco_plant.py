@@ -39,7 +39,10 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from ..errors import WbmpcError
+import pinocchio as pin
+
 from ..model.robot import Robot
+from ..model.scene import Scene
 from ..model.urdf_assembly import assemble_urdf
 from .estimator import PROFILES, StateEstimator
 from .physical_robot import castor_joints, joint_efforts, standing_configuration
@@ -74,10 +77,20 @@ def _set_coefficient(joint, name: str, value: float) -> None:
         setattr(joint, name, float(value))
 
 
-def build_mujoco_model(robot: Robot, physics_hz: float = 1000.0,
+def build_mujoco_model(robot: Robot, physics_hz: float = 1000.0, **options):
+    """The compiled MuJoCo model (``mujoco.MjModel``) of :func:`build_mujoco_spec`."""
+    spec = build_mujoco_spec(robot, physics_hz, **options)
+    try:
+        return spec.compile()
+    except Exception as err:
+        raise WbmpcError(f"MuJoCo cannot compile the model of {robot.spec.name!r}: {err}") from err
+
+
+def build_mujoco_spec(robot: Robot, physics_hz: float = 1000.0,
                        suspension_stiffness: float = 50000.0, suspension_damping: float = 4000.0,
                        wheel_friction: float = 1.0, arm_effort_scale: float = 1.0):
-    """The MuJoCo model (``mujoco.MjModel``) of the robot on a ground plane, with its servos.
+    """The MuJoCo model description (``mujoco.MjSpec``) of the robot on a ground plane, with
+    its servos.
 
     Actuators, in order: torque motors on the two wheels and the arm joints (spec order, control
     range the effort limits), then position servos on the held joints.
@@ -148,10 +161,11 @@ def build_mujoco_model(robot: Robot, physics_hz: float = 1000.0,
                                  objtype=mujoco.mjtObj.mjOBJ_JOINT)
         lock.data = np.zeros(len(lock.data))
     try:
-        return spec.compile()
+        spec.compile()  # what the engine cannot read is found here, with the file named
     except Exception as err:
         raise WbmpcError(f"MuJoCo cannot compile the model of {spec_robot.name!r} "
                          f"({urdf}): {err}") from err
+    return spec
 
 
 def _effective_inertia(mujoco, model, data) -> np.ndarray:
@@ -197,8 +211,9 @@ class MuJoCoPlant:
         self.settle_time = float(settle_time)
         self.estimator = estimator or StateEstimator(PROFILES["ideal"], 0, self.physics_dt, robot.n_arm)
         self._last_measurement: np.ndarray | None = None
-        self.model = build_mujoco_model(robot, physics_hz, suspension_stiffness, suspension_damping,
-                                        wheel_friction, arm_effort_scale)
+        self._spec = build_mujoco_spec(robot, physics_hz, suspension_stiffness, suspension_damping,
+                                       wheel_friction, arm_effort_scale)
+        self.model = self._spec.compile()
         self.data = mujoco.MjData(self.model)
         m = self.model
         base_joint = m.joint("wbmpc_base")
@@ -283,6 +298,29 @@ class MuJoCoPlant:
             q[7:] = qpos[self._arm_qpos]
             self._state = q
         return self._state
+
+    def set_scene(self, scene: Scene) -> None:
+        """Add the scene's obstacles as static geoms that collide with the robot (from now on,
+        keeping the state: the model is recompiled in place)."""
+        mujoco = self._mj
+        kinds = {"box": mujoco.mjtGeom.mjGEOM_BOX, "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
+                 "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
+                 "plane": mujoco.mjtGeom.mjGEOM_PLANE}
+        for obstacle in scene.obstacles:
+            s = obstacle.size
+            size = {"box": [s[0] / 2, s[1] / 2, s[2] / 2] if len(s) == 3 else None,
+                    "sphere": [s[0], 0, 0] if s else None,
+                    "cylinder": [s[0], s[1] / 2, 0] if len(s) == 2 else None,
+                    "capsule": [s[0], s[1] / 2, 0] if len(s) == 2 else None,
+                    "plane": [0.0, 0.0, 1.0]}[obstacle.kind]
+            x, y, z, w = pin.Quaternion(obstacle.placement.rotation).coeffs()
+            self._spec.worldbody.add_geom(
+                name=f"obstacle/{obstacle.name}", type=kinds[obstacle.kind], size=size,
+                pos=obstacle.placement.translation, quat=[w, x, y, z],
+                contype=_GROUND_CONTYPE, conaffinity=_ROBOT_CONTYPE, friction=[0.5, 0.005, 0.0001])
+        self.model, self.data = self._spec.recompile(self.model, self.data)
+        mujoco.mj_forward(self.model, self.data)
+        self._state = None
 
     def link_pose(self, link: str) -> tuple[np.ndarray, np.ndarray]:
         """World position and quaternion (x, y, z, w) of a link's URDF frame (a MuJoCo body)."""

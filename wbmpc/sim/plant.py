@@ -3,8 +3,11 @@
 A plant holds the robot's true state, takes a held command ``u = [v, omega, qdot_arm]``, advances
 in whole physics steps of ``step_us`` microseconds of simulated time, and says what the MPC is
 told about the state (``measured_state``: a new measurement, with the plant's estimation model).
-Two plants implement it: :class:`~wbmpc.sim.kinematic_plant.KinematicPlant` (exact integration of
-the MPC's own model) and :class:`~wbmpc.sim.pybullet_plant.PyBulletPlant` (physics).
+Three plants implement it: :class:`~wbmpc.sim.kinematic_plant.KinematicPlant` (exact integration
+of the MPC's own model), :class:`~wbmpc.sim.pybullet_plant.PyBulletPlant` and
+:class:`~wbmpc.sim.mujoco_plant.MuJoCoPlant` (physics). A physics plant also has
+``set_scene(scene)``, which adds a :class:`~wbmpc.model.scene.Scene`'s obstacles as static
+bodies the robot can hit (the kinematic plant has no contact: the trial monitor finds it).
 """
 
 from __future__ import annotations

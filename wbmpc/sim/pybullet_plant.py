@@ -26,10 +26,12 @@ import math
 import os
 
 import numpy as np
+import pinocchio as pin
 import pybullet
 
 from ..errors import WbmpcError
 from ..model.robot import Robot
+from ..model.scene import Scene
 from .estimator import PROFILES, StateEstimator
 from .physical_robot import castor_joints, standing_configuration
 from .plant import PlantSample, period_us
@@ -143,6 +145,8 @@ class PyBulletPlant:
                             else base_acceleration_limit / self.radius * self.physics_dt)
         self._wheel_goal = np.zeros(2)
         self._wheel_target = np.zeros(2)
+        #: the scene's obstacles by name: PyBullet body ids (see set_scene)
+        self.obstacles: dict[str, int] = {}
 
     # ------------------------------------------------------------------ the Plant protocol
     def reset(self, q: np.ndarray) -> np.ndarray:
@@ -201,6 +205,31 @@ class PyBulletPlant:
             q[7:] = [s[0] for s in pybullet.getJointStates(self.body, self.arm, physicsClientId=c)]
             self._state = q
         return self._state
+
+    def set_scene(self, scene: Scene) -> None:
+        """Add the scene's obstacles as static bodies (from now on): contact is PyBullet's."""
+        c = self.client
+        for obstacle in scene.obstacles:
+            s = obstacle.size
+            if obstacle.kind == "box":
+                shape = pybullet.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[v / 2 for v in s],
+                                                      physicsClientId=c)
+            elif obstacle.kind == "sphere":
+                shape = pybullet.createCollisionShape(pybullet.GEOM_SPHERE, radius=s[0], physicsClientId=c)
+            elif obstacle.kind == "cylinder":
+                shape = pybullet.createCollisionShape(pybullet.GEOM_CYLINDER, radius=s[0], height=s[1],
+                                                      physicsClientId=c)
+            elif obstacle.kind == "capsule":
+                shape = pybullet.createCollisionShape(pybullet.GEOM_CAPSULE, radius=s[0], height=s[1],
+                                                      physicsClientId=c)
+            else:  # plane: the half-space below the local x-y plane
+                shape = pybullet.createCollisionShape(pybullet.GEOM_PLANE, planeNormal=[0, 0, 1],
+                                                      physicsClientId=c)
+            x, y, z, w = pin.Quaternion(obstacle.placement.rotation).coeffs()
+            body = pybullet.createMultiBody(0, shape, basePosition=list(obstacle.placement.translation),
+                                            baseOrientation=[x, y, z, w], physicsClientId=c)
+            self.obstacles[obstacle.name] = body
+        self._state = None
 
     def link_pose(self, link: str) -> tuple[np.ndarray, np.ndarray]:
         """World position and quaternion (x, y, z, w) of a link's URDF frame."""

@@ -1,4 +1,5 @@
-"""Checks of the true state during a trial: collisions (coal), joint limits, base pitch."""
+"""Checks of the true state during a trial: collisions (coal) with the robot itself and with
+the scene's obstacles, joint limits, base pitch."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import numpy as np
 
 from ..model.lie import pitch_deg
 from ..model.robot import Robot
+from ..model.scene import SceneDistances
 from .collision_checker import CollisionChecker
 
 __all__ = ["TrialMonitor"]
@@ -24,8 +26,13 @@ class TrialMonitor:
         max_pitch_deg: Largest absolute base pitch [deg].
     """
 
-    def __init__(self, robot: Robot, checker: CollisionChecker | None = None):
+    def __init__(self, robot: Robot, checker: CollisionChecker | None = None,
+                 scene: SceneDistances | None = None):
         self.checker = checker
+        self.scene = scene
+        self.min_env_clearance = float("inf")
+        self.env_collision_steps = 0
+        self.closest_env_pair = ""
         self.lower, self.upper = robot.arm_q_lower, robot.arm_q_upper
         self.min_clearance = float("inf")
         self.min_arm_base_clearance = float("inf")
@@ -44,10 +51,18 @@ class TrialMonitor:
             self.min_clearance = min(self.min_clearance, clearance)
             self.min_arm_base_clearance = min(self.min_arm_base_clearance, arm_base)
             self.collision_steps += clearance <= 0.0
+        if self.scene is not None:
+            closest = self.scene.closest(q)
+            if closest is not None:
+                robot_object, obstacle, distance = closest[0], closest[1], closest[2]
+                if distance < self.min_env_clearance:
+                    self.min_env_clearance = distance
+                    self.closest_env_pair = f"{robot_object} / {obstacle}"
+                self.env_collision_steps += distance <= 0.0
 
     @property
     def collided(self) -> bool:
-        return self.collision_steps > 0
+        return self.collision_steps > 0 or self.env_collision_steps > 0
 
     def collision_metrics(self) -> dict:
         """The collision and joint-limit columns of a trial's row."""
@@ -55,4 +70,14 @@ class TrialMonitor:
         return {"min_clearance_m": self.min_clearance if checked else float("nan"),
                 "min_arm_base_clearance_m": self.min_arm_base_clearance if checked else float("nan"),
                 "collision_steps": int(self.collision_steps) if checked else -1,
-                "max_joint_limit_violation_rad": max(self.max_violation, 0.0)}
+                "max_joint_limit_violation_rad": max(self.max_violation, 0.0),
+                **self.environment_metrics()}
+
+    def environment_metrics(self) -> dict:
+        """The obstacle columns (none without a scene): the smallest robot-obstacle signed
+        distance [m], the checks in contact, and the pair that came closest."""
+        if self.scene is None:
+            return {}
+        return {"min_env_clearance_m": self.min_env_clearance,
+                "env_collision_steps": int(self.env_collision_steps),
+                "closest_env_pair": self.closest_env_pair}

@@ -1,0 +1,214 @@
+"""Obstacles: the scene config, signed distances and their gradients, the environment-collision
+cost, obstacles as bodies in the physics plants, and the scenario of configs/obstacles.yaml."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+import yaml
+
+from wbmpc.costs import EnvironmentCollision, RelaxedBarrier
+from wbmpc.evaluation import load_config
+from wbmpc.evaluation.config import ExperimentConfig
+from wbmpc.evaluation.trial import run_trial
+from wbmpc.model.robot import load_robot
+from wbmpc.model.scene import Obstacle, Scene, SceneDistances, _point_to_shape
+
+ROOT = Path(__file__).resolve().parents[1]
+KINDS = [("box", (0.4, 0.6, 0.2)), ("sphere", (0.3,)), ("cylinder", (0.2, 1.0)),
+         ("capsule", (0.15, 0.8)), ("plane", ())]
+
+
+def _scene(rng, centre, spread=0.4):
+    """One obstacle of every kind, at random poses around ``centre``."""
+    obstacles = []
+    for kind, size in KINDS:
+        R = pin.rpy.rpyToMatrix(*rng.uniform(-1, 1, 3))
+        offset = rng.uniform(-spread, spread, 3)
+        if kind == "plane":  # a wall 0.4 m beyond the centre, facing it
+            R, offset = pin.rpy.rpyToMatrix(0, -np.pi / 2, 0), np.array([0.4, 0, 0])
+        obstacles.append(Obstacle(kind, kind, size, pin.SE3(R, centre + offset)))
+    return Scene(tuple(obstacles))
+
+
+@pytest.mark.parametrize("kind, size", KINDS)
+def test_the_broad_phase_point_distance_matches_coal(kind, size):
+    """The closed-form point-to-shape distance of the broad phase equals coal's distance from a
+    point (a 1e-9 m sphere) to the shape, outside the shape."""
+    rng = np.random.default_rng(1)
+    obstacle = Obstacle("o", kind, size, pin.SE3(pin.rpy.rpyToMatrix(*rng.uniform(-1, 1, 3)),
+                                                 rng.uniform(-1, 1, 3)))
+    points = rng.uniform(-2, 2, (300, 3))
+    closed_form = _point_to_shape(obstacle, obstacle.placement.rotation,
+                                  obstacle.placement.translation, points)
+    request, checked = coal.DistanceRequest(), 0
+    for p, d in zip(points, closed_form):
+        if d <= 0:
+            continue
+        exact = coal.distance(coal.Sphere(1e-9), coal.Transform3s(np.eye(3), p), obstacle.shape(),
+                              coal.Transform3s(obstacle.placement.rotation, obstacle.placement.translation),
+                              request, coal.DistanceResult())
+        assert abs(exact - d) < 1e-7
+        checked += 1
+    assert checked > 50
+
+
+@pytest.mark.parametrize("robot_name", ["mabi_mobile", "panda_diffdrive"])
+def test_signed_distance_gradients_match_finite_differences(robot_name):
+    """d(q (+) e dx)/de against grad d . dx for every tangent direction, every pair within
+    0.6 m, random configurations, every obstacle kind (the Panda: mesh hulls). Separated pairs
+    (GJK) agree to 2e-5 (most to 1e-6; the distance between polytopes is piecewise smooth, and
+    closest features switch within some steps); penetrating pairs (coal's EPA, whose depth is
+    accurate to its tolerance) to 5e-3."""
+    robot = load_robot(robot_name)
+    rng = np.random.default_rng(2)
+    q0 = robot.initial_configuration()
+    scene = _scene(rng, robot.end_effector_placement(q0).translation)
+    distances = SceneDistances(robot, scene, cutoff=0.6)
+    eps, separated, penetrating = 1e-5, [], []
+    for _ in range(4):
+        q = pin.integrate(robot.model, q0, rng.normal(0, 0.2, robot.nv))
+        d, g, pairs = distances.distances_and_gradients(q)
+        for i in range(robot.nv):
+            e = np.zeros(robot.nv)
+            e[i] = eps
+            plus_d, _, plus_pairs = distances.distances_and_gradients(pin.integrate(robot.model, q, e))
+            minus_d, _, minus_pairs = distances.distances_and_gradients(pin.integrate(robot.model, q, -e))
+            plus, minus = dict(zip(plus_pairs, plus_d)), dict(zip(minus_pairs, minus_d))
+            for row, pair in enumerate(pairs):
+                if pair in plus and pair in minus:
+                    error = abs((plus[pair] - minus[pair]) / (2 * eps) - g[row, i])
+                    (separated if d[row] > 0 else penetrating).append(error)
+    separated, penetrating = np.array(separated), np.array(penetrating)
+    assert len(separated) > 500 and len(penetrating) > 50
+    assert separated.max() < 5e-5 and np.mean(separated < 1e-6) > 0.75
+    assert penetrating.max() < 5e-3
+
+
+def test_the_environment_cost_is_c1_at_activation_and_its_gradient_is_exact():
+    robot = load_robot("mabi_mobile")
+    rng = np.random.default_rng(3)
+    q0 = robot.initial_configuration()
+    scene = _scene(rng, robot.end_effector_placement(q0).translation, spread=0.5)
+    cost = EnvironmentCollision(1e-2, SceneDistances(robot, scene), RelaxedBarrier(0.01),
+                                margin=0.05, activation=0.3)
+    # the pair cost and its slope vanish as a pair reaches the activation distance
+    h_on = 0.3 - 0.05
+    c, dc, ddc = cost.pair_cost(np.array([h_on - 1e-7, h_on, h_on + 0.1, 0.02, -0.05]))
+    assert abs(c[0]) < 1e-12 and abs(dc[0]) < 1e-5 and c[1] == dc[1] == c[2] == dc[2] == 0.0
+    assert c[3] > 0 and dc[3] < 0 and c[4] > c[3] and np.all(ddc[3:] > 0)
+    # gradient and Gauss-Newton Hessian of the whole term at a node, finite differences
+    active = 0
+    for _ in range(3):
+        q = pin.integrate(robot.model, q0, rng.normal(0, 0.2, robot.nv))
+        grad, hess = np.zeros((1, robot.nv)), np.zeros((1, robot.nv, robot.nv))
+        value = cost.evaluate(q[None], None, np.zeros(1), grad, hess)[0]
+        assert value == pytest.approx(cost.evaluate(q[None], None, np.zeros(1))[0], abs=1e-12)
+        if value == 0:
+            continue
+        for i in range(robot.nv):
+            e = np.zeros(robot.nv)
+            e[i] = 1e-6
+            fd = (cost.evaluate(pin.integrate(robot.model, q, e)[None], None, np.zeros(1))[0]
+                  - cost.evaluate(pin.integrate(robot.model, q, -e)[None], None, np.zeros(1))[0]) / 2e-6
+            assert abs(fd - grad[0, i]) < 1e-4 * max(1.0, abs(fd)), i
+        assert np.linalg.eigvalsh(hess[0]).min() > -1e-9
+        active += 1
+    assert active >= 2
+
+
+# ----------------------------------------------------------------------------- config errors
+def _validate(tmp_path, environment, name="cfg.yaml"):
+    data = {"name": "env", "robot": "mabi_mobile", "environment": environment,
+            "trajectories": [{"name": "t", "line": {"start": [0, 0, 0], "end": [0, -0.2, 0]}}]}
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    result = subprocess.run([sys.executable, "-m", "wbmpc.cli", "validate", str(path)],
+                            capture_output=True, text=True, cwd=ROOT)
+    return result, path
+
+
+def test_bad_obstacles_are_exit_2_naming_file_field_and_problem(tmp_path):
+    result, path = _validate(tmp_path, {"obstacles": [
+        {"name": "a", "shape": "box", "size": [0.1, 0.2], "position": [1, 0, 0]},
+        {"name": "b", "shape": "sphere", "size": [-1.0], "position": [1, 0, 0]},
+        {"name": "c", "shape": "cone", "position": [1, 0, 0]}]})
+    assert result.returncode == 2
+    assert f"{path}:" in result.stderr
+    assert "environment.obstacles.0: a box takes size [x, y, z], got [0.1, 0.2]" in result.stderr
+    assert "environment.obstacles.1.size.0" in result.stderr
+    assert "environment.obstacles.2.shape" in result.stderr and "'plane'" in result.stderr
+    result, _ = _validate(tmp_path, {"margin": 0.3, "activation": 0.2, "obstacles": [
+        {"name": "a", "shape": "sphere", "size": [0.1], "position": [2, 0, 0]},
+        {"name": "a", "shape": "sphere", "size": [0.1], "position": [3, 0, 0]}]})
+    assert result.returncode == 2 and "obstacle names must be unique: ['a']" in result.stderr
+    assert "activation (0.2 m) must exceed margin (0.3 m)" in result.stderr
+
+
+def test_an_obstacle_overlapping_the_robot_at_the_start_is_refused(tmp_path):
+    result, path = _validate(tmp_path, {"obstacles": [
+        {"name": "ok", "shape": "sphere", "size": [0.1], "position": [0.0, -0.5, 0.3], "frame": "relative"},
+        {"name": "in_the_wrist", "shape": "sphere", "size": [0.05], "position": [0.0, 0.0, 0.2],
+         "frame": "relative"}]})
+    assert result.returncode == 2
+    assert "environment.obstacles.1: obstacle 'in_the_wrist' overlaps the robot at its initial" in result.stderr
+    assert "'ok'" not in result.stderr
+
+
+# ----------------------------------------------------------------------------- plants
+@pytest.mark.parametrize("sim", ["pybullet", "mujoco"])
+def test_obstacles_are_bodies_in_the_physics_plants(sim):
+    """A box 0.5 m ahead of the base's front: driven at it for 4 s, the base stops at the box
+    (contact is the engine's) instead of passing through it."""
+    if sim == "mujoco":
+        pytest.importorskip("mujoco") if os.environ.get("WBMPC_REQUIRE_MUJOCO") != "1" else None
+        from wbmpc.sim.mujoco_plant import MuJoCoPlant as Plant
+    else:
+        from wbmpc.sim.pybullet_plant import PyBulletPlant as Plant
+    robot = load_robot("mabi_mobile")
+    plant = Plant(robot, arm_effort_scale=2.0, settle_time=0.3)
+    x0 = plant.reset(robot.initial_configuration()).copy()
+    front = x0[0] + robot.spec.base.footprint[0] / 2
+    box = Obstacle("block", "box", (0.2, 1.5, 0.6), pin.SE3(np.eye(3), np.array([front + 0.6, 0, 0.3])))
+    plant.set_scene(Scene((box,)))
+    u = np.zeros(robot.nu)
+    u[0] = 0.3
+    plant.command(u)
+    plant.advance_to(4_000_000)
+    x = plant.true_state()
+    assert x[0] - x0[0] > 0.3  # it drove
+    distances = SceneDistances(robot, Scene((box,)))
+    assert distances.distances(x).min() > -0.02  # but not through the box (penetration < 2 cm)
+    plant.close()
+
+
+# ----------------------------------------------------------------------------- scenario
+def _short(config: ExperimentConfig, trajectory: str, cost: bool) -> ExperimentConfig:
+    data = config.model_dump(mode="json")
+    data["environment"]["cost"] = cost
+    data["trajectories"] = [dict(t, approach_time=1.0, settle_time=0.2, tail_time=0.2)
+                            for t in data["trajectories"] if t["name"] == trajectory]
+    data["trajectories"][0]["line"].update(speed=0.1, ramp_time=1.0)
+    data["simulation"]["engine"] = "kinematic"
+    data["recording"]["poses"] = 40
+    return ExperimentConfig.model_validate(data)
+
+
+@pytest.mark.parametrize("trajectory", ["past_the_pillar", "under_the_shelf"])
+def test_the_cost_keeps_the_robot_off_the_obstacles_and_without_it_they_are_hit(trajectory):
+    config = load_config(ROOT / "configs" / "obstacles.yaml")
+    results = {}
+    for cost in (False, True):
+        cfg = _short(config, trajectory, cost)
+        results[cost] = run_trial(cfg, cfg.trajectories[0], "riccati")
+    off, on = results[False].extra_metrics, results[True].extra_metrics
+    assert results[False].status == "collision" and off["env_collision_steps"] > 0
+    assert off["min_env_clearance_m"] < 0
+    assert results[True].status == "ok" and on["env_collision_steps"] == 0
+    assert on["min_env_clearance_m"] > 0.02
+    assert results[True].qp_failures == 0

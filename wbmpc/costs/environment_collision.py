@@ -1,0 +1,83 @@
+"""Obstacle avoidance: a relaxed barrier on the signed distance from the robot to each obstacle.
+
+For each pair (robot collision object a, obstacle b) with signed distance ``d_ab(q)`` [m]
+(coal, :class:`~wbmpc.model.scene.SceneDistances`) and ``h = d_ab - margin``:
+
+    c_ab(h) = B(h) - B(h_on) - B'(h_on) (h - h_on)   for h < h_on,   0 otherwise,
+
+with B the relaxed barrier of the paper (eq. 2, threshold ``delta``) and
+``h_on = activation - margin``. A pair enters the cost when it comes closer than ``activation``
+[m]; ``c_ab`` and its slope are zero there, so the cost is C^1 as pairs enter and leave, and
+convex in h (B lies above its tangent), so it is non-negative and grows as the gap closes.
+The cost at a node is ``weight * sum_ab c_ab``; its gradient ``weight * c'(h) grad d``, its
+Gauss-Newton Hessian ``weight * B''(h) grad d grad d^T`` (grad d from the witness points and
+the joint Jacobians there). Pairs whose bounding spheres are farther apart than ``activation``
+are not computed (the broad phase).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model.node_kinematics import NodeKinematics
+from ..model.scene import SceneDistances
+from .barrier import RelaxedBarrier
+from .cost import StateCost
+
+__all__ = ["EnvironmentCollision"]
+
+
+class EnvironmentCollision(StateCost):
+    """Relaxed-barrier obstacle avoidance over every robot object and obstacle.
+
+    Attributes:
+        distances: The robot-scene distance queries (its ``cutoff`` is ``activation``).
+        margin: Clearance the barrier keeps [m].
+        activation: Distance [m] below which a pair enters the cost (> margin).
+        barrier: The relaxed barrier on ``h = d - margin`` [m].
+    """
+
+    name = "environment_collision"
+
+    def __init__(self, weight: float, distances: SceneDistances, barrier: RelaxedBarrier,
+                 margin: float = 0.05, activation: float = 0.25):
+        super().__init__(weight)
+        if not activation > margin:
+            raise ValueError(f"environment collision: activation ({activation} m) must exceed "
+                             f"the margin ({margin} m)")
+        self.distances = distances
+        distances.cutoff = float(activation)
+        self.margin, self.activation = float(margin), float(activation)
+        self.barrier = barrier
+        self._h_on = self.activation - self.margin
+        self._b_on = float(barrier.value(np.array([self._h_on]))[0])
+        self._db_on = float(barrier.first_derivative(np.array([self._h_on]))[0])
+
+    def pair_cost(self, h: np.ndarray):
+        """``(c, c', c'')`` of each pair at gaps h [m] (zero beyond ``activation - margin``)."""
+        h = np.asarray(h, float)
+        on = h < self._h_on
+        b = self.barrier
+        c = np.where(on, b.value(h) - self._b_on - self._db_on * (h - self._h_on), 0.0)
+        dc = np.where(on, b.first_derivative(h) - self._db_on, 0.0)
+        ddc = np.where(on, b.second_derivative(h), 0.0)
+        return c, dc, ddc
+
+    def evaluate(self, Q: np.ndarray, kin: NodeKinematics, times: np.ndarray,
+                 grad: np.ndarray | None = None, hess: np.ndarray | None = None) -> np.ndarray:
+        values = np.zeros(len(Q))
+        w = self.weight
+        for k, q in enumerate(Q):
+            if grad is None:
+                d = self.distances.distances(q)
+                d = d[np.isfinite(d)]
+                values[k] = w * self.pair_cost(d - self.margin)[0].sum()
+                continue
+            d, g, _ = self.distances.distances_and_gradients(q)
+            if not len(d):
+                continue
+            c, dc, ddc = self.pair_cost(d - self.margin)
+            values[k] = w * c.sum()
+            grad[k] += w * (dc @ g)
+            hess[k] += w * (g.T * ddc) @ g
+        return values

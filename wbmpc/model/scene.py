@@ -1,0 +1,248 @@
+"""The robot's environment: obstacles in the world, and signed distances from the robot to them.
+
+An :class:`Obstacle` is a coal shape (box, sphere, cylinder, capsule, or a half-space for a
+wall or a floor) at a world placement. :class:`SceneDistances` measures, at a configuration, the
+signed distance [m] from every robot collision object (arm links, tool, base body; not the wheels
+and castors, which touch the floor by design) to every obstacle, with the witness points and the
+gradient of the distance with respect to the tangent state (pinocchio's: base twist in the base
+frame, then the arm joint rates):
+
+    d(q) = signed distance between robot object a (on joint j) and obstacle b,
+    grad d = -n^T J_p(q),   J_p = J_lin - [p - o_j]_x J_ang,
+
+where p is the witness point on the robot object, n the unit normal from the robot object
+towards the obstacle (coal's ``DistanceResult.normal``), and ``J = [J_lin; J_ang]`` the
+LOCAL_WORLD_ALIGNED Jacobian of joint j, whose origin is ``o_j``. It is exact where the closest
+points are unique (the gradient of a signed distance between convex shapes).
+
+Broad phase: a pair is computed exactly only when the robot object's bounding sphere comes
+closer to the obstacle than ``cutoff`` [m] (sphere centre to the obstacle's surface, in closed
+form, minus the radius: a lower bound of the pair's distance); the others are only known to be
+farther apart than that (``inf`` in the distance array).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from .collision_model import robot_collision_model
+from .robot import Robot
+
+__all__ = ["Obstacle", "Scene", "SceneDistances", "PairDistance"]
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A static obstacle.
+
+    Attributes:
+        name: Its name in reports.
+        kind: ``box``, ``sphere``, ``cylinder``, ``capsule`` or ``plane``.
+        size: Box edge lengths (x, y, z); sphere (radius,); cylinder and capsule
+            (radius, length along local z); a plane (): the half-space ``z <= 0`` of its
+            placement (its normal is the local z axis, pointing out of the obstacle) [m].
+        placement: World placement of the shape's centre (a plane: a point on it).
+    """
+
+    name: str
+    kind: str
+    size: tuple[float, ...]
+    placement: pin.SE3
+
+    def shape(self):
+        """The coal shape in its local frame."""
+        s = self.size
+        if self.kind == "box":
+            return coal.Box(*s)
+        if self.kind == "sphere":
+            return coal.Sphere(s[0])
+        if self.kind == "cylinder":
+            return coal.Cylinder(s[0], s[1])
+        if self.kind == "capsule":
+            return coal.Capsule(s[0], s[1])
+        if self.kind == "plane":
+            return coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
+        raise ValueError(f"unknown obstacle kind {self.kind!r}")
+
+
+@dataclass(frozen=True)
+class Scene:
+    """The obstacles of a task (empty: the robot is alone)."""
+
+    obstacles: tuple[Obstacle, ...] = ()
+
+    def __bool__(self) -> bool:
+        return bool(self.obstacles)
+
+
+class PairDistance(tuple):
+    """``(robot_object, obstacle, distance [m], point_on_robot, point_on_obstacle)``."""
+
+
+def _ground_contact_links(robot: Robot) -> set[str]:
+    """Links below the base's own movable joints (wheels, castors): they touch the floor."""
+    root = ET.parse(robot.description_urdf).getroot()
+    return {j.find("child").get("link") for j in root.findall("joint")
+            if j.get("type") != "fixed" and j.find("parent").get("link") == robot.spec.base_frame
+            and j.get("name") not in robot.spec.arm_joints}
+
+
+def _point_to_shape(obstacle: Obstacle, R: np.ndarray, centre: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Signed distance [m] from each point (P, 3) to an obstacle's surface (negative inside)."""
+    local = (points - centre) @ R  # coordinates in the obstacle's frame
+    s = obstacle.size
+    if obstacle.kind == "plane":
+        return local[:, 2]
+    if obstacle.kind == "sphere":
+        return np.linalg.norm(local, axis=1) - s[0]
+    if obstacle.kind == "capsule":
+        axis = np.clip(local[:, 2], -s[1] / 2, s[1] / 2)
+        return np.linalg.norm(local - np.outer(axis, [0.0, 0.0, 1.0]), axis=1) - s[0]
+    if obstacle.kind == "box":
+        excess = np.abs(local) - 0.5 * np.asarray(s)
+    else:  # cylinder: radial and axial excess
+        excess = np.stack([np.hypot(local[:, 0], local[:, 1]) - s[0], np.abs(local[:, 2]) - s[1] / 2], 1)
+    return np.linalg.norm(np.maximum(excess, 0.0), axis=1) + np.minimum(excess.max(axis=1), 0.0)
+
+
+class SceneDistances:
+    """Signed distances and their gradients between the robot and the obstacles of a scene.
+
+    Attributes:
+        robot_objects: Names of the robot's collision objects that are checked.
+        obstacles: The scene's obstacles.
+        cutoff: Broad-phase distance [m]: pairs whose bounding spheres are farther apart are
+            not computed (``inf``).
+    """
+
+    def __init__(self, robot: Robot, scene: Scene, cutoff: float = np.inf):
+        self.model, geom = robot_collision_model(robot)
+        self.data = self.model.createData()
+        skip = _ground_contact_links(robot)
+        self._geom = geom
+        self._objects = [i for i, o in enumerate(geom.geometryObjects)
+                         if self.model.frames[o.parentFrame].name not in skip]
+        self.robot_objects = [geom.geometryObjects[i].name for i in self._objects]
+        self._joint = np.array([geom.geometryObjects[i].parentJoint for i in self._objects])
+        radius = []
+        centre = []
+        for i in self._objects:
+            g = geom.geometryObjects[i].geometry
+            g.computeLocalAABB()
+            radius.append(g.aabb_radius)
+            centre.append(np.array(g.aabb_center))
+        self._radius = np.array(radius)
+        # bounding-sphere centres in their joint's frame, and the joints' placements per query
+        self._centre_in_joint = np.array([geom.geometryObjects[i].placement.act(c)
+                                          for i, c in zip(self._objects, centre)]).reshape(-1, 3)
+        self._joints_used, self._joint_slot = np.unique(self._joint, return_inverse=True)
+        self._object_shapes = [geom.geometryObjects[i].geometry for i in self._objects]
+        self._object_R = np.array([geom.geometryObjects[i].placement.rotation for i in self._objects])
+        self._object_t = np.array([geom.geometryObjects[i].placement.translation for i in self._objects])
+        self._joint_R = np.zeros((len(self._joints_used), 3, 3))
+        self._joint_t = np.zeros((len(self._joints_used), 3))
+        self._centres = np.zeros((len(self._objects), 3))
+        self.obstacles = list(scene.obstacles)
+        self._shapes = [o.shape() for o in self.obstacles]
+        self._tf = [coal.Transform3s(o.placement.rotation, o.placement.translation) for o in self.obstacles]
+        self._obstacle_centre = np.array([o.placement.translation for o in self.obstacles]).reshape(-1, 3)
+        self._obstacle_R = np.array([o.placement.rotation for o in self.obstacles]).reshape(-1, 3, 3)
+        self.cutoff = float(cutoff)
+        self._request = coal.DistanceRequest()
+        self._request.enable_signed_distance = True
+        self._request.gjk_tolerance = 1e-10  # distances exact enough for their gradients
+        self._result = coal.DistanceResult()
+
+    @property
+    def n_pairs(self) -> int:
+        return len(self._objects) * len(self.obstacles)
+
+    def _placements(self, q: np.ndarray) -> None:
+        """Joint placements at q and the robot objects' bounding-sphere centres [m] (world)."""
+        pin.forwardKinematics(self.model, self.data, q)
+        oMi = self.data.oMi
+        for slot, joint in enumerate(self._joints_used):
+            M = oMi[int(joint)]
+            self._joint_R[slot] = M.rotation
+            self._joint_t[slot] = M.translation
+        R = self._joint_R[self._joint_slot]
+        self._centres = np.einsum("nij,nj->ni", R, self._centre_in_joint) + self._joint_t[self._joint_slot]
+
+    def _object_transform(self, a: int):
+        """World placement of robot object a (rotation, translation) from its joint's."""
+        slot = self._joint_slot[a]
+        R_joint = self._joint_R[slot]
+        return R_joint @ self._object_R[a], R_joint @ self._object_t[a] + self._joint_t[slot]
+
+    def _candidates(self):
+        """(object index into _objects, obstacle index) pairs that pass the broad phase: the
+        distance from an object's bounding-sphere centre to the obstacle, minus the sphere's
+        radius, below the cutoff."""
+        pairs = []
+        for b, obstacle in enumerate(self.obstacles):
+            gap = _point_to_shape(obstacle, self._obstacle_R[b], self._obstacle_centre[b],
+                                  self._centres) - self._radius
+            for a in np.flatnonzero(gap < self.cutoff):
+                pairs.append((int(a), b))
+        return pairs
+
+    def _exact(self, a: int, b: int):
+        R, t = self._object_transform(a)
+        result = self._result
+        result.clear()
+        d = coal.distance(self._object_shapes[a], coal.Transform3s(R, t),
+                          self._shapes[b], self._tf[b], self._request, result)
+        if not d > -1e3:  # coal's EPA can fail on deep penetrations (-DBL_MAX): say "deep"
+            centre = self._centres[a]
+            away = self._obstacle_centre[b] - centre
+            normal = away / max(np.linalg.norm(away), 1e-12)
+            return -float(self._radius[a]), centre.copy(), centre.copy(), normal
+        return float(d), np.array(result.getNearestPoint1()), np.array(result.getNearestPoint2()), \
+            np.array(result.normal)
+
+    def distances(self, q: np.ndarray) -> np.ndarray:
+        """(n_objects, n_obstacles) signed distances [m] at q (``inf`` beyond the cutoff)."""
+        self._placements(np.asarray(q, float))
+        out = np.full((len(self._objects), len(self.obstacles)), np.inf)
+        for a, b in self._candidates():
+            out[a, b] = self._exact(a, b)[0]
+        return out
+
+    def closest(self, q: np.ndarray) -> PairDistance | None:
+        """The closest pair at q (None when every pair is beyond the cutoff)."""
+        self._placements(np.asarray(q, float))
+        best = None
+        for a, b in self._candidates():
+            d, p1, p2, _ = self._exact(a, b)
+            if best is None or d < best[2]:
+                best = PairDistance((self.robot_objects[a], self.obstacles[b].name, d, p1, p2))
+        return best
+
+    def distances_and_gradients(self, q: np.ndarray):
+        """Every pair closer than the cutoff at q: ``(distances (P,), gradients (P, nv), pairs)``,
+        the gradient with respect to the tangent state (see the module docstring)."""
+        q = np.asarray(q, float)
+        self._placements(q)
+        close = []
+        for a, b in self._candidates():
+            d, p_robot, _, normal = self._exact(a, b)
+            if d < self.cutoff:
+                close.append((a, b, d, p_robot, normal))
+        if not close:
+            return np.zeros(0), np.zeros((0, self.model.nv)), []
+        pin.computeJointJacobians(self.model, self.data, q)
+        values = np.empty(len(close))
+        grads = np.empty((len(close), self.model.nv))
+        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        for row, (a, b, d, p_robot, normal) in enumerate(close):
+            joint = int(self._joint[a])
+            J = pin.getJointJacobian(self.model, self.data, joint, frame)
+            r = p_robot - self._joint_t[self._joint_slot[a]]
+            values[row] = d
+            grads[row] = np.cross(normal, r) @ J[3:] - normal @ J[:3]  # -n^T (J_lin - [r]x J_ang)
+        return values, grads, [(a, b) for a, b, *_ in close]
