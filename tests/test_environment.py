@@ -90,6 +90,35 @@ def test_signed_distance_gradients_match_finite_differences(robot_name):
     assert penetrating.max() < 5e-3
 
 
+@pytest.mark.parametrize("robot_name", ["mabi_mobile", "ur5_diffdrive", "panda_diffdrive"])
+def test_the_horizon_pass_equals_the_per_node_reference(robot_name):
+    """The vectorised pass over all nodes (batched kinematics, broad phase, point Jacobians
+    from the chain) gives the per-node pinocchio reference's distances (1e-9; penetration depths
+    from coal's EPA to its tolerance, 1e-6) and gradients:
+    1e-9, but where a hull face lies parallel to an obstacle face the witness point is not
+    unique and rounding-level differences in the placements pick another one (the UR5's hulls:
+    up to 1e-5)."""
+    robot = load_robot(robot_name)
+    rng = np.random.default_rng(4)
+    q0 = robot.initial_configuration()
+    Q = np.array([pin.integrate(robot.model, q0, rng.normal(0, 0.3, robot.nv)) for _ in range(21)])
+    distances = SceneDistances(robot, _scene(rng, robot.end_effector_placement(q0).translation), cutoff=0.3)
+    node, d, g = distances.horizon(Q)
+    compared, errors = 0, []
+    for k, q in enumerate(Q):
+        ref_d, ref_g, _ = distances.distances_and_gradients(q)
+        mine = np.flatnonzero(node == k)
+        assert len(mine) == len(ref_d)
+        for value, gradient in zip(ref_d, ref_g):
+            match = [i for i in mine if abs(d[i] - value) < 1e-6]  # EPA: 1e-6
+            assert match
+            errors.append(min(np.abs(g[i] - gradient).max() for i in match))
+            compared += 1
+    errors = np.array(errors)
+    assert compared > 100 and errors.max() < 1e-4 and np.mean(errors < 1e-9) > 0.9
+    assert distances.horizon(Q, gradients=False)[1] == pytest.approx(d, abs=0)
+
+
 def test_the_environment_cost_is_c1_at_activation_and_its_gradient_is_exact():
     robot = load_robot("mabi_mobile")
     rng = np.random.default_rng(3)

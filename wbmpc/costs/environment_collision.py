@@ -11,8 +11,9 @@ with B the relaxed barrier of the paper (eq. 2, threshold ``delta``) and
 convex in h (B lies above its tangent), so it is non-negative and grows as the gap closes.
 The cost at a node is ``weight * sum_ab c_ab``; its gradient ``weight * c'(h) grad d``, its
 Gauss-Newton Hessian ``weight * B''(h) grad d grad d^T`` (grad d from the witness points and
-the joint Jacobians there). Pairs whose bounding spheres are farther apart than ``activation``
-are not computed (the broad phase).
+the joint Jacobians there). All nodes are measured in one pass
+(:meth:`~wbmpc.model.scene.SceneDistances.horizon`); pairs whose bounding sphere stays farther
+than ``activation`` from the obstacle are not computed (the broad phase).
 """
 
 from __future__ import annotations
@@ -66,18 +67,14 @@ class EnvironmentCollision(StateCost):
     def evaluate(self, Q: np.ndarray, kin: NodeKinematics, times: np.ndarray,
                  grad: np.ndarray | None = None, hess: np.ndarray | None = None) -> np.ndarray:
         values = np.zeros(len(Q))
+        derivatives = grad is not None
+        node, d, g = self.distances.horizon(Q, gradients=derivatives)
+        if not len(d):
+            return values
+        c, dc, ddc = self.pair_cost(d - self.margin)
         w = self.weight
-        for k, q in enumerate(Q):
-            if grad is None:
-                d = self.distances.distances(q)
-                d = d[np.isfinite(d)]
-                values[k] = w * self.pair_cost(d - self.margin)[0].sum()
-                continue
-            d, g, _ = self.distances.distances_and_gradients(q)
-            if not len(d):
-                continue
-            c, dc, ddc = self.pair_cost(d - self.margin)
-            values[k] = w * c.sum()
-            grad[k] += w * (dc @ g)
-            hess[k] += w * (g.T * ddc) @ g
+        np.add.at(values, node, w * c)
+        if derivatives:
+            np.add.at(grad, node, (w * dc)[:, None] * g)
+            np.add.at(hess, node, (w * ddc)[:, None, None] * g[:, :, None] * g[:, None, :])
         return values

@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from .collision_model import robot_collision_model
+from .node_kinematics import KinematicChain
 from .robot import Robot
 
 __all__ = ["Obstacle", "Scene", "SceneDistances", "PairDistance"]
@@ -110,6 +111,39 @@ def _point_to_shape(obstacle: Obstacle, R: np.ndarray, centre: np.ndarray, point
     return np.linalg.norm(np.maximum(excess, 0.0), axis=1) + np.minimum(excess.max(axis=1), 0.0)
 
 
+def chain_placements(chain: KinematicChain, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World placements of every joint at every configuration, vectorised over the nodes:
+    ``(oR (K, nj, 3, 3), op (K, nj, 3))`` with ``oMi[j] = oMi[parent] * jointPlacement[j] *
+    exp6(S_j q_j)`` (the reference is pinocchio's ``forwardKinematics``; tested to 1e-12)."""
+    K, nj = len(Q), len(chain.parents)
+    oR = np.zeros((K, nj, 3, 3))
+    op = np.zeros((K, nj, 3))
+    x, y, z, w = Q[:, 3], Q[:, 4], Q[:, 5], Q[:, 6]
+    oR[:, 1] = np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+                         np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+                         np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], 1)
+    op[:, 1] = Q[:, :3]
+    for j in range(2, nj):
+        angle = Q[:, chain.q_index[j]]
+        S = chain.subspace[j]
+        if chain.kind[j] == 4:  # prismatic: translate along S_lin
+            R_joint = np.broadcast_to(np.eye(3), (K, 3, 3))
+            t_joint = angle[:, None] * S[:3]
+        else:  # revolute about the unit axis S_ang (Rodrigues)
+            axis = S[3:]
+            A = pin.skew(axis)
+            c, s_ = np.cos(angle)[:, None, None], np.sin(angle)[:, None, None]
+            R_joint = np.eye(3) + s_ * A + (1 - c) * (A @ A)
+            t_joint = np.zeros((K, 3))
+        P, p = chain.placement_R[j], chain.placement_p[j]
+        parent = chain.parents[j]
+        local_R = P @ R_joint
+        local_p = p + t_joint @ P.T
+        oR[:, j] = oR[:, parent] @ local_R
+        op[:, j] = op[:, parent] + np.einsum("kab,kb->ka", oR[:, parent], local_p)
+    return oR, op
+
+
 class SceneDistances:
     """Signed distances and their gradients between the robot and the obstacles of a scene.
 
@@ -153,6 +187,19 @@ class SceneDistances:
         self._obstacle_centre = np.array([o.placement.translation for o in self.obstacles]).reshape(-1, 3)
         self._obstacle_R = np.array([o.placement.rotation for o in self.obstacles]).reshape(-1, 3, 3)
         self.cutoff = float(cutoff)
+        self._chain = KinematicChain.from_robot(robot)
+        nj = len(self._chain.parents)
+        #: per joint, the arm joints (index >= 2) that move it (itself included)
+        self._movers = []
+        for j in range(nj):
+            movers, i = [], j
+            while i >= 2:
+                movers.append(i)
+                i = self._chain.parents[i]
+            self._movers.append(movers[::-1])
+        self._moved_by = np.zeros((nj, nj), dtype=bool)  # [j, i]: arm joint i moves joint j
+        for j, movers in enumerate(self._movers):
+            self._moved_by[j, movers] = True
         self._request = coal.DistanceRequest()
         self._request.enable_signed_distance = True
         self._request.gjk_tolerance = 1e-10  # distances exact enough for their gradients
@@ -246,3 +293,62 @@ class SceneDistances:
             values[row] = d
             grads[row] = np.cross(normal, r) @ J[3:] - normal @ J[:3]  # -n^T (J_lin - [r]x J_ang)
         return values, grads, [(a, b) for a, b, *_ in close]
+
+    def horizon(self, Q: np.ndarray, gradients: bool = True):
+        """Every pair closer than the cutoff at every configuration of Q (K, nq), in one pass:
+        ``(node (P,), distance (P,), gradient (P, nv) or None)``. The joint placements of all
+        nodes come from one vectorised kinematics pass (:func:`chain_placements`), the broad
+        phase is vectorised over nodes and objects, and the exact distances and the point
+        Jacobians (base columns ``[R_b, -[p - o_b]x R_b]``, arm joint i ``a_i x (p - o_i)``)
+        are computed only for the pairs that pass."""
+        Q = np.asarray(Q, float)
+        K, nv = len(Q), self.model.nv
+        oR, op = chain_placements(self._chain, Q)
+        joint = self._joint
+        centres = np.einsum("knab,nb->kna", oR[:, joint], self._centre_in_joint) + op[:, joint]
+        found = []
+        for b, obstacle in enumerate(self.obstacles):
+            gap = _point_to_shape(obstacle, self._obstacle_R[b], self._obstacle_centre[b],
+                                  centres.reshape(-1, 3)).reshape(K, -1) - self._radius
+            for k, a in zip(*np.nonzero(gap < self.cutoff)):
+                found.append((int(k), int(a), b))
+        nodes, values, objects, normals, points = [], [], [], [], []
+        request, result = self._request, self._result
+        for k, a, b in found:
+            j = int(joint[a])
+            R = oR[k, j] @ self._object_R[a]
+            t = oR[k, j] @ self._object_t[a] + op[k, j]
+            result.clear()
+            d = coal.distance(self._object_shapes[a], coal.Transform3s(R, t), self._shapes[b],
+                              self._tf[b], request, result)
+            if not d > -1e3 or d >= self.cutoff:  # (coal's EPA can fail on deep penetrations)
+                continue
+            nodes.append(k)
+            values.append(d)
+            if gradients:
+                objects.append(a)
+                normals.append(np.array(result.normal))  # copies: result is reused
+                points.append(np.array(result.getNearestPoint1()))
+        node = np.array(nodes, dtype=int)
+        if not gradients:
+            return node, np.array(values), None
+        if not nodes:
+            return node, np.zeros(0), np.zeros((0, nv))
+        n, p = np.array(normals), np.array(points)
+        pair_joint = joint[np.array(objects)]
+        grad = np.zeros((len(nodes), nv))
+        Rb, ob = oR[node, 1], op[node, 1]
+        grad[:, :3] = -np.einsum("pa,pab->pb", n, Rb)  # base linear velocity (base frame)
+        grad[:, 3:6] = -np.cross(np.einsum("pba,pb->pa", Rb, p - ob), np.einsum("pba,pb->pa", Rb, n))
+        chain = self._chain
+        for i in range(2, len(chain.parents)):
+            moved = self._moved_by[pair_joint, i]
+            if not moved.any():
+                continue
+            k, S = node[moved], chain.subspace[i]
+            if chain.kind[i] == 4:  # prismatic: the point moves along the joint's axis
+                velocity = oR[k, i] @ S[:3]
+            else:  # revolute: a_i x (p - o_i)
+                velocity = np.cross(oR[k, i] @ S[3:], p[moved] - op[k, i])
+            grad[moved, chain.v_index[i]] = -np.einsum("pa,pa->p", n[moved], velocity)
+        return node, np.array(values), grad
