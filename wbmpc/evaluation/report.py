@@ -63,6 +63,16 @@ def _goal_markdown(table: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
+def _environment_markdown(table: pd.DataFrame) -> str:
+    lines = ["| trajectory | solver | seed | closest approach [mm] | closest pair | checks in contact | status |",
+             "|---|---|---|---:|---|---:|---|"]
+    for _, r in table.iterrows():
+        lines.append(f"| {r['trajectory']} | {r['solver']} | {r['seed']} | "
+                     f"{_fmt(r['min_env_clearance_m'], 1e3, 1)} | {r['closest_env_pair']} | "
+                     f"{int(r['env_collision_steps'])} | {r['status']} |")
+    return "\n".join(lines)
+
+
 def _timing_markdown(records: list[dict]) -> str:
     lines = ["| solver | trials | MPC step median [ms] | MPC step p95 [ms] | QP median [ms] | QP failures |",
              "|---|---:|---:|---:|---:|---:|"]
@@ -158,6 +168,14 @@ def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failure
             out += ["Scored (the final pose is taken at the end of the trajectory, after the hold):",
                     "", scored, ""]
         out += _views_markdown(views or {}, name)
+        if "min_env_clearance_m" in rows:
+            scene = rows[rows["min_env_clearance_m"].notna()]
+            if len(scene):
+                out += [f"### Obstacles: {name}", "",
+                        "Smallest signed distance between the robot (arm links, tool, base body) "
+                        "and any obstacle over the trial (negative: penetration), the pair that "
+                        "came closest, and the policy steps in contact.", "",
+                        _environment_markdown(scene), ""]
         if "goal_success" in rows:
             goals = rows[rows["goal_pos_axis_m"].notna()] if "goal_pos_axis_m" in rows else rows[:0]
             if len(goals):
