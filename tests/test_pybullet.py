@@ -268,10 +268,16 @@ OVER_BASE = {
 def test_base_collision_cost_keeps_the_arm_off_the_base(tmp_path):
     """A reference that dives down the base's front face (the end effector to 7 mm above the
     ground at x = 0.4 m, the base held still): without the cost the wrists and forearm hit the
-    base (coal: -4 cm, status collision, exit 3, flagged in the report); with it, 5 cm of
-    clearance."""
+    base (coal: -4 cm, status collision, exit 3, flagged in the report); at the paper's weight
+    (1e-3) with the base-collision cost's own delta of 1e-4 (the authors' value for base
+    avoidance) the arm stays clear (1.4 mm here). With the joint limits' delta = 0.1 the same
+    weight still lets the arm 2 cm into the base."""
     off = dict(OVER_BASE, weights={**OVER_BASE["weights"], "base_collision": 0.0})
-    on = dict(OVER_BASE, weights={**OVER_BASE["weights"], "base_collision": 0.1})
+    on = dict(OVER_BASE, weights={**OVER_BASE["weights"], "base_collision": 1e-3},
+              base_collision={"delta": 1e-4})
+    shared_delta = ExperimentConfig.model_validate(dict(on, base_collision={}))
+    loose = run_trial(shared_delta, shared_delta.trajectories[0], "riccati")
+    assert loose.status == "collision" and loose.extra_metrics["min_arm_base_clearance_m"] < -0.01
     for data, name in ((off, "off.yaml"), (on, "on.yaml")):
         (tmp_path / name).write_text(yaml.safe_dump(data))
     result = CliRunner().invoke(main, ["evaluate", str(tmp_path / "off.yaml"), "--out",
@@ -288,7 +294,7 @@ def test_base_collision_cost_keeps_the_arm_off_the_base(tmp_path):
     assert result.exit_code == 0, result.output
     row = pd.read_csv(tmp_path / "on" / "table1.csv").iloc[0]
     assert row["status"] == "ok" and row["collision_steps"] == 0 and row["min_clearance_m"] > 0
-    assert row["min_arm_base_clearance_m"] > 0.02
+    assert row["min_arm_base_clearance_m"] > 0
 
 
 def test_gui_is_refused_without_a_display(tmp_path, monkeypatch):

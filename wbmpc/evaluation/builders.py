@@ -160,8 +160,9 @@ def _joint_position(c: CostContext) -> StateCost | None:
 
 def _base_collision(c: CostContext) -> StateCost:
     spec, settings = c.robot.spec.base, c.config.base_collision
+    barrier = c.barrier if settings.delta is None else RelaxedBarrier(settings.delta)
     return BaseCollision(c.config.weights.base_collision, spec.footprint, settings.reach or spec.reach,
-                         c.barrier, margin=settings.margin, sigma=settings.sigma)
+                         barrier, margin=settings.margin, sigma=settings.sigma)
 
 
 def _input(c: CostContext) -> InputCost:

@@ -125,6 +125,10 @@ class BaseCollisionConfig(StrictModel):
     margin: float = Field(0.05, ge=0, description="clearance added to the footprint [m]")
     sigma: PositiveFloat = Field(10.0, description="scale of the constraint functions")
     reach: PositiveFloat | None = Field(None, description="override of the robot's reach [m]")
+    delta: PositiveFloat | None = Field(
+        None, description="relaxed-barrier threshold of this cost (default: barrier.delta; the "
+                          "paper's delta = 0.1 is for the joint limits, the authors' code uses "
+                          "1e-4 for base avoidance)")
 
 
 class SimulationConfig(StrictModel):
@@ -455,9 +459,12 @@ def config_hash(config: ExperimentConfig) -> str:
 
 
 def canonical_dump(config: ExperimentConfig) -> dict:
-    """The config as JSON data for hashing: optional sections that are absent (``environment``)
-    are left out, so that a config without them hashes as it did before they existed."""
+    """The config as JSON data for hashing: optional keys that are not set (``environment``,
+    ``base_collision.delta``) are left out, so that a config without them hashes as it did
+    before they existed."""
     data = config.model_dump(mode="json")
     if data.get("environment") is None:
         data.pop("environment", None)
+    if data["base_collision"].get("delta") is None:
+        data["base_collision"].pop("delta", None)
     return data
