@@ -44,9 +44,8 @@ import pinocchio as pin
 from ..model.robot import Robot
 from ..model.scene import Scene
 from ..model.urdf_assembly import assemble_urdf
-from .estimator import PROFILES, StateEstimator
-from .physical_robot import castor_joints, joint_efforts, standing_configuration
-from .plant import PlantSample, period_us
+from .estimator import StateEstimator
+from .physical_robot import SteppedPhysicsPlant, castor_joints, joint_efforts
 
 __all__ = ["MuJoCoPlant", "build_mujoco_model", "MUJOCO_MISSING"]
 
@@ -181,7 +180,7 @@ def _effective_inertia(mujoco, model, data) -> np.ndarray:
     return 1.0 / np.diag(np.linalg.inv(full))
 
 
-class MuJoCoPlant:
+class MuJoCoPlant(SteppedPhysicsPlant):
     """The robot in MuJoCo at a fixed physics rate (the Plant protocol).
 
     Attributes:
@@ -200,17 +199,8 @@ class MuJoCoPlant:
                  estimator: StateEstimator | None = None, settle_time: float = 1.0,
                  servo_bandwidth: float = 300.0):
         mujoco = _import_mujoco()
-        if robot.spec.base.wheel_joints is None:
-            raise WbmpcError(f"robot {robot.spec.name!r} names no wheel_joints; the MuJoCo "
-                             "plant drives the base through its wheels")
+        self._init_stepping(robot, physics_hz, estimator, settle_time, "MuJoCo")
         self._mj = mujoco
-        self.robot = robot
-        self.step_us = period_us(physics_hz, "simulation.physics_hz")
-        self.physics_dt = 1.0 / physics_hz
-        self.time_us = 0
-        self.settle_time = float(settle_time)
-        self.estimator = estimator or StateEstimator(PROFILES["ideal"], 0, self.physics_dt, robot.n_arm)
-        self._last_measurement: np.ndarray | None = None
         self._spec = build_mujoco_spec(robot, physics_hz, suspension_stiffness, suspension_damping,
                                        wheel_friction, arm_effort_scale)
         self.model = self._spec.compile()
@@ -235,34 +225,6 @@ class MuJoCoPlant:
         self._rate = np.zeros(len(servoed))     # commanded joint rates [rad/s]
         self._target = np.zeros(len(servoed))   # integrated position targets [rad]
         self._state: np.ndarray | None = None
-
-    # ------------------------------------------------------------------ the Plant protocol
-    def reset(self, q: np.ndarray) -> np.ndarray:
-        """Stand the robot on its wheels at q's planar pose and arm configuration, hold it still
-        for ``settle_time`` [s] (the suspension settles), and start the clock: returns the true
-        state at time 0."""
-        self.place(standing_configuration(self.robot, q))
-        self.command(np.zeros(self.robot.nu))
-        for _ in range(int(round(self.settle_time / self.physics_dt))):
-            self.step()
-        self.time_us = 0
-        x0 = self.true_state()
-        self.estimator.observe(x0)
-        return x0
-
-    def advance_to(self, t_us: int) -> None:
-        while self.time_us < t_us:
-            self.step()
-            self.time_us += self.step_us
-            self.estimator.observe(self.true_state())
-
-    def measured_state(self) -> np.ndarray:
-        self._last_measurement = self.estimator.estimate()
-        return self._last_measurement
-
-    def sample(self, t: float) -> PlantSample:
-        """The state and last measurement at the current physics step, stamped with its time."""
-        return PlantSample(self.time_us * 1e-6, self.true_state(), self._last_measurement)
 
     # ------------------------------------------------------------------ state
     def place(self, q: np.ndarray) -> None:

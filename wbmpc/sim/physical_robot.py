@@ -1,5 +1,6 @@
-"""What the physics plants (PyBullet, MuJoCo) read from a robot's URDF beyond the MPC's model:
-its castors, the efforts of its joints, and how it stands on its wheels."""
+"""What the physics plants (PyBullet, MuJoCo) share: what they read from a robot's URDF beyond
+the MPC's model (its castors, the efforts of its joints, how it stands on its wheels) and the
+stepping of the Plant protocol (:class:`SteppedPhysicsPlant`)."""
 
 from __future__ import annotations
 
@@ -10,8 +11,10 @@ import pinocchio as pin
 
 from ..errors import WbmpcError
 from ..model.robot import Robot
+from .estimator import PROFILES, StateEstimator
+from .plant import PlantSample, period_us
 
-__all__ = ["castor_joints", "joint_efforts", "standing_configuration"]
+__all__ = ["castor_joints", "joint_efforts", "standing_configuration", "SteppedPhysicsPlant"]
 
 
 def _joints(robot: Robot) -> list[ET.Element]:
@@ -54,3 +57,54 @@ def standing_configuration(robot: Robot, q: np.ndarray) -> np.ndarray:
     wheel_z = robot.frame_placement(q_start, wheel).translation[2] - q_start[2]
     q_start[2] = robot.spec.base.wheel_radius - wheel_z
     return q_start
+
+
+class SteppedPhysicsPlant:
+    """What the physics plants share: standing the robot up and settling it, stepping whole
+    physics steps while the estimator observes every one, and sampling at the steps.
+
+    A subclass calls :meth:`_init_stepping` first and provides ``place(q)``, ``command(u)``,
+    ``step()`` and ``true_state()``.
+    """
+
+    def _init_stepping(self, robot: Robot, physics_hz: float, estimator, settle_time: float,
+                       engine: str) -> None:
+        """The clock [µs], the estimator (default: exact) and the checks every engine needs."""
+        if robot.spec.base.wheel_joints is None:
+            raise WbmpcError(f"robot {robot.spec.name!r} names no wheel_joints; the {engine} "
+                             "plant drives the base through its wheels")
+        self.robot = robot
+        self.step_us = period_us(physics_hz, "simulation.physics_hz")
+        self.physics_dt = 1.0 / physics_hz
+        self.time_us = 0
+        self.settle_time = float(settle_time)
+        self.estimator = estimator or StateEstimator(PROFILES["ideal"], 0, self.physics_dt, robot.n_arm)
+        self._last_measurement: np.ndarray | None = None
+
+    def reset(self, q: np.ndarray) -> np.ndarray:
+        """Stand the robot on its wheels at q's planar pose and arm configuration, hold it still
+        for ``settle_time`` [s] (the suspension settles), and start the clock: returns the true
+        state at time 0."""
+        self.place(standing_configuration(self.robot, q))
+        self.command(np.zeros(self.robot.nu))
+        for _ in range(int(round(self.settle_time / self.physics_dt))):
+            self.step()
+        self.time_us = 0
+        x0 = self.true_state()
+        self.estimator.observe(x0)
+        return x0
+
+    def advance_to(self, t_us: int) -> None:
+        while self.time_us < t_us:
+            self.step()
+            self.time_us += self.step_us
+            self.estimator.observe(self.true_state())
+
+    def measured_state(self) -> np.ndarray:
+        self._last_measurement = self.estimator.estimate()
+        return self._last_measurement
+
+    def sample(self, t: float) -> PlantSample:
+        """The state and last measurement at the current physics step (a physics engine has no
+        motion between its steps), stamped with the current time."""
+        return PlantSample(self.time_us * 1e-6, self.true_state(), self._last_measurement)

@@ -32,9 +32,8 @@ import pybullet
 from ..errors import WbmpcError
 from ..model.robot import Robot
 from ..model.scene import Scene
-from .estimator import PROFILES, StateEstimator
-from .physical_robot import castor_joints, standing_configuration
-from .plant import PlantSample, period_us
+from .estimator import StateEstimator
+from .physical_robot import SteppedPhysicsPlant, castor_joints
 
 __all__ = ["PyBulletPlant", "gui_available"]
 
@@ -44,7 +43,7 @@ def gui_available() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-class PyBulletPlant:
+class PyBulletPlant(SteppedPhysicsPlant):
     """The robot in PyBullet at a fixed physics rate.
 
     Attributes:
@@ -66,16 +65,7 @@ class PyBulletPlant:
         if gui and not gui_available():
             raise WbmpcError("--gui needs a display (DISPLAY is not set); PyBullet's GUI would "
                              "end the process. Run without --gui (DIRECT mode).")
-        if robot.spec.base.wheel_joints is None:
-            raise WbmpcError(f"robot {robot.spec.name!r} names no wheel_joints; the PyBullet "
-                             "plant drives the base through its wheels")
-        self.robot = robot
-        self.step_us = period_us(physics_hz, "simulation.physics_hz")
-        self.physics_dt = 1.0 / physics_hz
-        self.time_us = 0
-        self.settle_time = float(settle_time)
-        self.estimator = estimator or StateEstimator(PROFILES["ideal"], 0, self.physics_dt, robot.n_arm)
-        self._last_measurement: np.ndarray | None = None
+        self._init_stepping(robot, physics_hz, estimator, settle_time, "PyBullet")
         self.client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         c = self.client
         pybullet.resetSimulation(physicsClientId=c)
@@ -147,35 +137,6 @@ class PyBulletPlant:
         self._wheel_target = np.zeros(2)
         #: the scene's obstacles by name: PyBullet body ids (see set_scene)
         self.obstacles: dict[str, int] = {}
-
-    # ------------------------------------------------------------------ the Plant protocol
-    def reset(self, q: np.ndarray) -> np.ndarray:
-        """Stand the robot on its wheels at q's planar pose and arm configuration, hold it still
-        for ``settle_time`` [s] (the suspension settles), and start the clock: returns the true
-        state at time 0."""
-        self.place(standing_configuration(self.robot, q))
-        self.command(np.zeros(self.robot.nu))
-        for _ in range(int(round(self.settle_time / self.physics_dt))):
-            self.step()
-        self.time_us = 0
-        x0 = self.true_state()
-        self.estimator.observe(x0)
-        return x0
-
-    def advance_to(self, t_us: int) -> None:
-        while self.time_us < t_us:
-            self.step()
-            self.time_us += self.step_us
-            self.estimator.observe(self.true_state())
-
-    def measured_state(self) -> np.ndarray:
-        self._last_measurement = self.estimator.estimate()
-        return self._last_measurement
-
-    def sample(self, t: float) -> PlantSample:
-        """The state and last measurement at the current physics step (PyBullet has no motion
-        between steps), stamped with the current time."""
-        return PlantSample(self.time_us * 1e-6, self.true_state(), self._last_measurement)
 
     # ------------------------------------------------------------------ state
     def place(self, q: np.ndarray) -> None:
