@@ -1,5 +1,7 @@
 """Small helpers shared by the tests."""
 
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 
@@ -19,3 +21,24 @@ def assert_close_relative(actual, expected, rtol=1e-6, what=""):
     scale = max(1.0, float(np.abs(expected).max(initial=0.0)))
     err = float(np.abs(actual - expected).max(initial=0.0)) / scale
     assert err <= rtol, f"{what}: relative error {err:.3g} > {rtol:g}"
+
+
+def box_stl(path: Path, half=(0.05, 0.05, 0.12)) -> None:
+    """An ASCII STL of a box centred at the origin (12 outward-facing triangles)."""
+    hx, hy, hz = half
+    corners = np.array([[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    lines = ["solid box"]
+    for a, b, c, d in faces:
+        for tri in ((a, b, c), (a, c, d)):
+            p = corners[list(tri)]
+            n = np.cross(p[1] - p[0], p[2] - p[0])
+            if np.dot(n, p.mean(0)) < 0:
+                p, n = p[::-1], -n
+            n = n / np.linalg.norm(n)
+            lines += [f"facet normal {n[0]} {n[1]} {n[2]}", " outer loop"]
+            lines += [f"  vertex {v[0]} {v[1]} {v[2]}" for v in p]
+            lines += [" endloop", "endfacet"]
+    lines.append("endsolid box")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines) + "\n")

@@ -19,6 +19,8 @@ from wbmpc.evaluation.trial import run_trial
 from wbmpc.model.robot import load_robot
 from wbmpc.model.scene import Obstacle, Scene, SceneDistances, _point_to_shape
 
+from helpers import box_stl
+
 ROOT = Path(__file__).resolve().parents[1]
 KINDS = [("box", (0.4, 0.6, 0.2)), ("sphere", (0.3,)), ("cylinder", (0.2, 1.0)),
          ("capsule", (0.15, 0.8)), ("plane", ())]
@@ -189,11 +191,47 @@ def test_an_obstacle_overlapping_the_robot_at_the_start_is_refused(tmp_path):
     assert "'ok'" not in result.stderr
 
 
+def test_a_mesh_obstacle_is_its_convex_hull_everywhere(tmp_path):
+    """A box written as an STL (in mm, scale 0.001) measures as the box primitive: same
+    distances and gradients at random configurations."""
+    stl = tmp_path / "block.stl"
+    box_stl(stl, half=(200.0, 300.0, 100.0))  # mm
+    robot = load_robot("mabi_mobile")
+    q0 = robot.initial_configuration()
+    centre = robot.end_effector_placement(q0).translation + [0.0, -0.6, 0.2]
+    placement = pin.SE3(pin.rpy.rpyToMatrix(0.1, 0.2, 0.3), centre)
+    mesh = SceneDistances(robot, Scene((Obstacle("m", "mesh", (), placement, str(stl), (1e-3,) * 3),)), 1.0)
+    box = SceneDistances(robot, Scene((Obstacle("b", "box", (0.4, 0.6, 0.2), placement),)), 1.0)
+    rng = np.random.default_rng(5)
+    Q = np.array([pin.integrate(robot.model, q0, rng.normal(0, 0.3, robot.nv)) for _ in range(10)])
+    node_m, d_m, g_m = mesh.horizon(Q)
+    node_b, d_b, g_b = box.horizon(Q)
+    np.testing.assert_array_equal(node_m, node_b)
+    np.testing.assert_allclose(d_m, d_b, atol=1e-6)
+    separated = d_b > 0
+    assert separated.sum() > 20
+    np.testing.assert_allclose(g_m[separated], g_b[separated], atol=1e-4)
+
+
+def test_a_missing_or_unreadable_mesh_is_exit_2(tmp_path):
+    (tmp_path / "junk.stl").write_text("not a mesh\n")
+    result, path = _validate(tmp_path, {"obstacles": [
+        {"name": "gone", "shape": "mesh", "file": "missing.stl", "position": [1, 0, 0]},
+        {"name": "junk", "shape": "mesh", "file": "junk.stl", "position": [1, 0, 0]},
+        {"name": "nofile", "shape": "mesh", "position": [1, 0, 0]}]})
+    assert result.returncode == 2
+    assert f"environment.obstacles.0: mesh file not found: {tmp_path / 'missing.stl'}" in result.stderr
+    assert f"environment.obstacles.1: cannot read the mesh {tmp_path / 'junk.stl'}" in result.stderr
+    assert "environment.obstacles.2: a mesh obstacle needs a file" in result.stderr
+
+
 # ----------------------------------------------------------------------------- plants
+@pytest.mark.parametrize("shape", ["box", "mesh"])
 @pytest.mark.parametrize("sim", ["pybullet", "mujoco"])
-def test_obstacles_are_bodies_in_the_physics_plants(sim):
-    """A box 0.5 m ahead of the base's front: driven at it for 4 s, the base stops at the box
-    (contact is the engine's) instead of passing through it."""
+def test_obstacles_are_bodies_in_the_physics_plants(sim, shape, tmp_path):
+    """A block 0.5 m ahead of the base's front (a box, or the same box as an STL mesh): driven
+    at it for 4 s, the base stops at the block (contact is the engine's) instead of passing
+    through it."""
     if sim == "mujoco":
         pytest.importorskip("mujoco") if os.environ.get("WBMPC_REQUIRE_MUJOCO") != "1" else None
         from wbmpc.sim.mujoco_plant import MuJoCoPlant as Plant
@@ -203,7 +241,12 @@ def test_obstacles_are_bodies_in_the_physics_plants(sim):
     plant = Plant(robot, arm_effort_scale=2.0, settle_time=0.3)
     x0 = plant.reset(robot.initial_configuration()).copy()
     front = x0[0] + robot.spec.base.footprint[0] / 2
-    box = Obstacle("block", "box", (0.2, 1.5, 0.6), pin.SE3(np.eye(3), np.array([front + 0.6, 0, 0.3])))
+    placement = pin.SE3(np.eye(3), np.array([front + 0.6, 0, 0.3]))
+    if shape == "box":
+        box = Obstacle("block", "box", (0.2, 1.5, 0.6), placement)
+    else:
+        box_stl(tmp_path / "block.stl", half=(0.1, 0.75, 0.3))
+        box = Obstacle("block", "mesh", (), placement, str(tmp_path / "block.stl"))
     plant.set_scene(Scene((box,)))
     u = np.zeros(robot.nu)
     u[0] = 0.3

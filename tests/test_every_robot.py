@@ -22,7 +22,7 @@ from wbmpc.sim.collision_checker import CollisionChecker
 from wbmpc.sim.physical_robot import castor_joints
 from wbmpc.sim.pybullet_plant import PyBulletPlant, check_castor_damping
 
-from helpers import random_configuration
+from helpers import box_stl as _box_stl, random_configuration
 
 ROBOTS = bundled_robot_names()
 ROOT = Path(__file__).resolve().parents[1]
@@ -128,27 +128,6 @@ def test_an_unstable_castor_damper_is_refused_with_what_would_work(mabi):
 
 
 # ----------------------------------------------------------------------------- package:// meshes
-def _box_stl(path: Path, half=(0.05, 0.05, 0.12)) -> None:
-    """An ASCII STL of a box centred at the origin (12 outward-facing triangles)."""
-    hx, hy, hz = half
-    corners = np.array([[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    lines = ["solid box"]
-    for a, b, c, d in faces:
-        for tri in ((a, b, c), (a, c, d)):
-            p = corners[list(tri)]
-            n = np.cross(p[1] - p[0], p[2] - p[0])
-            if np.dot(n, p.mean(0)) < 0:
-                p, n = p[::-1], -n
-            n = n / np.linalg.norm(n)
-            lines += [f"facet normal {n[0]} {n[1]} {n[2]}", " outer loop"]
-            lines += [f"  vertex {v[0]} {v[1]} {v[2]}" for v in p]
-            lines += [" endloop", "endfacet"]
-    lines.append("endsolid box")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines) + "\n")
-
-
 @pytest.fixture()
 def package_robot(tmp_path):
     """The MabiMobile with its forearm's collision cylinder replaced by a mesh named

@@ -370,7 +370,7 @@ def build_scene(config: ExperimentConfig, robot: Robot, x0: np.ndarray) -> Scene
             placement = pin.SE3(heading @ R, origin + heading @ np.asarray(o.position, float))
         else:
             placement = pin.SE3(R, np.asarray(o.position, float) + [0.0, 0.0, floor])
-        obstacles.append(Obstacle(o.name, o.shape, tuple(o.size), placement))
+        obstacles.append(Obstacle(o.name, o.shape, tuple(o.size), placement, o.file, tuple(o.scale)))
     return Scene(tuple(obstacles))
 
 

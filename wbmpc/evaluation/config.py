@@ -346,13 +346,16 @@ class RegressionConfig(StrictModel):
 
 #: Size values per obstacle shape (what ``size`` holds, in metres).
 OBSTACLE_SIZES = {"box": ("x", "y", "z"), "sphere": ("radius",), "cylinder": ("radius", "length"),
-                  "capsule": ("radius", "length"), "plane": ()}
+                  "capsule": ("radius", "length"), "plane": (), "mesh": ()}
 
 
 class ObstacleConfig(StrictModel):
     """A static obstacle: a shape at a pose.
 
-    ``frame: world``: x, y in the world frame, z above the floor the wheels stand on;
+    A ``mesh`` (a file coal reads, ``scale`` per axis) is used as its convex hull everywhere —
+    in the cost, the checks and the engines (coal gives raw meshes no penetration depth, so a
+    barrier on one would have no gradient in contact; a concave mesh is thus a conservative
+    obstacle). ``frame: world``: x, y in the world frame, z above the floor the wheels stand on;
     ``relative``: offsets from the initial end-effector position along the initial base heading
     axes (x forward, y left, z up), as for trajectories. A ``plane`` is the half-space below its
     local x-y plane (its local z axis is the outward normal): ``rpy: [0, -1.5708, 0]`` makes a
@@ -360,7 +363,11 @@ class ObstacleConfig(StrictModel):
     """
 
     name: str = Field(min_length=1)
-    shape: Literal["box", "sphere", "cylinder", "capsule", "plane"]
+    shape: Literal["box", "sphere", "cylinder", "capsule", "plane", "mesh"]
+    file: str | None = Field(None, description="mesh: the mesh file (STL, OBJ, DAE, PLY; "
+                                               "relative to the config's folder)")
+    scale: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = Field(
+        (1.0, 1.0, 1.0), description="mesh: scale per axis (e.g. 0.001 for a CAD file in mm)")
     size: tuple[PositiveFloat, ...] = Field(
         (), max_length=3, description="box: x y z edges; sphere: radius; cylinder, capsule: "
                                       "radius, length (local z); plane: none [m]")
@@ -374,6 +381,14 @@ class ObstacleConfig(StrictModel):
         if len(self.size) != len(names):
             want = f"[{', '.join(names)}]" if names else "no size"
             raise ValueError(f"a {self.shape} takes size {want}, got {list(self.size)}")
+        if self.shape == "mesh":
+            if not self.file:
+                raise ValueError("a mesh obstacle needs a file")
+            from ..model.scene import load_mesh_hull
+
+            load_mesh_hull(self.file, self.scale)  # raises ValueError naming the file
+        elif self.file is not None:
+            raise ValueError(f"file is for mesh obstacles; a {self.shape} has none")
         return self
 
 

@@ -142,6 +142,12 @@ def trial_hash(config: ExperimentConfig, trajectory: str) -> str:
                 t["path"] = {"sha256": hashlib.sha256(Path(t["path"]["file"]).read_bytes()).hexdigest()}
             except OSError:
                 pass  # unreadable now: keyed by its name (the trial itself reports the problem)
+    for obstacle in (data.get("environment") or {}).get("obstacles", []):
+        if obstacle.get("file"):  # a mesh: keyed by its content, like a poses file
+            try:
+                obstacle["file"] = hashlib.sha256(Path(obstacle["file"]).read_bytes()).hexdigest()
+            except OSError:
+                pass
     blob = json.dumps(data, sort_keys=True).encode()
     return hashlib.sha256(blob).hexdigest()[:12]
 

@@ -125,8 +125,8 @@ def _location(path: Path, positions: dict, loc: tuple, mappings: frozenset = fro
 
 
 def _resolve_paths(raw: dict, folder: Path) -> dict:
-    """Relative file paths of the config (a robot given as a path, a trajectory's poses file)
-    against its folder."""
+    """Relative file paths of the config (a robot given as a path, a trajectory's poses file,
+    an obstacle's mesh file) against its folder."""
     robot = raw.get("robot")
     if isinstance(robot, str) and (robot.endswith((".yaml", ".yml")) or "/" in robot):
         candidate = Path(robot)
@@ -142,6 +142,15 @@ def _resolve_paths(raw: dict, folder: Path) -> dict:
                 item = dict(item, path=dict(path, file=str((folder / path["file"]).resolve())))
             resolved.append(item)
         raw = dict(raw, trajectories=resolved)
+    environment = raw.get("environment")
+    if isinstance(environment, dict) and isinstance(environment.get("obstacles"), list):
+        obstacles = []
+        for item in environment["obstacles"]:
+            if isinstance(item, dict) and isinstance(item.get("file"), str) and item["file"] \
+                    and not Path(item["file"]).is_absolute():
+                item = dict(item, file=str((folder / item["file"]).resolve()))
+            obstacles.append(item)
+        raw = dict(raw, environment=dict(environment, obstacles=obstacles))
     return raw
 
 

@@ -37,23 +37,47 @@ from .robot import Robot
 __all__ = ["Obstacle", "Scene", "SceneDistances", "PairDistance"]
 
 
+def load_mesh_hull(file: str, scale=(1.0, 1.0, 1.0)):
+    """The convex hull (coal ``ConvexBase``) of a mesh file, scaled per axis.
+
+    Raises:
+        ValueError: the file is missing or coal cannot read it (the message names it).
+    """
+    from pathlib import Path
+
+    if not Path(file).is_file():
+        raise ValueError(f"mesh file not found: {file}")
+    try:
+        mesh = coal.MeshLoader().load(str(file), np.asarray(scale, dtype=float))
+        mesh.buildConvexHull(True, "Qt")
+    except Exception as err:  # coal raises RuntimeError / ValueError with assimp's message
+        raise ValueError(f"cannot read the mesh {file}: {str(err).splitlines()[-1]}") from err
+    if mesh.convex is None or mesh.convex.num_points < 4:
+        raise ValueError(f"the mesh {file} has no volume (fewer than 4 hull points)")
+    return mesh.convex
+
+
 @dataclass(frozen=True)
 class Obstacle:
     """A static obstacle.
 
     Attributes:
         name: Its name in reports.
-        kind: ``box``, ``sphere``, ``cylinder``, ``capsule`` or ``plane``.
+        kind: ``box``, ``sphere``, ``cylinder``, ``capsule``, ``plane`` or ``mesh``.
         size: Box edge lengths (x, y, z); sphere (radius,); cylinder and capsule
             (radius, length along local z); a plane (): the half-space ``z <= 0`` of its
             placement (its normal is the local z axis, pointing out of the obstacle) [m].
-        placement: World placement of the shape's centre (a plane: a point on it).
+        placement: World placement of the shape's centre (a plane: a point on it; a mesh: the
+            origin of its file's coordinates).
+        file, scale: A mesh's file and per-axis scale (used as its convex hull).
     """
 
     name: str
     kind: str
     size: tuple[float, ...]
     placement: pin.SE3
+    file: str | None = None
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
     def shape(self):
         """The coal shape in its local frame."""
@@ -68,6 +92,8 @@ class Obstacle:
             return coal.Capsule(s[0], s[1])
         if self.kind == "plane":
             return coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
+        if self.kind == "mesh":
+            return load_mesh_hull(self.file, self.scale)
         raise ValueError(f"unknown obstacle kind {self.kind!r}")
 
 
@@ -93,14 +119,31 @@ def _ground_contact_links(robot: Robot) -> set[str]:
             and j.get("name") not in robot.spec.arm_joints}
 
 
+_MESH_BOUNDS: dict = {}
+
+
+def _mesh_bounds(obstacle: Obstacle):
+    """(centre (3,), radius) of a mesh obstacle's bounding sphere in its frame (cached)."""
+    key = (obstacle.file, tuple(obstacle.scale))
+    if key not in _MESH_BOUNDS:
+        hull = load_mesh_hull(obstacle.file, obstacle.scale)
+        hull.computeLocalAABB()
+        _MESH_BOUNDS[key] = (np.array(hull.aabb_center), float(hull.aabb_radius))
+    return _MESH_BOUNDS[key]
+
+
 def _point_to_shape(obstacle: Obstacle, R: np.ndarray, centre: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Signed distance [m] from each point (P, 3) to an obstacle's surface (negative inside)."""
+    """Signed distance [m] from each point (P, 3) to an obstacle's surface (negative inside); for
+    a mesh, to its bounding sphere (a lower bound: all the broad phase needs)."""
     local = (points - centre) @ R  # coordinates in the obstacle's frame
     s = obstacle.size
     if obstacle.kind == "plane":
         return local[:, 2]
     if obstacle.kind == "sphere":
         return np.linalg.norm(local, axis=1) - s[0]
+    if obstacle.kind == "mesh":  # its hull's bounding sphere: a lower bound
+        centre, radius = _mesh_bounds(obstacle)
+        return np.linalg.norm(local - centre, axis=1) - radius
     if obstacle.kind == "capsule":
         axis = np.clip(local[:, 2], -s[1] / 2, s[1] / 2)
         return np.linalg.norm(local - np.outer(axis, [0.0, 0.0, 1.0]), axis=1) - s[0]

@@ -183,6 +183,11 @@ class PyBulletPlant(SteppedPhysicsPlant):
             elif obstacle.kind == "capsule":
                 shape = pybullet.createCollisionShape(pybullet.GEOM_CAPSULE, radius=s[0], height=s[1],
                                                       physicsClientId=c)
+            elif obstacle.kind == "mesh":  # the hull's points (any format coal reads; PyBullet's
+                # own STL reader takes binary files only and crashes on ASCII ones)
+                points = np.array(obstacle.shape().points(), dtype=float)
+                shape = pybullet.createCollisionShape(pybullet.GEOM_MESH, vertices=points.tolist(),
+                                                      physicsClientId=c)
             else:  # plane: the half-space below the local x-y plane
                 shape = pybullet.createCollisionShape(pybullet.GEOM_PLANE, planeNormal=[0, 0, 1],
                                                       physicsClientId=c)
