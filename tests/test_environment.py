@@ -284,3 +284,18 @@ def test_the_cost_keeps_the_robot_off_the_obstacles_and_without_it_they_are_hit(
     assert results[True].status == "ok" and on["env_collision_steps"] == 0
     assert on["min_env_clearance_m"] > 0.02
     assert results[True].qp_failures == 0
+
+
+def test_the_report_draws_the_scene_from_above(tmp_path):
+    """plot_scene on the committed obstacle runs: one PNG per config with obstacles (and none
+    for a config without)."""
+    import json
+
+    from wbmpc.evaluation.plots import plot_scene
+
+    records = [json.loads(line) for line in (ROOT / "results" / "obstacles" / "trials.jsonl").open()]
+    config = load_config(ROOT / "configs" / "obstacles.yaml")
+    path = plot_scene(config, records, tmp_path)
+    assert path.name == "obstacles_scene.png" and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert path.stat().st_size > 20_000
+    assert plot_scene(load_config(ROOT / "configs" / "airbrush.yaml"), records, tmp_path) is None

@@ -8,7 +8,10 @@
 - ``{config}_base_collision.png``: the base-collision cost over the planar end-effector
   position in the base frame, log scale, with the footprint (the paper's Fig. 1a);
 - ``{config}_{trajectory}_motion.gif``: the robot over the whole trial, from the motion log
-  (:func:`animate_record`).
+  (:func:`animate_record`);
+- ``{config}_scene.png``: for a config with obstacles, a top view of the scene — each
+  obstacle's footprint (its outline at the height range of the robot), and per trial the base
+  and end-effector paths from the motion log, with the closest approach (:func:`plot_scene`).
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_records", "plot_base_collision", "animate_record"]
+__all__ = ["plot_records", "plot_base_collision", "animate_record", "plot_scene"]
 
 
 def _pyplot():
@@ -140,6 +143,86 @@ def plot_base_collision(config, folder: Path) -> Path:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{_safe(config.name)}_base_collision.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _footprint(obstacle, span=3.0):
+    """(N, 2) outline of an obstacle seen from above [m] (a plane: a 2*span segment of its
+    trace on the floor, when it is vertical)."""
+    import coal
+
+    R, c = obstacle.placement.rotation, obstacle.placement.translation
+    if obstacle.kind == "plane":
+        n = R[:, 2]
+        along = np.array([-n[1], n[0]]) / max(np.hypot(n[0], n[1]), 1e-9)
+        return np.array([c[:2] - span * along, c[:2] + span * along])
+    if obstacle.kind in ("sphere", "cylinder", "capsule"):
+        r = obstacle.size[0]
+        half = 0.0 if obstacle.kind == "sphere" else obstacle.size[1] / 2
+        theta = np.linspace(0, 2 * np.pi, 48)
+        ring = np.stack([r * np.cos(theta), r * np.sin(theta), np.zeros_like(theta)], 1)
+        points = np.vstack([ring + [0, 0, -half], ring + [0, 0, half]])
+    elif obstacle.kind == "box":
+        points = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) \
+            * 0.5 * np.asarray(obstacle.size)
+    else:  # mesh: its hull's points
+        shape = obstacle.shape()
+        points = np.array(shape.points()) if isinstance(shape, coal.ConvexBase) else np.zeros((1, 3))
+    world = points @ R.T + c
+    from scipy.spatial import ConvexHull
+
+    planar = world[:, :2]
+    try:
+        hull = ConvexHull(planar)
+        outline = planar[hull.vertices]
+    except Exception:  # degenerate (a flat or line-like outline)
+        outline = planar
+    return np.vstack([outline, outline[:1]])
+
+
+def plot_scene(config, records: list[dict], folder: Path) -> Path | None:
+    """Top view of ``config``'s obstacles with the base and end-effector paths of its trials
+    (from their motion logs) [m]; None without obstacles or motion logs."""
+    from .builders import build_robot, build_scene
+    from .record_store import decode_motion
+
+    if config.environment is None:
+        return None
+    mine = [r for r in records if r.get("config") == config.name and r.get("motion")]
+    if not mine:
+        return None
+    plt = _pyplot()
+    robot = build_robot(config)
+    fig, ax = plt.subplots(figsize=(7, 6))
+    _, first = decode_motion(mine[0]["motion"])
+    for obstacle in build_scene(config, robot, first[0]).obstacles:
+        outline = _footprint(obstacle)
+        ax.fill(outline[:, 0], outline[:, 1], color="0.6", alpha=0.5)
+        ax.plot(outline[:, 0], outline[:, 1], color="0.3", lw=1)
+        ax.annotate(obstacle.name, outline.mean(axis=0), fontsize=8, ha="center")
+    for record in mine:
+        _, states = decode_motion(record["motion"])
+        ee = np.array([robot.end_effector_placement(q).translation for q in states])
+        label = f"{record['trajectory']} ({record['solver']}, seed {record['seed']})"
+        line, = ax.plot(ee[:, 0], ee[:, 1], lw=1.5, label=f"{label}: end effector")
+        ax.plot(states[:, 0], states[:, 1], ls="--", lw=1.2, color=line.get_color(),
+                label=f"{label}: base")
+        clearance = record.get("min_env_clearance_m")
+        if clearance is not None and np.isfinite(clearance):
+            ax.annotate(f"closest {1e3 * clearance:.0f} mm ({record.get('closest_env_pair', '')})",
+                        ee[-1, :2], fontsize=7, color=line.get_color())
+    ax.set_aspect("equal")
+    ax.set_xlabel("world x [m]")
+    ax.set_ylabel("world y [m]")
+    ax.set_title(f"{config.name}: obstacles (grey, seen from above), base (dashed) and "
+                 "end-effector paths", fontsize=9)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2)
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{_safe(config.name)}_scene.png"
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -239,10 +239,13 @@ def write_outputs(out_dir: Path, records: list[dict], configs: list[ExperimentCo
     written = {"table1": out_dir / "table1.csv", "report": out_dir / "report.md", "plots": []}
     views = None
     if plots:
-        from .plots import plot_base_collision, plot_records
+        from .plots import plot_base_collision, plot_records, plot_scene
         written["plots"] = plot_records(records, out_dir / "plots")
         for c in configs:
             written["plots"].append(plot_base_collision(c, out_dir / "plots"))
+            scene = plot_scene(c, records, out_dir / "plots")
+            if scene is not None:
+                written["plots"].append(scene)
         views = _write_views(out_dir, records, config_map)
     write_text_atomic(_report_markdown(records, config_map, gate_failures, prov, run_notes, views),
                       out_dir / "report.md")
