@@ -30,6 +30,17 @@ def _pyplot():
     return plt
 
 
+def _save(plt, fig, folder: Path, name: str) -> Path:
+    """Write ``fig`` as ``folder/name`` (120 dpi, tight layout), close it, return the path."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / name
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def _safe(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
 
@@ -140,13 +151,7 @@ def plot_base_collision(config, folder: Path) -> Path:
     ax.set_title(f"{config.name}: base-collision cost, {robot.spec.name}")
     ax.set_aspect("equal")
     ax.legend(loc="upper right", fontsize=8)
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{_safe(config.name)}_base_collision.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, folder, f"{_safe(config.name)}_base_collision.png")
 
 
 def _footprint(obstacle, span=3.0):
@@ -220,13 +225,7 @@ def plot_scene(config, records: list[dict], folder: Path) -> Path | None:
     ax.set_title(f"{config.name}: obstacles (grey, seen from above), base (dashed) and "
                  "end-effector paths", fontsize=9)
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2)
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{_safe(config.name)}_scene.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, folder, f"{_safe(config.name)}_scene.png")
 
 
 def animate_record(record: dict, robot, reference, path: Path, frames: int = 24) -> Path:
