@@ -65,8 +65,9 @@ def test_the_description_urdf_has_the_mpc_model_kinematics(name):
                                        err_msg=frame)
             checked += 1
     assert checked >= 10 * (robot.n_arm + 3)
-    text = robot.description_urdf.read_text()
-    assert "package://" not in text and "<visual" not in text or robot.spec.arm is None
+    if robot.spec.arm is not None:  # the assembled file: meshes resolved, visuals dropped
+        text = robot.description_urdf.read_text()
+        assert "package://" not in text and "<visual" not in text
 
 
 @pytest.mark.parametrize("name", ["ur5_diffdrive", "panda_diffdrive"])

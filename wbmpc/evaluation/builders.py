@@ -379,10 +379,9 @@ def _floor_height(robot: Robot, x0: np.ndarray) -> float:
     robot without wheel joints: its base frame)."""
     if robot.spec.base.wheel_joints is None:
         return float(x0[2])
-    from ..sim.physical_robot import wheel_child_link
+    from ..sim.physical_robot import wheel_ground_height
 
-    wheel = wheel_child_link(robot, robot.spec.base.wheel_joints[0])
-    return float(robot.frame_placement(x0, wheel).translation[2] - robot.spec.base.wheel_radius)
+    return wheel_ground_height(robot, x0)
 
 
 def build_monitor(config: ExperimentConfig, robot: Robot, scene: Scene = Scene()) -> TrialMonitor:

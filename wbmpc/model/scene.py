@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import coal
 import numpy as np
@@ -107,8 +108,15 @@ class Scene:
         return bool(self.obstacles)
 
 
-class PairDistance(tuple):
-    """``(robot_object, obstacle, distance [m], point_on_robot, point_on_obstacle)``."""
+class PairDistance(NamedTuple):
+    """The closest robot-obstacle pair: object and obstacle names, signed distance [m], and the
+    witness points on each [m, world]."""
+
+    robot_object: str
+    obstacle: str
+    distance: float
+    point_on_robot: np.ndarray
+    point_on_obstacle: np.ndarray
 
 
 def _ground_contact_links(robot: Robot) -> set[str]:
@@ -201,7 +209,6 @@ class SceneDistances:
         self.model, geom = robot_collision_model(robot)
         self.data = self.model.createData()
         skip = _ground_contact_links(robot)
-        self._geom = geom
         self._objects = [i for i, o in enumerate(geom.geometryObjects)
                          if self.model.frames[o.parentFrame].name not in skip]
         self.robot_objects = [geom.geometryObjects[i].name for i in self._objects]
@@ -248,10 +255,6 @@ class SceneDistances:
         self._request.gjk_tolerance = 1e-10  # distances exact enough for their gradients
         self._result = coal.DistanceResult()
 
-    @property
-    def n_pairs(self) -> int:
-        return len(self._objects) * len(self.obstacles)
-
     def _placements(self, q: np.ndarray) -> None:
         """Joint placements at q and the robot objects' bounding-sphere centres [m] (world)."""
         pin.forwardKinematics(self.model, self.data, q)
@@ -283,12 +286,18 @@ class SceneDistances:
 
     def _exact(self, a: int, b: int):
         R, t = self._object_transform(a)
+        return self._query(a, b, R, t, self._centres[a])
+
+    def _query(self, a: int, b: int, R: np.ndarray, t: np.ndarray, centre: np.ndarray):
+        """``(distance, point on the robot, point on the obstacle, normal robot -> obstacle)`` of
+        robot object a at world placement (R, t) and obstacle b. Where coal's EPA fails on a
+        deep penetration (it returns -DBL_MAX) the pair is "deep": minus the object's bounding
+        radius, at its centre, pushed away from the obstacle's centre."""
         result = self._result
         result.clear()
         d = coal.distance(self._object_shapes[a], coal.Transform3s(R, t),
                           self._shapes[b], self._tf[b], self._request, result)
-        if not d > -1e3:  # coal's EPA can fail on deep penetrations (-DBL_MAX): say "deep"
-            centre = self._centres[a]
+        if not d > -1e3:
             away = self._obstacle_centre[b] - centre
             normal = away / max(np.linalg.norm(away), 1e-12)
             return -float(self._radius[a]), centre.copy(), centre.copy(), normal
@@ -310,7 +319,7 @@ class SceneDistances:
         for a, b in self._candidates():
             d, p1, p2, _ = self._exact(a, b)
             if best is None or d < best[2]:
-                best = PairDistance((self.robot_objects[a], self.obstacles[b].name, d, p1, p2))
+                best = PairDistance(self.robot_objects[a], self.obstacles[b].name, d, p1, p2)
         return best
 
     def distances_and_gradients(self, q: np.ndarray):
@@ -356,22 +365,19 @@ class SceneDistances:
             for k, a in zip(*np.nonzero(gap < self.cutoff)):
                 found.append((int(k), int(a), b))
         nodes, values, objects, normals, points = [], [], [], [], []
-        request, result = self._request, self._result
         for k, a, b in found:
             j = int(joint[a])
             R = oR[k, j] @ self._object_R[a]
             t = oR[k, j] @ self._object_t[a] + op[k, j]
-            result.clear()
-            d = coal.distance(self._object_shapes[a], coal.Transform3s(R, t), self._shapes[b],
-                              self._tf[b], request, result)
-            if not d > -1e3 or d >= self.cutoff:  # (coal's EPA can fail on deep penetrations)
+            d, p_robot, _, normal = self._query(a, b, R, t, centres[k, a])
+            if d >= self.cutoff:
                 continue
             nodes.append(k)
             values.append(d)
             if gradients:
                 objects.append(a)
-                normals.append(np.array(result.normal))  # copies: result is reused
-                points.append(np.array(result.getNearestPoint1()))
+                normals.append(normal)
+                points.append(p_robot)
         node = np.array(nodes, dtype=int)
         if not gradients:
             return node, np.array(values), None

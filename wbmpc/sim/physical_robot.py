@@ -14,7 +14,8 @@ from ..model.robot import Robot
 from .estimator import PROFILES, StateEstimator
 from .plant import PlantSample, period_us
 
-__all__ = ["castor_joints", "joint_efforts", "standing_configuration", "SteppedPhysicsPlant"]
+__all__ = ["castor_joints", "joint_efforts", "standing_configuration", "wheel_ground_height",
+           "SteppedPhysicsPlant"]
 
 
 def _joints(robot: Robot) -> list[ET.Element]:
@@ -50,14 +51,18 @@ def wheel_child_link(robot: Robot, joint: str) -> str:
     raise WbmpcError(f"robot {robot.spec.name!r}: no link found below the wheel joint {joint!r}")
 
 
+def wheel_ground_height(robot: Robot, q: np.ndarray) -> float:
+    """World height [m] of the driven wheels' lowest point at configuration q (where the floor
+    is for a robot standing on them)."""
+    wheel = wheel_child_link(robot, robot.spec.base.wheel_joints[0])
+    return float(robot.frame_placement(q, wheel).translation[2] - robot.spec.base.wheel_radius)
+
+
 def standing_configuration(robot: Robot, q: np.ndarray) -> np.ndarray:
     """q with the base height [m] that puts the wheels on the ground (z = 0); castors at 0."""
     q_start = np.array(q, dtype=float)
-    wheel = wheel_child_link(robot, robot.spec.base.wheel_joints[0])
-    wheel_z = robot.frame_placement(q_start, wheel).translation[2] - q_start[2]
-    q_start[2] = robot.spec.base.wheel_radius - wheel_z
+    q_start[2] -= wheel_ground_height(robot, q_start)
     return q_start
-
 
 class SteppedPhysicsPlant:
     """What the physics plants share: standing the robot up and settling it, stepping whole

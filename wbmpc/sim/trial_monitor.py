@@ -54,11 +54,10 @@ class TrialMonitor:
         if self.scene is not None:
             closest = self.scene.closest(q)
             if closest is not None:
-                robot_object, obstacle, distance = closest[0], closest[1], closest[2]
-                if distance < self.min_env_clearance:
-                    self.min_env_clearance = distance
-                    self.closest_env_pair = f"{robot_object} / {obstacle}"
-                self.env_collision_steps += distance <= 0.0
+                if closest.distance < self.min_env_clearance:
+                    self.min_env_clearance = closest.distance
+                    self.closest_env_pair = f"{closest.robot_object} / {closest.obstacle}"
+                self.env_collision_steps += closest.distance <= 0.0
 
     @property
     def collided(self) -> bool:
