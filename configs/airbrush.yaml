@@ -1,10 +1,14 @@
 # The paper's experiment (Pankert & Hutter, Sec. III): an airbrush on the MabiMobile sprays six
-# 1.5 m lines on a wall in front of the robot. Each line is commanded relative to the initial
-# end-effector pose (x forward towards the wall, y left, z up; metres), with the nozzle held at
-# its initial orientation, normal to the wall. 200 poses per line are scored (Table I).
+# 1.5 m lines on a wall in front of the robot. The arm starts in its spraying pose
+# (`spray_forward` in robots/mabi_mobile/robot.yaml): the nozzle (tool z) along the wall's inward
+# normal, the tip 0.15 m in front of the wall. Each line is commanded relative to the initial
+# end-effector pose (x forward towards the wall, y left, z up; metres) in the plane 0.15 m in
+# front of the wall, with the nozzle held at its initial orientation, normal to the wall.
+# 200 poses per line are scored (Table I).
 name: airbrush
 description: Six 1.5 m airbrush lines on a wall, MabiMobile, paper weights, 2 s horizon.
 robot: mabi_mobile
+initial_arm_configuration: spray_forward
 solvers: [riccati, slq]
 mpc:
   horizon: 2.0
@@ -25,6 +29,17 @@ weights:
   input: [1, 1, 1, 1, 1, 1, 1, 1]
 barrier:
   delta: 0.1
+base_collision:
+  # The paper's delta = 0.1 is for the joint limits; the authors' code uses 1e-4 for base
+  # avoidance, which keeps the arm off the base at the paper's weight (docs/design.md).
+  delta: 1.0e-4
+environment:
+  # The wall: a 10 cm board, 5 m wide and 2.5 m tall, its face 0.15 m beyond the nozzle's tip
+  # (the tip starts 0.75 m above the floor). Every arm link and the base body keep off it through
+  # the environment-collision cost; it is a static body in PyBullet and MuJoCo.
+  cost: true
+  obstacles:
+    - {name: wall, shape: box, size: [0.1, 5.0, 2.5], position: [0.2, -0.5, 0.5], frame: relative}
 simulation:
   # Physics (PyBullet, 1 kHz): the base driven through its wheels on sprung castors (it pitches
   # by about a degree as the arm moves), the arm velocity-controlled with effort limits, and
@@ -46,8 +61,9 @@ trajectories:
     line: {start: [0.0, 0.75, 0.15], end: [0.0, -0.75, 0.15], speed: 0.05, ramp_time: 3.0}
   - name: diagonal_rising
     line: {start: [0.0, 0.68065, -0.45], end: [0.0, -0.68065, 0.18], speed: 0.05, ramp_time: 3.0}
-  - name: diagonal_falling
-    line: {start: [0.0, -0.68065, 0.18], end: [0.0, 0.68065, -0.45], speed: 0.05, ramp_time: 3.0}
+  # Straight up from 0.3 m to 1.8 m above the floor through the nozzle's starting point.
+  - name: vertical
+    line: {start: [0.0, 0.0, -0.45], end: [0.0, 0.0, 1.05], speed: 0.05, ramp_time: 3.0}
   # Beyond the arm's reach from a standing base: the base has to turn and drive along the wall.
   - name: lateral_long
     line: {start: [0.0, 0.0, -0.1], end: [0.0, -1.5, -0.1], speed: 0.05, ramp_time: 3.0}

@@ -1,12 +1,14 @@
-# Obstacles in the scene (issue 12, first part): the MabiMobile sprays two 0.6 m lateral lines
-# (positions relative to the initial end-effector pose, x forward, y left, z up; metres), one
-# past a pillar that stands between the robot and the right end of its line, one under a shelf
-# that hangs just above the arm's elbow on the left. The environment-collision cost (a relaxed
-# barrier on coal's signed distances from every arm link and the base body to each obstacle)
-# keeps the arm and the base off both; with `environment.cost: false` the same trials hit them
-# (PyBullet: the pillar stops the base, the shelf pushes the arm; status collision, exit 3).
+# Obstacles in the scene: the MabiMobile, its nozzle pointing down (the rest pose), sprays three
+# lines (positions relative to the initial end-effector pose, x forward, y left, z up; metres):
+# one 0.6 m lateral line past a pillar that stands between the robot and the line's right end,
+# one under a shelf that hangs just above the arm's elbow on the left, and one 0.5 m forward over
+# a counter the base cannot drive into. The environment-collision cost (a relaxed barrier on
+# coal's signed distances from every arm link and the base body to each obstacle) keeps the arm
+# and the base off all three; with `environment.cost: false` (configs/obstacles_no_cost.yaml)
+# the same trials hit them (PyBullet: the pillar and the counter stop the base, the shelf pushes
+# the arm; status collision, exit 3).
 name: obstacles
-description: Two lateral lines past a pillar and under a shelf, MabiMobile, PyBullet.
+description: Lines past a pillar, under a shelf and over a counter, MabiMobile, PyBullet.
 robot: mabi_mobile
 solvers: [riccati]
 mpc:
@@ -39,10 +41,16 @@ environment:
     - {name: pillar, shape: cylinder, size: [0.05, 2.0], position: [-0.3, -0.5, -0.2], frame: relative}
     # a 5 cm shelf board over the elbow's path on the left, its underside 3 cm below the elbow's top
     - {name: shelf, shape: box, size: [0.3, 0.2, 0.05], position: [-0.35, 0.4, 0.335], frame: relative}
+    # a counter 0.8 m high (the floor is 1.057 m below the nozzle), its front 0.35 m ahead of
+    # the base: the base must stop at it and the arm reach over it
+    - {name: counter, shape: box, size: [0.6, 1.2, 0.8], position: [0.5, 0.0, -0.657], frame: relative}
 trajectories:
   - name: past_the_pillar
     line: {start: [0.0, 0.0, 0.0], end: [0.0, -0.6, 0.0], speed: 0.05, ramp_time: 2.0}
   - name: under_the_shelf
     line: {start: [0.0, 0.0, 0.0], end: [0.0, 0.6, 0.0], speed: 0.05, ramp_time: 2.0}
+  # forward over the counter, the nozzle (pointing down) 0.16 m above its top
+  - name: over_the_counter
+    line: {start: [0.2, 0.0, -0.1], end: [0.7, 0.0, -0.1], speed: 0.05, ramp_time: 2.0}
 gates:
   qp_failures: 0

@@ -1,6 +1,6 @@
 # configs/obstacles.yaml with environment.cost false: the robot does not know the obstacles, the
-# plant and the checks do (PyBullet: the pillar stops the base, the shelf pushes the arm; the
-# trials end with status collision and evaluate exits 3).
+# plant and the checks do (PyBullet: the pillar and the counter stop the base, the shelf pushes
+# the arm; the trials end with status collision and evaluate exits 3).
 name: obstacles_no_cost
 description: configs/obstacles.yaml without the environment-collision cost (the obstacles are hit).
 robot: mabi_mobile
@@ -35,10 +35,16 @@ environment:
     - {name: pillar, shape: cylinder, size: [0.05, 2.0], position: [-0.3, -0.5, -0.2], frame: relative}
     # a 5 cm shelf board over the elbow's path on the left, its underside 3 cm below the elbow's top
     - {name: shelf, shape: box, size: [0.3, 0.2, 0.05], position: [-0.35, 0.4, 0.335], frame: relative}
+    # a counter 0.8 m high (the floor is 1.057 m below the nozzle), its front 0.35 m ahead of
+    # the base: the base must stop at it and the arm reach over it
+    - {name: counter, shape: box, size: [0.6, 1.2, 0.8], position: [0.5, 0.0, -0.657], frame: relative}
 trajectories:
   - name: past_the_pillar
     line: {start: [0.0, 0.0, 0.0], end: [0.0, -0.6, 0.0], speed: 0.05, ramp_time: 2.0}
   - name: under_the_shelf
     line: {start: [0.0, 0.0, 0.0], end: [0.0, 0.6, 0.0], speed: 0.05, ramp_time: 2.0}
+  # forward over the counter, the nozzle (pointing down) 0.16 m above its top
+  - name: over_the_counter
+    line: {start: [0.2, 0.0, -0.1], end: [0.7, 0.0, -0.1], speed: 0.05, ramp_time: 2.0}
 gates:
   qp_failures: 0

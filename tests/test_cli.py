@@ -87,6 +87,16 @@ BAD_CASES = {
                        r"cfg.yaml:\d+:\d+: solvers.1: unknown solver 'fancy'; valid solvers: riccati, slq"),
     "unknown_robot": (dict(TINY, robot="robby"), r"cfg.yaml:\d+:\d+: robot: .*robby.*mabi_mobile"),
     "empty_trajectories": (dict(TINY, trajectories=[]), r"cfg.yaml:\d+:\d+: trajectories: .*at least 1"),
+    "unknown_named_arm_configuration": (
+        dict(TINY, initial_arm_configuration="paint"),
+        r"cfg.yaml:\d+:\d+: initial_arm_configuration: .*robot.yaml has no named arm configuration "
+        r"'paint'; named: spray_forward"),
+    "arm_configuration_of_the_wrong_length": (
+        dict(TINY, initial_arm_configuration=[0.0, -1.0]),
+        r"cfg.yaml:\d+:\d+: initial_arm_configuration: 2 values for the 6 arm joints"),
+    "arm_configuration_outside_the_limits": (
+        dict(TINY, initial_arm_configuration=[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]),
+        r"cfg.yaml:\d+:\d+: initial_arm_configuration: .*outside the limits of \['SH_FLE'\]"),
     "zero_length_line": (dict(TINY, trajectories=[{"name": "z", "line": {"start": [0, 0, 0], "end": [0, 0, 0]}}]),
                          r"cfg.yaml:\d+:\d+: trajectories.0.line: .*zero-length"),
 }

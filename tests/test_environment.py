@@ -17,7 +17,8 @@ from wbmpc.evaluation import load_config
 from wbmpc.evaluation.config import ExperimentConfig
 from wbmpc.evaluation.trial import run_trial
 from wbmpc.model.robot import load_robot
-from wbmpc.model.scene import Obstacle, Scene, SceneDistances, _point_to_shape
+from wbmpc.model.node_kinematics import KinematicChain
+from wbmpc.model.scene import Obstacle, Scene, SceneDistances, _point_to_shape, chain_placements
 
 from helpers import box_stl
 
@@ -119,6 +120,44 @@ def test_the_horizon_pass_equals_the_per_node_reference(robot_name):
     errors = np.array(errors)
     assert compared > 100 and errors.max() < 1e-4 and np.mean(errors < 1e-9) > 0.9
     assert distances.horizon(Q, gradients=False)[1] == pytest.approx(d, abs=0)
+
+
+@pytest.mark.parametrize("robot_name", ["mabi_mobile", "ur5_diffdrive", "panda_diffdrive"])
+def test_chain_placements_compiled_and_numpy_equal_pinocchio(robot_name):
+    robot = load_robot(robot_name)
+    rng = np.random.default_rng(2)
+    q0 = robot.initial_configuration()
+    Q = np.array([pin.integrate(robot.model, q0, rng.normal(0, 1.0, robot.nv)) for _ in range(7)])
+    chain = KinematicChain.from_robot(robot)
+    compiled, reference = chain_placements(chain, Q), chain_placements(chain, Q, compiled=False)
+    data = robot.model.createData()
+    for k, q in enumerate(Q):
+        pin.forwardKinematics(robot.model, data, q)
+        for j in range(1, robot.model.njoints):
+            for oR, op in (compiled, reference):
+                np.testing.assert_allclose(oR[k, j], data.oMi[j].rotation, atol=1e-12)
+                np.testing.assert_allclose(op[k, j], data.oMi[j].translation, atol=1e-12)
+
+
+@pytest.mark.parametrize("robot_name", ["mabi_mobile", "panda_diffdrive"])
+def test_the_closest_pair_by_branch_and_bound_is_the_exact_minimum(robot_name):
+    """closest() queries pairs in the order of their lower bounds and stops early; it returns
+    the minimum of every pair's exact distance, penetrating pairs included."""
+    robot = load_robot(robot_name)
+    rng = np.random.default_rng(9)
+    q0 = robot.initial_configuration()
+    distances = SceneDistances(robot, _scene(rng, robot.end_effector_placement(q0).translation))
+    penetrating = 0
+    for _ in range(30):
+        q = pin.integrate(robot.model, q0, rng.normal(0, 0.4, robot.nv))
+        every = distances.distances(q)
+        closest = distances.closest(q)
+        a, b = np.unravel_index(np.argmin(every), every.shape)
+        assert closest.distance == every[a, b]
+        assert (closest.robot_object, closest.obstacle) == (distances.robot_objects[a],
+                                                            distances.obstacles[b].name)
+        penetrating += closest.distance < 0
+    assert 0 < penetrating < 30
 
 
 def test_the_environment_cost_is_c1_at_activation_and_its_gradient_is_exact():
@@ -271,7 +310,7 @@ def _short(config: ExperimentConfig, trajectory: str, cost: bool) -> ExperimentC
     return ExperimentConfig.model_validate(data)
 
 
-@pytest.mark.parametrize("trajectory", ["past_the_pillar", "under_the_shelf"])
+@pytest.mark.parametrize("trajectory", ["past_the_pillar", "under_the_shelf", "over_the_counter"])
 def test_the_cost_keeps_the_robot_off_the_obstacles_and_without_it_they_are_hit(trajectory):
     config = load_config(ROOT / "configs" / "obstacles.yaml")
     results = {}

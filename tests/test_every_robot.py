@@ -104,8 +104,8 @@ def test_mesh_collision_geometry_is_checked_as_convex_hulls(name):
             assert mesh_distance - d < 0.05, (a, b)
             compared += 1
     assert compared >= 20
-    low, arm_base = checker.clearances(robot.initial_configuration())
-    assert 0.0 < low <= arm_base < 1.0
+    closest = checker.clearances(robot.initial_configuration())
+    assert 0.0 < closest.overall <= closest.arm_base < 1.0
 
 
 def test_an_attached_arms_own_base_link_is_adjacent_to_its_first_link():
@@ -114,7 +114,8 @@ def test_an_attached_arms_own_base_link_is_adjacent_to_its_first_link():
     checker = CollisionChecker(load_robot("ur5_diffdrive"))
     assert ("arm/base_link_0", "shoulder_link_0") not in checker.pairs
     assert ("arm/base_link_0", "upper_arm_link_0") in checker.pairs
-    assert ("base_link_0", "shoulder_link_0") in checker.pairs
+    # the mobile base's box and the shoulder are checked, but no joint changes their distance
+    assert ("base_link_0", "shoulder_link_0") in checker.invariant_pairs
 
 
 def test_castors_are_the_base_prismatic_joints_not_the_fingers():
@@ -159,7 +160,8 @@ def test_package_meshes_resolve_through_package_dirs(package_robot):
     forearm = [o for o in checker.geom.geometryObjects if o.name == "FOREARM_0"][0]
     assert isinstance(forearm.geometry, coal.ConvexBase)
     assert forearm.geometry.num_points == 8
-    assert np.isfinite(checker.clearances(robot.initial_configuration())).all()
+    closest = checker.clearances(robot.initial_configuration())
+    assert np.isfinite([closest.arm_base, closest.arm_arm]).all()
 
 
 def test_package_meshes_resolve_through_ros_package_path(package_robot, monkeypatch):

@@ -104,14 +104,47 @@ def test_arm_base_clearance_is_the_minimum_over_the_arm_base_pairs(mabi, checker
     # coal's GJK warm-starts from the previous query: repeated queries differ by ~1e-7 m
     on_base = {f.name for f in model.frames if f.parentJoint == 1}  # the free-flyer's body
     assert {"base_link", "LEFT_WHEEL", "CASTOR_FL", "arm_base"} <= on_base
+    frame = {o.name: model.frames[o.parentFrame].name for o in checker.geom.geometryObjects}
+    for a, b in checker.pairs:  # the arm-base flag agrees with the links' bodies
+        assert checker.arm_base[checker.pairs.index((a, b))] == \
+            ((frame[a] in on_base) != (frame[b] in on_base))
     for q in _configurations(mabi, n=4, seed=3):
-        per_link = checker.link_distances(q)
-        arm_base = [d for (a, b), d in per_link.items() if (a in on_base) != (b in on_base)]
-        assert len(arm_base) < len(per_link)  # arm-arm pairs are checked too
-        overall, base_only = checker.clearances(q)
-        assert overall == pytest.approx(checker.clearance(q), abs=1e-6)
-        assert overall == pytest.approx(min(per_link.values()), abs=1e-6)
-        assert base_only == pytest.approx(min(arm_base), abs=1e-6)
+        distances = checker.distances(q)
+        arm_base, arm_arm = distances[checker.arm_base], distances[~checker.arm_base]
+        assert len(arm_base) and len(arm_arm)  # both groups are checked
+        closest = checker.clearances(q)
+        assert closest.overall == pytest.approx(checker.clearance(q), abs=1e-6)
+        assert closest.arm_base == pytest.approx(arm_base.min(), abs=1e-6)
+        assert closest.arm_arm == pytest.approx(arm_arm.min(), abs=1e-6)
+        pair = dict(zip(map(" / ".join, checker.pairs), distances))
+        assert pair[closest.arm_base_pair] == pytest.approx(closest.arm_base, abs=1e-6)
+        assert pair[closest.arm_arm_pair] == pytest.approx(closest.arm_arm, abs=1e-6)
+        # the per-link minimum includes the invariant pairs, at their constant distance
+        assert min(checker.link_distances(q).values()) == pytest.approx(
+            min(distances.min(), *checker.invariant_pairs.values()), abs=1e-6)
+
+
+def test_pairs_no_joint_moves_are_left_out_and_the_clearances_vary(mabi, checker):
+    """The shoulder cylinder spins about its own axis above the base box: that pair is 0.104 m
+    apart at every configuration and was every row's arm-base clearance. It is invariant now
+    (not queried), and both clearances change with the configuration."""
+    assert ("base_link_0", "SHOULDER_0") in checker.invariant_pairs
+    assert checker.invariant_pairs[("base_link_0", "SHOULDER_0")] == pytest.approx(0.104, abs=1e-4)
+    assert ("FOREARM_1", "WRIST_2_0") in checker.invariant_pairs  # the wrist spins in the forearm
+    assert not set(checker.invariant_pairs) & set(checker.pairs)
+    assert len(checker.pairs) + len(checker.invariant_pairs) + len(checker.excluded) == 84
+    rng = np.random.default_rng(7)
+    # every remaining pair changes with some joint (seen on configurations of another seed)
+    q = mabi.initial_configuration()
+    samples = []
+    for _ in range(40):
+        q[7:] = rng.uniform(np.maximum(mabi.arm_q_lower, -np.pi), np.minimum(mabi.arm_q_upper, np.pi))
+        samples.append(checker.distances(q))
+    variation = np.ptp(np.array(samples), axis=0)
+    assert variation.min() > 1e-5
+    closest = [checker.clearances(q) for q in _configurations(mabi, n=10, seed=5)]
+    assert np.ptp([c.arm_base for c in closest]) > 0.01
+    assert np.ptp([c.arm_arm for c in closest]) > 0.01
 
 
 def test_coal_cylinder_distances_match_a_sampled_surface_oracle(mabi, checker):
@@ -121,9 +154,11 @@ def test_coal_cylinder_distances_match_a_sampled_surface_oracle(mabi, checker):
     q[7:] = [0.5, -1.2, -1.0, 0.3, -1.0, 0.2]
     distances = dict(zip(checker.pairs, checker.distances(q)))
     names = {o.name: i for i, o in enumerate(checker.geom.geometryObjects)}
-    for a, b in [("SHOULDER_0", "LEFT_WHEEL_0"), ("FOREARM_1", "WRIST_2_0"), ("ELBOW_0", "WRIST_1_0")]:
+    for a, b in [("FOREARM_0", "WRIST_2_0"), ("ELBOW_0", "WRIST_1_0"), ("ARM_2", "WRIST_2_0")]:
         d = distances.get((a, b), distances.get((b, a)))
-        sampled, _ = cKDTree(_surface_points(checker, names[b])).query(_surface_points(checker, names[a]))
+        # points farther than d + 1 mm are pruned (the KD-tree query of all of them takes 20 s)
+        sampled, _ = cKDTree(_surface_points(checker, names[b])).query(
+            _surface_points(checker, names[a]), distance_upper_bound=d + 1e-3)
         assert abs(sampled.min() - d) < 2e-5, (a, b)
 
 

@@ -43,6 +43,21 @@ def test_full_robot_default_configuration_oracle(mabi):
     np.testing.assert_allclose(mabi.frame_placement(q, "WRIST_2").translation, (0.55, -0.04, 1.189), atol=1e-4)
 
 
+def test_the_spraying_pose_points_the_nozzle_forward_at_the_documented_tip():
+    """``spray_forward``: the tool z axis along the base's x axis, the tip where robot.yaml says."""
+    robot = load_robot("mabi_mobile", initial_arm_configuration="spray_forward")
+    q = robot.initial_configuration()
+    np.testing.assert_allclose(q[7:], robot.spec.named_arm_configurations["spray_forward"])
+    ee = robot.end_effector_placement(q)
+    np.testing.assert_allclose(ee.rotation[:, 2], [1.0, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(ee.translation, (0.950, -0.040, 0.697), atol=1e-3)
+    assert np.all(robot.arm_q_lower < q[7:]) and np.all(q[7:] < robot.arm_q_upper)
+    given = load_robot("mabi_mobile", initial_arm_configuration=list(q[7:]))
+    np.testing.assert_array_equal(given.initial_configuration(), q)
+    with pytest.raises(RobotModelError, match="named: spray_forward"):
+        load_robot("mabi_mobile", initial_arm_configuration="rest")
+
+
 def test_model_layout_and_limits(mabi):
     assert (mabi.nq, mabi.nv, mabi.nu) == (13, 12, 8)
     assert list(mabi.model.names)[2:] == list(mabi.spec.arm_joints)

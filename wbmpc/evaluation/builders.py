@@ -43,8 +43,10 @@ __all__ = ["use_compiled", "build_robot", "build_reference", "build_motion_log",
 
 
 def build_robot(config: ExperimentConfig) -> Robot:
-    """The config's robot, tracking with its ``end_effector_frame`` if one is set."""
-    return load_robot(config.robot, end_effector_frame=config.end_effector_frame)
+    """The config's robot, tracking with its ``end_effector_frame`` and starting from its
+    ``initial_arm_configuration`` where they are set."""
+    return load_robot(config.robot, end_effector_frame=config.end_effector_frame,
+                      initial_arm_configuration=config.initial_arm_configuration)
 
 
 def use_compiled() -> bool:
@@ -180,7 +182,7 @@ def _environment_collision(c: CostContext) -> StateCost | None:
     env = c.config.environment
     if env is None or not env.cost or not c.scene:
         return None
-    return EnvironmentCollision(env.weight, SceneDistances(c.robot, c.scene), RelaxedBarrier(env.delta),
+    return EnvironmentCollision(env.weight, SceneDistances(c.robot, c.scene, compiled=use_compiled()), RelaxedBarrier(env.delta),
                                 margin=env.margin, activation=env.activation)
 
 

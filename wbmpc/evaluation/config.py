@@ -443,6 +443,10 @@ class ExperimentConfig(StrictModel):
     end_effector_frame: str | None = Field(
         None, min_length=1,
         description="the frame that tracks the task (default: the robot spec's end_effector_frame)")
+    initial_arm_configuration: str | tuple[float, ...] | None = Field(
+        None, description="where the arm starts: joint angles [rad], or the name of one of the "
+                          "robot's named_arm_configurations (default: the robot's "
+                          "initial_arm_configuration)")
     solvers: tuple[str, ...] = Field(("riccati",), min_length=1, max_length=100)
     mpc: MPCConfig = MPCConfig()
     weights: WeightsConfig = WeightsConfig()
@@ -475,11 +479,12 @@ def config_hash(config: ExperimentConfig) -> str:
 
 def canonical_dump(config: ExperimentConfig) -> dict:
     """The config as JSON data for hashing: optional keys that are not set (``environment``,
-    ``base_collision.delta``) are left out, so that a config without them hashes as it did
-    before they existed."""
+    ``initial_arm_configuration``, ``base_collision.delta``) are left out, so that a config
+    without them hashes as it did before they existed."""
     data = config.model_dump(mode="json")
-    if data.get("environment") is None:
-        data.pop("environment", None)
+    for key in ("environment", "initial_arm_configuration"):
+        if data.get(key) is None:
+            data.pop(key, None)
     if data["base_collision"].get("delta") is None:
         data["base_collision"].pop("delta", None)
     return data

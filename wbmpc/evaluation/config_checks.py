@@ -17,7 +17,7 @@ from ..model.scene import SceneDistances
 from ..sim import period_us
 from ..solvers import check_solver
 from ..sim.collision_checker import CollisionChecker
-from .builders import build_reference, build_scene, check_physics_model
+from .builders import build_reference, build_robot, build_scene, check_physics_model
 from .yaml_loader import ConfigFile
 
 __all__ = ["validate_config_file"]
@@ -81,6 +81,13 @@ def validate_config_file(cf: ConfigFile, solvers: list[str] | None = None,
             robot = load_robot(config.robot, end_effector_frame=config.end_effector_frame)
         except WbmpcError as err:
             issues.append((cf.location(("end_effector_frame",)), str(err)))
+            raise ConfigError(issues) from None
+    if config.initial_arm_configuration is not None:
+        try:
+            robot = build_robot(config)
+        except WbmpcError as err:
+            message = str(err).removeprefix("initial_arm_configuration: ")
+            issues.append((cf.location(("initial_arm_configuration",)), message))
             raise ConfigError(issues) from None
     if config.weights.input is not None and len(config.weights.input) != robot.nu:
         issues.append((cf.location(("weights", "input")),

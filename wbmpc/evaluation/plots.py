@@ -11,7 +11,10 @@
   (:func:`animate_record`);
 - ``{config}_scene.png``: for a config with obstacles, a top view of the scene — each
   obstacle's footprint (its outline at the height range of the robot), and per trial the base
-  and end-effector paths from the motion log, with the closest approach (:func:`plot_scene`).
+  and end-effector paths from the motion log, with the closest approach (:func:`plot_scene`);
+- ``{config}_clearance.png``: clearance over time [mm] per trial, recomputed with coal from the
+  motion log (float32 states): robot to obstacles, arm to base and arm to arm, the moving pairs
+  of the validation (:func:`plot_clearances`).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_records", "plot_base_collision", "animate_record", "plot_scene"]
+__all__ = ["plot_records", "plot_base_collision", "animate_record", "plot_scene", "plot_clearances"]
 
 
 def _pyplot():
@@ -226,6 +229,51 @@ def plot_scene(config, records: list[dict], folder: Path) -> Path | None:
                  "end-effector paths", fontsize=9)
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2)
     return _save(plt, fig, folder, f"{_safe(config.name)}_scene.png")
+
+
+def plot_clearances(config, records: list[dict], folder: Path) -> Path | None:
+    """Clearance over time of ``config``'s trials [mm]: the closest robot-obstacle pair (with
+    obstacles), the closest arm-base and arm-arm pairs that some joint moves; one line per
+    trial, a dashed zero line (contact). None without motion logs or a collision model."""
+    from ..errors import WbmpcError
+    from ..model.scene import SceneDistances
+    from ..sim.collision_checker import CollisionChecker
+    from .builders import build_robot, build_scene
+    from .record_store import decode_motion
+
+    mine = [r for r in records if r.get("config") == config.name and r.get("motion")]
+    if not mine or not config.validation.collision:
+        return None
+    robot = build_robot(config)
+    try:
+        checker = CollisionChecker(robot)
+    except WbmpcError:
+        return None
+    scene = None
+    if config.environment is not None:
+        _, first = decode_motion(mine[0]["motion"])
+        scene = SceneDistances(robot, build_scene(config, robot, first[0]))
+    panels = (["robot to obstacles"] if scene is not None else []) + ["arm to base", "arm to arm"]
+    plt = _pyplot()
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.4 * len(panels)), sharex=True,
+                             squeeze=False)
+    for record in mine:
+        times, states = decode_motion(record["motion"])
+        closest = [checker.clearances(q) for q in states]
+        series = [[c.arm_base for c in closest], [c.arm_arm for c in closest]]
+        if scene is not None:
+            series.insert(0, [getattr(scene.closest(q), "distance", np.inf) for q in states])
+        label = f"{record['trajectory']} ({record['solver']}, seed {record['seed']})"
+        for ax, values in zip(axes[:, 0], series):
+            ax.plot(times, 1e3 * np.asarray(values), lw=1.2, label=label)
+    for ax, title in zip(axes[:, 0], panels):
+        ax.axhline(0.0, color="k", ls="--", lw=0.8)
+        ax.set_ylabel(f"{title} [mm]", fontsize=8)
+    axes[-1, 0].set_xlabel("time [s]")
+    axes[0, 0].set_title(f"{config.name}: closest approach over time (coal, from the motion log)",
+                         fontsize=9)
+    axes[-1, 0].legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.35), ncol=2)
+    return _save(plt, fig, folder, f"{_safe(config.name)}_clearance.png")
 
 
 def animate_record(record: dict, robot, reference, path: Path, frames: int = 24) -> Path:

@@ -73,6 +73,18 @@ def _environment_markdown(table: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
+def _clearance_markdown(table: pd.DataFrame) -> str:
+    lines = ["| trajectory | solver | seed | arm-base [mm] | closest arm-base pair | arm-arm [mm] "
+             "| closest arm-arm pair | checks in contact |",
+             "|---|---|---|---:|---|---:|---|---:|"]
+    for _, r in table.iterrows():
+        lines.append(f"| {r['trajectory']} | {r['solver']} | {r['seed']} | "
+                     f"{_fmt(r['min_arm_base_clearance_m'], 1e3, 1)} | {r['closest_arm_base_pair']} | "
+                     f"{_fmt(r['min_self_clearance_m'], 1e3, 1)} | {r['closest_self_pair']} | "
+                     f"{int(r['collision_steps'])} |")
+    return "\n".join(lines)
+
+
 def _timing_markdown(records: list[dict]) -> str:
     lines = ["| solver | trials | MPC step median [ms] | MPC step p95 [ms] | QP median [ms] | QP failures |",
              "|---|---:|---:|---:|---:|---:|"]
@@ -168,6 +180,14 @@ def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failure
             out += ["Scored (the final pose is taken at the end of the trajectory, after the hold):",
                     "", scored, ""]
         out += _views_markdown(views or {}, name)
+        if "closest_arm_base_pair" in rows:
+            checked = rows[rows["min_arm_base_clearance_m"].notna()]
+            if len(checked):
+                out += [f"### Clearances: {name}", "",
+                        "Closest approach over the trial of the arm to the base and of the arm to "
+                        "itself (coal signed distances between collision geometries; only pairs "
+                        "that some joint moves), the pair that came closest, and the policy steps "
+                        "with any pair in contact.", "", _clearance_markdown(checked), ""]
         if "min_env_clearance_m" in rows:
             scene = rows[rows["min_env_clearance_m"].notna()]
             if len(scene):
@@ -239,13 +259,14 @@ def write_outputs(out_dir: Path, records: list[dict], configs: list[ExperimentCo
     written = {"table1": out_dir / "table1.csv", "report": out_dir / "report.md", "plots": []}
     views = None
     if plots:
-        from .plots import plot_base_collision, plot_records, plot_scene
+        from .plots import plot_base_collision, plot_clearances, plot_records, plot_scene
         written["plots"] = plot_records(records, out_dir / "plots")
         for c in configs:
             written["plots"].append(plot_base_collision(c, out_dir / "plots"))
-            scene = plot_scene(c, records, out_dir / "plots")
-            if scene is not None:
-                written["plots"].append(scene)
+            for figure in (plot_scene(c, records, out_dir / "plots"),
+                           plot_clearances(c, records, out_dir / "plots")):
+                if figure is not None:
+                    written["plots"].append(figure)
         views = _write_views(out_dir, records, config_map)
     write_text_atomic(_report_markdown(records, config_map, gate_failures, prov, run_notes, views),
                       out_dir / "report.md")

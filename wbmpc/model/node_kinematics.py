@@ -24,11 +24,11 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import RobotModelError
-from ..jit import kernel
+from ..jit import helper, kernel
 from .lie_kernels import quat_to_rot
 from .robot import Robot
 
-__all__ = ["KinematicChain", "NodeKinematics"]
+__all__ = ["KinematicChain", "NodeKinematics", "chain_placements_kernel"]
 
 #: Joint motion kinds of :class:`KinematicChain`: revolute about x, y, z, about any axis, prismatic.
 _RX, _RY, _RZ, _REVOLUTE, _PRISMATIC = 0, 1, 2, 3, 4
@@ -102,6 +102,68 @@ class KinematicChain:
         )
 
 
+@helper
+def _joint_placements(q, parents, placement_R, placement_p, subspace, kind, q_index, oR, op, Rm, RR):
+    """World placements (oR (nj, 3, 3), op (nj, 3)) of every joint at configuration q:
+    ``oMi[j] = oMi[parent] * jointPlacement[j] * exp6(S_j q_j)``; Rm, RR are (3, 3) scratch."""
+    nj = parents.shape[0]
+    quat_to_rot(q[3], q[4], q[5], q[6], oR[1])
+    op[1, 0], op[1, 1], op[1, 2] = q[0], q[1], q[2]
+    for j in range(2, nj):
+        x = q[q_index[j]]
+        for a in range(3):
+            for b in range(3):
+                Rm[a, b] = 1.0 if a == b else 0.0
+        t0 = t1 = t2 = 0.0
+        kd = kind[j]
+        if kd == 4:  # prismatic
+            t0, t1, t2 = subspace[j, 0] * x, subspace[j, 1] * x, subspace[j, 2] * x
+        else:
+            c, s = np.cos(x), np.sin(x)
+            if kd == 0:
+                Rm[1, 1], Rm[1, 2], Rm[2, 1], Rm[2, 2] = c, -s, s, c
+            elif kd == 1:
+                Rm[0, 0], Rm[0, 2], Rm[2, 0], Rm[2, 2] = c, s, -s, c
+            elif kd == 2:
+                Rm[0, 0], Rm[0, 1], Rm[1, 0], Rm[1, 1] = c, -s, s, c
+            else:  # Rodrigues about a unit axis
+                ax, ay, az = subspace[j, 3], subspace[j, 4], subspace[j, 5]
+                C = 1.0 - c
+                Rm[0, 0] = c + ax * ax * C
+                Rm[0, 1] = ax * ay * C - az * s
+                Rm[0, 2] = ax * az * C + ay * s
+                Rm[1, 0] = ay * ax * C + az * s
+                Rm[1, 1] = c + ay * ay * C
+                Rm[1, 2] = ay * az * C - ax * s
+                Rm[2, 0] = az * ax * C - ay * s
+                Rm[2, 1] = az * ay * C + ax * s
+                Rm[2, 2] = c + az * az * C
+        # liMi = placement * (Rm, t);  oMi = oMparent * liMi
+        P = placement_R[j]
+        for a in range(3):
+            for b in range(3):
+                RR[a, b] = P[a, 0] * Rm[0, b] + P[a, 1] * Rm[1, b] + P[a, 2] * Rm[2, b]
+        lp0 = placement_p[j, 0] + P[0, 0] * t0 + P[0, 1] * t1 + P[0, 2] * t2
+        lp1 = placement_p[j, 1] + P[1, 0] * t0 + P[1, 1] * t1 + P[1, 2] * t2
+        lp2 = placement_p[j, 2] + P[2, 0] * t0 + P[2, 1] * t1 + P[2, 2] * t2
+        pa = parents[j]
+        Rp = oR[pa]
+        for a in range(3):
+            for b in range(3):
+                oR[j, a, b] = Rp[a, 0] * RR[0, b] + Rp[a, 1] * RR[1, b] + Rp[a, 2] * RR[2, b]
+            op[j, a] = op[pa, a] + Rp[a, 0] * lp0 + Rp[a, 1] * lp1 + Rp[a, 2] * lp2
+
+
+@kernel
+def chain_placements_kernel(Q, parents, placement_R, placement_p, subspace, kind, q_index, oR, op):
+    """:func:`_joint_placements` at every row of Q (K, nq) into oR (K, nj, 3, 3), op (K, nj, 3)."""
+    Rm = np.empty((3, 3))
+    RR = np.empty((3, 3))
+    for k in range(Q.shape[0]):
+        _joint_placements(Q[k], parents, placement_R, placement_p, subspace, kind, q_index,
+                          oR[k], op[k], Rm, RR)
+
+
 @kernel
 def _chain_kinematics(Q, n_nodes, jacobians, parents, placement_R, placement_p, subspace, kind,
                       q_index, v_index, supports, frame_joint, frame_R, frame_p,
@@ -113,52 +175,8 @@ def _chain_kinematics(Q, n_nodes, jacobians, parents, placement_R, placement_p, 
     Rm = np.empty((3, 3))
     RR = np.empty((3, 3))
     for k in range(n_nodes):
-        q = Q[k]
-        quat_to_rot(q[3], q[4], q[5], q[6], oR[1])
-        op[1, 0], op[1, 1], op[1, 2] = q[0], q[1], q[2]
-        for j in range(2, nj):
-            x = q[q_index[j]]
-            for a in range(3):
-                for b in range(3):
-                    Rm[a, b] = 1.0 if a == b else 0.0
-            t0 = t1 = t2 = 0.0
-            kd = kind[j]
-            if kd == 4:  # prismatic
-                t0, t1, t2 = subspace[j, 0] * x, subspace[j, 1] * x, subspace[j, 2] * x
-            else:
-                c, s = np.cos(x), np.sin(x)
-                if kd == 0:
-                    Rm[1, 1], Rm[1, 2], Rm[2, 1], Rm[2, 2] = c, -s, s, c
-                elif kd == 1:
-                    Rm[0, 0], Rm[0, 2], Rm[2, 0], Rm[2, 2] = c, s, -s, c
-                elif kd == 2:
-                    Rm[0, 0], Rm[0, 1], Rm[1, 0], Rm[1, 1] = c, -s, s, c
-                else:  # Rodrigues about a unit axis
-                    ax, ay, az = subspace[j, 3], subspace[j, 4], subspace[j, 5]
-                    C = 1.0 - c
-                    Rm[0, 0] = c + ax * ax * C
-                    Rm[0, 1] = ax * ay * C - az * s
-                    Rm[0, 2] = ax * az * C + ay * s
-                    Rm[1, 0] = ay * ax * C + az * s
-                    Rm[1, 1] = c + ay * ay * C
-                    Rm[1, 2] = ay * az * C - ax * s
-                    Rm[2, 0] = az * ax * C - ay * s
-                    Rm[2, 1] = az * ay * C + ax * s
-                    Rm[2, 2] = c + az * az * C
-            # liMi = placement * (Rm, t);  oMi = oMparent * liMi
-            P = placement_R[j]
-            for a in range(3):
-                for b in range(3):
-                    RR[a, b] = P[a, 0] * Rm[0, b] + P[a, 1] * Rm[1, b] + P[a, 2] * Rm[2, b]
-            lp0 = placement_p[j, 0] + P[0, 0] * t0 + P[0, 1] * t1 + P[0, 2] * t2
-            lp1 = placement_p[j, 1] + P[1, 0] * t0 + P[1, 1] * t1 + P[1, 2] * t2
-            lp2 = placement_p[j, 2] + P[2, 0] * t0 + P[2, 1] * t1 + P[2, 2] * t2
-            pa = parents[j]
-            Rp = oR[pa]
-            for a in range(3):
-                for b in range(3):
-                    oR[j, a, b] = Rp[a, 0] * RR[0, b] + Rp[a, 1] * RR[1, b] + Rp[a, 2] * RR[2, b]
-                op[j, a] = op[pa, a] + Rp[a, 0] * lp0 + Rp[a, 1] * lp1 + Rp[a, 2] * lp2
+        _joint_placements(Q[k], parents, placement_R, placement_p, subspace, kind, q_index,
+                          oR, op, Rm, RR)
         Rf = ee_rotation[k]
         Rp = oR[frame_joint]
         for a in range(3):

@@ -12,6 +12,7 @@ tangent layout: ``dq = [v_base_local (3), omega_base_local (3), dq_arm (n_arm)]`
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -163,11 +164,14 @@ class Robot:
 
 
 def load_robot(robot: str | Path, relative_to: Path | None = None,
-               end_effector_frame: str | None = None) -> Robot:
+               end_effector_frame: str | None = None,
+               initial_arm_configuration: str | Sequence[float] | None = None) -> Robot:
     """Load and validate a robot by bundled name or spec path.
 
     ``end_effector_frame`` replaces the spec's end-effector frame (the frame the task is tracked
-    with), e.g. a wrist frame instead of the tool tip.
+    with), e.g. a wrist frame instead of the tool tip. ``initial_arm_configuration`` replaces
+    the spec's initial arm configuration: joint angles [rad], or the name of one of the spec's
+    ``named_arm_configurations``.
 
     Raises:
         RobotModelError: the spec or URDF is missing or malformed, a named frame or joint
@@ -178,6 +182,9 @@ def load_robot(robot: str | Path, relative_to: Path | None = None,
     spec = _read_spec(spec_path)
     if end_effector_frame is not None and end_effector_frame != spec.end_effector_frame:
         spec = spec.model_copy(update={"end_effector_frame": end_effector_frame})
+    if initial_arm_configuration is not None:
+        spec = spec.model_copy(update={"initial_arm_configuration": _named_or_given(
+            spec, spec_path, initial_arm_configuration)})
     urdf_path = (spec_path.parent / spec.urdf).resolve()
     full = _build_urdf_model(urdf_path, pin.JointModelFreeFlyer())
     if spec.arm is not None:
@@ -227,7 +234,8 @@ def load_robot(robot: str | Path, relative_to: Path | None = None,
     q0 = np.asarray(spec.initial_arm_configuration)
     outside = [n for n, q, lo, up in zip(spec.arm_joints, q0, lower, upper) if not lo <= q <= up]
     if outside:
-        raise RobotModelError(f"{spec_path}: initial_arm_configuration outside the limits of {outside}")
+        where = f"{spec_path}: " if initial_arm_configuration is None else ""
+        raise RobotModelError(f"{where}initial_arm_configuration outside the limits of {outside}")
 
     arm_vel = (
         vel if spec.input_limits.arm_joint_velocity == "urdf"
@@ -250,6 +258,24 @@ def load_robot(robot: str | Path, relative_to: Path | None = None,
         urdf_path=urdf_path,
         description_urdf=_description_urdf(spec, spec_path, urdf_path),
     )
+
+
+def _named_or_given(spec: RobotSpec, spec_path: Path, given) -> tuple[float, ...]:
+    """The arm angles [rad] a config asks to start from: a named configuration of the spec or
+    the values themselves (one per arm joint)."""
+    if isinstance(given, str):
+        named = spec.named_arm_configurations
+        if given not in named:
+            valid = ", ".join(sorted(named)) or "none"
+            raise RobotModelError(f"initial_arm_configuration: {spec_path} has no named arm "
+                                  f"configuration {given!r}; named: {valid}")
+        return tuple(named[given])
+    values = tuple(float(v) for v in given)
+    if len(values) != len(spec.arm_joints):
+        raise RobotModelError(f"initial_arm_configuration: {len(values)} values for the "
+                              f"{len(spec.arm_joints)} arm joints of {spec.name!r} "
+                              f"({', '.join(spec.arm_joints)})")
+    return values
 
 
 def _description_urdf(spec: RobotSpec, spec_path: Path, urdf_path: Path) -> Path:

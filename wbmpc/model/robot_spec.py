@@ -88,6 +88,9 @@ class RobotSpec(StrictModel):
     end_effector_frame: str
     arm_joints: tuple[str, ...]
     initial_arm_configuration: tuple[float, ...]
+    named_arm_configurations: dict[str, tuple[float, ...]] = Field(
+        {}, description="arm configurations [rad] a config can start from by name "
+                        "(its initial_arm_configuration)")
     base: BaseSpec
     input_limits: InputLimitSpec
 
@@ -98,4 +101,8 @@ class RobotSpec(StrictModel):
                 f"initial_arm_configuration has {len(self.initial_arm_configuration)} values "
                 f"for {len(self.arm_joints)} arm_joints"
             )
+        for name, values in self.named_arm_configurations.items():
+            if len(values) != len(self.arm_joints):
+                raise ValueError(f"named_arm_configurations.{name} has {len(values)} values "
+                                 f"for {len(self.arm_joints)} arm_joints")
         return self

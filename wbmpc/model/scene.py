@@ -32,7 +32,7 @@ import numpy as np
 import pinocchio as pin
 
 from .collision_model import robot_collision_model
-from .node_kinematics import KinematicChain
+from .node_kinematics import KinematicChain, chain_placements_kernel
 from .robot import Robot
 
 __all__ = ["Obstacle", "Scene", "SceneDistances", "PairDistance"]
@@ -162,11 +162,21 @@ def _point_to_shape(obstacle: Obstacle, R: np.ndarray, centre: np.ndarray, point
     return np.linalg.norm(np.maximum(excess, 0.0), axis=1) + np.minimum(excess.max(axis=1), 0.0)
 
 
-def chain_placements(chain: KinematicChain, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def chain_placements(chain: KinematicChain, Q: np.ndarray, compiled: bool = True,
+                     out: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """World placements of every joint at every configuration, vectorised over the nodes:
     ``(oR (K, nj, 3, 3), op (K, nj, 3))`` with ``oMi[j] = oMi[parent] * jointPlacement[j] *
-    exp6(S_j q_j)`` (the reference is pinocchio's ``forwardKinematics``; tested to 1e-12)."""
+    exp6(S_j q_j)`` (the reference is pinocchio's ``forwardKinematics``; tested to 1e-12).
+    ``compiled``: the numba kernel of :mod:`~wbmpc.model.node_kinematics` (some 30x faster than
+    this numpy version, which stays as its reference); ``out``: arrays to fill (compiled only)."""
     K, nj = len(Q), len(chain.parents)
+    if compiled:
+        oR, op = out if out is not None and out[0].shape == (K, nj, 3, 3) else \
+            (np.zeros((K, nj, 3, 3)), np.zeros((K, nj, 3)))
+        chain_placements_kernel(np.ascontiguousarray(Q, dtype=float), chain.parents,
+                                chain.placement_R, chain.placement_p, chain.subspace, chain.kind,
+                                chain.q_index, oR, op)
+        return oR, op
     oR = np.zeros((K, nj, 3, 3))
     op = np.zeros((K, nj, 3))
     x, y, z, w = Q[:, 3], Q[:, 4], Q[:, 5], Q[:, 6]
@@ -203,9 +213,13 @@ class SceneDistances:
         obstacles: The scene's obstacles.
         cutoff: Broad-phase distance [m]: pairs whose bounding spheres are farther apart are
             not computed (``inf``).
+        compiled: :meth:`horizon` computes the placements with the numba kernel (False: the
+            numpy reference).
     """
 
-    def __init__(self, robot: Robot, scene: Scene, cutoff: float = np.inf):
+    def __init__(self, robot: Robot, scene: Scene, cutoff: float = np.inf, compiled: bool = True):
+        self.compiled = compiled
+        self._placement_buffers = self._single_buffers = None
         self.model, geom = robot_collision_model(robot)
         self.data = self.model.createData()
         skip = _ground_contact_links(robot)
@@ -257,12 +271,17 @@ class SceneDistances:
 
     def _placements(self, q: np.ndarray) -> None:
         """Joint placements at q and the robot objects' bounding-sphere centres [m] (world)."""
-        pin.forwardKinematics(self.model, self.data, q)
-        oMi = self.data.oMi
-        for slot, joint in enumerate(self._joints_used):
-            M = oMi[int(joint)]
-            self._joint_R[slot] = M.rotation
-            self._joint_t[slot] = M.translation
+        if self.compiled:
+            oR, op = chain_placements(self._chain, q[None], True, self._single_buffers)
+            self._single_buffers = (oR, op)
+            self._joint_R[:] = oR[0, self._joints_used]
+            self._joint_t[:] = op[0, self._joints_used]
+        else:
+            pin.forwardKinematics(self.model, self.data, q)
+            for slot, joint in enumerate(self._joints_used):
+                M = self.data.oMi[int(joint)]
+                self._joint_R[slot] = M.rotation
+                self._joint_t[slot] = M.translation
         R = self._joint_R[self._joint_slot]
         self._centres = np.einsum("nij,nj->ni", R, self._centre_in_joint) + self._joint_t[self._joint_slot]
 
@@ -272,17 +291,22 @@ class SceneDistances:
         R_joint = self._joint_R[slot]
         return R_joint @ self._object_R[a], R_joint @ self._object_t[a] + self._joint_t[slot]
 
-    def _candidates(self):
-        """(object index into _objects, obstacle index) pairs that pass the broad phase: the
-        distance from an object's bounding-sphere centre to the obstacle, minus the sphere's
-        radius, below the cutoff."""
-        pairs = []
+    def _lower_bounds(self) -> np.ndarray:
+        """(n_objects, n_obstacles) lower bounds [m] of the pair distances at the placements of
+        the last :meth:`_placements`: the distance from an object's bounding-sphere centre to
+        the obstacle minus the sphere's radius (the object lies inside its sphere)."""
+        gaps = np.empty((len(self._objects), len(self.obstacles)))
         for b, obstacle in enumerate(self.obstacles):
-            gap = _point_to_shape(obstacle, self._obstacle_R[b], self._obstacle_centre[b],
-                                  self._centres) - self._radius
-            for a in np.flatnonzero(gap < self.cutoff):
-                pairs.append((int(a), b))
-        return pairs
+            gaps[:, b] = _point_to_shape(obstacle, self._obstacle_R[b], self._obstacle_centre[b],
+                                         self._centres) - self._radius
+        return gaps
+
+    def _candidates(self):
+        """(object index into _objects, obstacle index) pairs that pass the broad phase: their
+        lower bound (:meth:`_lower_bounds`) below the cutoff."""
+        a, b = np.nonzero(self._lower_bounds() < self.cutoff)
+        order = np.lexsort((a, b))  # obstacle by obstacle, as the pairs are listed
+        return [(int(a[i]), int(b[i])) for i in order]
 
     def _exact(self, a: int, b: int):
         R, t = self._object_transform(a)
@@ -312,13 +336,26 @@ class SceneDistances:
             out[a, b] = self._exact(a, b)[0]
         return out
 
-    def closest(self, q: np.ndarray) -> PairDistance | None:
-        """The closest pair at q (None when every pair is beyond the cutoff)."""
+    def closest(self, q: np.ndarray, within: float = np.inf) -> PairDistance | None:
+        """The closest pair at q among the pairs whose lower bound is at most ``within`` [m]
+        and below the cutoff (None when there is none).
+
+        Branch and bound: pairs are computed exactly in the order of their lower bounds
+        (:meth:`_lower_bounds`) until the next bound is no smaller than the closest distance
+        found, so that usually one or two of the pairs are queried; the result is the exact
+        minimum over all pairs. A caller tracking a running minimum m passes ``within=m``: a
+        pair whose bound exceeds m cannot lower it, and most configurations then need no exact
+        query at all."""
         self._placements(np.asarray(q, float))
+        bounds = self._lower_bounds()
         best = None
-        for a, b in self._candidates():
+        for flat in np.argsort(bounds, axis=None, kind="stable"):
+            a, b = divmod(int(flat), len(self.obstacles))
+            bound = bounds[a, b]
+            if bound >= self.cutoff or bound > within or (best is not None and bound >= best.distance):
+                break
             d, p1, p2, _ = self._exact(a, b)
-            if best is None or d < best[2]:
+            if best is None or d < best.distance:
                 best = PairDistance(self.robot_objects[a], self.obstacles[b].name, d, p1, p2)
         return best
 
@@ -355,7 +392,8 @@ class SceneDistances:
         are computed only for the pairs that pass."""
         Q = np.asarray(Q, float)
         K, nv = len(Q), self.model.nv
-        oR, op = chain_placements(self._chain, Q)
+        oR, op = chain_placements(self._chain, Q, self.compiled, self._placement_buffers)
+        self._placement_buffers = (oR, op)
         joint = self._joint
         centres = np.einsum("knab,nb->kna", oR[:, joint], self._centre_in_joint) + op[:, joint]
         found = []

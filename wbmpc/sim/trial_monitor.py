@@ -19,8 +19,10 @@ class TrialMonitor:
     Attributes:
         checker: coal distance queries (None: collisions are not checked, e.g. a robot whose
             collision model is not supported; the collision figures are then NaN / -1).
-        min_clearance: Smallest signed distance [m] over every checked pair so far.
-        min_arm_base_clearance: The same over the arm-base pairs alone [m].
+        min_arm_base_clearance: Smallest signed distance [m] so far over the arm-base pairs that
+            some joint moves (see :class:`CollisionChecker`), with the closest pair's names in
+            ``closest_arm_base_pair``.
+        min_self_clearance: The same over the arm-arm pairs [m] (``closest_self_pair``).
         collision_steps: Checks with a clearance <= 0 (contact or penetration).
         max_violation: Largest joint-limit violation [rad] (0 inside the limits).
         max_pitch_deg: Largest absolute base pitch [deg].
@@ -34,8 +36,10 @@ class TrialMonitor:
         self.env_collision_steps = 0
         self.closest_env_pair = ""
         self.lower, self.upper = robot.arm_q_lower, robot.arm_q_upper
-        self.min_clearance = float("inf")
         self.min_arm_base_clearance = float("inf")
+        self.closest_arm_base_pair = ""
+        self.min_self_clearance = float("inf")
+        self.closest_self_pair = ""
         self.collision_steps = 0
         self.max_violation = 0.0
         self.max_pitch_deg = 0.0
@@ -47,12 +51,17 @@ class TrialMonitor:
                                  float(np.max(arm - self.upper)))
         self.max_pitch_deg = max(self.max_pitch_deg, abs(pitch_deg(q)))
         if self.checker is not None:
-            clearance, arm_base = self.checker.clearances(q)
-            self.min_clearance = min(self.min_clearance, clearance)
-            self.min_arm_base_clearance = min(self.min_arm_base_clearance, arm_base)
-            self.collision_steps += clearance <= 0.0
+            closest = self.checker.clearances(q)
+            if closest.arm_base < self.min_arm_base_clearance:
+                self.min_arm_base_clearance = closest.arm_base
+                self.closest_arm_base_pair = closest.arm_base_pair
+            if closest.arm_arm < self.min_self_clearance:
+                self.min_self_clearance = closest.arm_arm
+                self.closest_self_pair = closest.arm_arm_pair
+            self.collision_steps += closest.overall <= 0.0
         if self.scene is not None:
-            closest = self.scene.closest(q)
+            # only pairs that could lower the running minimum or be in contact are computed
+            closest = self.scene.closest(q, within=max(self.min_env_clearance, 0.0))
             if closest is not None:
                 if closest.distance < self.min_env_clearance:
                     self.min_env_clearance = closest.distance
@@ -64,10 +73,16 @@ class TrialMonitor:
         return self.collision_steps > 0 or self.env_collision_steps > 0
 
     def collision_metrics(self) -> dict:
-        """The collision and joint-limit columns of a trial's row."""
+        """The collision and joint-limit columns of a trial's row: ``min_clearance_m`` is the
+        smaller of the arm-base and the arm-arm (self) clearance [m]."""
         checked = self.checker is not None
-        return {"min_clearance_m": self.min_clearance if checked else float("nan"),
-                "min_arm_base_clearance_m": self.min_arm_base_clearance if checked else float("nan"),
+        nan = float("nan")
+        return {"min_clearance_m": min(self.min_arm_base_clearance, self.min_self_clearance)
+                if checked else nan,
+                "min_arm_base_clearance_m": self.min_arm_base_clearance if checked else nan,
+                "closest_arm_base_pair": self.closest_arm_base_pair,
+                "min_self_clearance_m": self.min_self_clearance if checked else nan,
+                "closest_self_pair": self.closest_self_pair,
                 "collision_steps": int(self.collision_steps) if checked else -1,
                 "max_joint_limit_violation_rad": max(self.max_violation, 0.0),
                 **self.environment_metrics()}
