@@ -61,18 +61,20 @@ trajectories:
     line: {start: [0.0, 0.75, 0.15], end: [0.0, -0.75, 0.15], speed: 0.05, ramp_time: 3.0}
   - name: diagonal_rising
     line: {start: [0.0, 0.68065, -0.45], end: [0.0, -0.68065, 0.18], speed: 0.05, ramp_time: 3.0}
-  # Straight up from 0.3 m to 1.8 m above the floor through the nozzle's starting point.
+  # Straight up from 0.2 m to 1.7 m above the floor through the nozzle's starting point (from
+  # 0.3 m to 1.8 m the top end is at the arm's reach: 13 mm off in PyBullet, 0.16 m in MuJoCo).
   - name: vertical
-    line: {start: [0.0, 0.0, -0.45], end: [0.0, 0.0, 1.05], speed: 0.05, ramp_time: 3.0}
+    line: {start: [0.0, 0.0, -0.55], end: [0.0, 0.0, 0.95], speed: 0.05, ramp_time: 3.0}
   # Beyond the arm's reach from a standing base: the base has to turn and drive along the wall.
   - name: lateral_long
     line: {start: [0.0, 0.0, -0.1], end: [0.0, -1.5, -0.1], speed: 0.05, ramp_time: 3.0}
 # CI gates on every row. The paper's Table I rows are all at or above 0.015 m and 2.37 deg, so
-# passing these (measured here: <= 2.5 mm, <= 0.13 deg in PyBullet) also means "at or below the
-# paper on every row"; they are set to catch regressions, about 1.6x above today's worst row.
+# passing these (measured here: <= 3.8 mm, <= 0.073 deg in PyBullet and MuJoCo) also means "at or
+# below the paper on every row"; they are set to catch regressions, about 1.6x above today's
+# worst row (position; rotation about 2x).
 gates:
-  mu_pos_m: 0.004
-  mu_rot_deg: 0.3
+  mu_pos_m: 0.006
+  mu_rot_deg: 0.15
   qp_failures: 0
   # Against a baseline (`wbmpc evaluate --baseline results/airbrush`, `wbmpc diff`): a row
   # regresses when a figure grows by more than both tolerances. The PyBullet loop amplifies

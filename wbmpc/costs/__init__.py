@@ -5,7 +5,7 @@ from .base_collision import BaseCollision
 from .cost import CostTerm, InputCost, StateCost
 from .cost_sum import CostSum
 from .end_effector_tracking import EndEffectorTracking
-from .environment_collision import EnvironmentCollision
+from .environment_collision import EnvironmentCollision, SelfCollision
 from .input_regularization import InputRegularization
 from .joint_limits import InputLimits, JointPositionLimits
 
@@ -20,5 +20,6 @@ __all__ = [
     "InputLimits",
     "BaseCollision",
     "EnvironmentCollision",
+    "SelfCollision",
     "InputRegularization",
 ]

@@ -25,7 +25,7 @@ from ..model.scene import SceneDistances
 from .barrier import RelaxedBarrier
 from .cost import StateCost
 
-__all__ = ["EnvironmentCollision"]
+__all__ = ["EnvironmentCollision", "SelfCollision"]
 
 
 class EnvironmentCollision(StateCost):
@@ -44,7 +44,7 @@ class EnvironmentCollision(StateCost):
                  margin: float = 0.05, activation: float = 0.25):
         super().__init__(weight)
         if not activation > margin:
-            raise ValueError(f"environment collision: activation ({activation} m) must exceed "
+            raise ValueError(f"{self.name.replace('_', ' ')}: activation ({activation} m) must exceed "
                              f"the margin ({margin} m)")
         self.distances = distances
         distances.cutoff = float(activation)
@@ -68,7 +68,7 @@ class EnvironmentCollision(StateCost):
                  grad: np.ndarray | None = None, hess: np.ndarray | None = None) -> np.ndarray:
         values = np.zeros(len(Q))
         derivatives = grad is not None
-        node, d, g = self.distances.horizon(Q, gradients=derivatives)
+        node, d, g = self.distances.horizon(Q, gradients=derivatives)[:3]
         if not len(d):
             return values
         c, dc, ddc = self.pair_cost(d - self.margin)
@@ -78,3 +78,18 @@ class EnvironmentCollision(StateCost):
             np.add.at(grad, node, (w * dc)[:, None] * g)
             np.add.at(hess, node, (w * ddc)[:, None, None] * g[:, :, None] * g[:, None, :])
         return values
+
+
+class SelfCollision(EnvironmentCollision):
+    """Relaxed-barrier self-collision avoidance: the same pair cost as
+    :class:`EnvironmentCollision` on the signed distances between the robot's own collision
+    objects (:class:`~wbmpc.model.self_distances.SelfDistances`: arm links against the base
+    parts and against each other, the non-adjacent pairs some joint moves, as OCS2's
+    self-collision constraint takes them), the gradient ``n^T (J_B(p_B) - J_A(p_A))`` from the
+    witness points of both objects.
+
+    Attributes:
+        distances: The robot-robot distance queries (its ``cutoff`` is ``activation``).
+    """
+
+    name = "self_collision"

@@ -22,12 +22,13 @@ from ..control.mpc import ModelPredictiveController
 from ..control.ocp import HardBounds, OptimalControlProblem
 from ..costs import (BaseCollision, CostSum, EndEffectorTracking, EnvironmentCollision, InputCost,
                      InputLimits, InputRegularization, JointPositionLimits, RelaxedBarrier,
-                     StateCost)
+                     SelfCollision, StateCost)
 from ..errors import ConfigError, RobotModelError, WbmpcError
 from ..model.kinematic_model import KinematicModel
 from ..model.lie import heading_rotation
 from ..model.robot import Robot, load_robot
 from ..model.scene import Obstacle, Scene, SceneDistances
+from ..model.self_distances import SelfDistances
 from ..sim import (PLANT_NAMES, KinematicPlant, MotionLog, Plant, Recorder, TrialMonitor,
                    period_us)
 from ..sim.estimator import PROFILES, StateEstimator
@@ -182,12 +183,23 @@ def _environment_collision(c: CostContext) -> StateCost | None:
     env = c.config.environment
     if env is None or not env.cost or not c.scene:
         return None
-    return EnvironmentCollision(env.weight, SceneDistances(c.robot, c.scene, compiled=use_compiled()), RelaxedBarrier(env.delta),
+    distances = SceneDistances(c.robot, c.scene, compiled=use_compiled())
+    return EnvironmentCollision(env.weight, distances, RelaxedBarrier(env.delta),
                                 margin=env.margin, activation=env.activation)
 
 
+def _self_collision(c: CostContext) -> StateCost | None:
+    settings = c.config.self_collision
+    if settings is None:
+        return None
+    distances = SelfDistances(c.robot, compiled=use_compiled(), min_variation=settings.margin)
+    return SelfCollision(settings.weight, distances,
+                         RelaxedBarrier(settings.delta), margin=settings.margin,
+                         activation=settings.activation)
+
+
 #: The paper's cost terms (eq. 4) by the ``weights:`` key that scales them, in evaluation order,
-#: then the obstacle term (``environment:``).
+#: then the obstacle term (``environment:``) and the self-collision term (``self_collision:``).
 #: A builder returns None when the config enforces that limit as a hard QP constraint instead.
 COST_TERMS: dict[str, Callable[[CostContext], StateCost | InputCost | None]] = {
     "end_effector": _end_effector,
@@ -196,6 +208,7 @@ COST_TERMS: dict[str, Callable[[CostContext], StateCost | InputCost | None]] = {
     "input": _input,
     "joint_velocity": _joint_velocity,
     "environment_collision": _environment_collision,
+    "self_collision": _self_collision,
 }
 
 

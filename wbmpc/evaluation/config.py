@@ -418,6 +418,22 @@ class EnvironmentConfig(StrictModel):
         return self
 
 
+class SelfCollisionConfig(StrictModel):
+    """The self-collision cost: arm links against the base parts and against each other."""
+
+    weight: float = Field(1e-2, ge=0, description="weight of the self-collision cost")
+    margin: float = Field(0.02, ge=0, description="clearance the barrier keeps [m]")
+    activation: PositiveFloat = Field(
+        0.06, description="a pair enters the cost closer than this [m]")
+    delta: PositiveFloat = Field(0.01, description="relaxed-barrier threshold of the cost [m]")
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if not self.activation > self.margin:
+            raise ValueError(f"activation ({self.activation} m) must exceed margin ({self.margin} m)")
+        return self
+
+
 class GatesConfig(StrictModel):
     """CI thresholds on every Table I row (None: no gate); a miss makes ``evaluate`` exit 1."""
 
@@ -458,6 +474,9 @@ class ExperimentConfig(StrictModel):
     recording: RecordingConfig = RecordingConfig()
     trajectories: list[TrajectoryConfig] = Field(min_length=1, max_length=MAX_TRAJECTORIES)
     environment: EnvironmentConfig | None = None
+    self_collision: SelfCollisionConfig | None = Field(
+        None, description="the self-collision cost (absent: none; the validation checks the "
+                          "same pairs either way)")
     gates: GatesConfig = GatesConfig()
 
     @model_validator(mode="after")
@@ -479,10 +498,10 @@ def config_hash(config: ExperimentConfig) -> str:
 
 def canonical_dump(config: ExperimentConfig) -> dict:
     """The config as JSON data for hashing: optional keys that are not set (``environment``,
-    ``initial_arm_configuration``, ``base_collision.delta``) are left out, so that a config
+    ``initial_arm_configuration``, ``self_collision``, ``base_collision.delta``) are left out, so that a config
     without them hashes as it did before they existed."""
     data = config.model_dump(mode="json")
-    for key in ("environment", "initial_arm_configuration"):
+    for key in ("environment", "initial_arm_configuration", "self_collision"):
         if data.get(key) is None:
             data.pop(key, None)
     if data["base_collision"].get("delta") is None:

@@ -14,6 +14,7 @@ import numpy as np
 from ..errors import ConfigError, WbmpcError
 from ..model.robot import load_robot
 from ..model.scene import SceneDistances
+from ..model.self_distances import SelfDistances
 from ..sim import period_us
 from ..solvers import check_solver
 from ..sim.collision_checker import CollisionChecker
@@ -21,6 +22,24 @@ from .builders import build_reference, build_robot, build_scene, check_physics_m
 from .yaml_loader import ConfigFile
 
 __all__ = ["validate_config_file"]
+
+
+def _self_collision_margin_clear_at_the_start(cf: ConfigFile, robot) -> list:
+    """An issue when a pair of the self-collision cost starts inside its margin (the barrier
+    would push from the first step)."""
+    margin = cf.config.self_collision.margin
+    distances = SelfDistances(robot, min_variation=margin)
+    if not distances.pairs:
+        return []
+    values = distances.distances(robot.initial_configuration())
+    i = int(np.argmin(values))
+    if values[i] > margin:
+        return []
+    a, b = distances.pairs[i]
+    return [(cf.location(("self_collision", "margin")),
+             f"{margin} m exceeds the distance of {a} / {b} at the initial configuration "
+             f"({values[i]:.4f} m): the barrier would act from the start; use a margin below "
+             f"{values[i]:.4f} m")]
 
 
 def _obstacles_clear_of_the_robot(cf: ConfigFile, robot) -> list:
@@ -106,6 +125,8 @@ def validate_config_file(cf: ConfigFile, solvers: list[str] | None = None,
         issues.append((where, f"--sim {engine}: {err}" if sim else str(err)))
     if config.environment is not None:
         issues += _obstacles_clear_of_the_robot(cf, robot)
+    if config.self_collision is not None:
+        issues += _self_collision_margin_clear_at_the_start(cf, robot)
     span = min(u - lo for lo, u in zip(robot.arm_q_lower, robot.arm_q_upper))
     if 2 * config.barrier.joint_margin >= span:
         issues.append((cf.location(("barrier", "joint_margin")),

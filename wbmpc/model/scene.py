@@ -205,6 +205,55 @@ def chain_placements(chain: KinematicChain, Q: np.ndarray, compiled: bool = True
     return oR, op
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (P, 3) arrays (np.cross costs some 30 µs of overhead)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def moved_by_matrix(chain: KinematicChain) -> np.ndarray:
+    """(nj, nj) booleans: ``[j, i]`` when arm joint i (index >= 2) moves joint j (itself
+    included)."""
+    nj = len(chain.parents)
+    moved_by = np.zeros((nj, nj), dtype=bool)
+    for j in range(nj):
+        i = j
+        while i >= 2:
+            moved_by[j, i] = True
+            i = chain.parents[i]
+    return moved_by
+
+
+def normal_velocity_rows(chain: KinematicChain, moved_by: np.ndarray, oR: np.ndarray,
+                         op: np.ndarray, node: np.ndarray, joint: np.ndarray, p: np.ndarray,
+                         n: np.ndarray) -> np.ndarray:
+    """(P, nv) rows ``n_p^T J_p``: the velocity along the unit vector n_p (world) of the world
+    point p_p fixed to joint ``joint[p]``'s body at node ``node[p]``, per unit of tangent
+    velocity, from the joint placements (oR, op) of :func:`chain_placements`. Columns: the
+    base's linear velocity in its own frame ``n^T R_b``, its angular velocity
+    ``(R_b^T (p - o_b)) x (R_b^T n)``, arm joint i (when it moves the body) ``n . (a_i x (p -
+    o_i))`` for a revolute joint, ``n . a_i`` for a prismatic one."""
+    nv = int(max(chain.v_index) + 1)
+    rows = np.zeros((len(node), nv))
+    Rb, ob = oR[node, 1], op[node, 1]
+    rows[:, :3] = np.einsum("pa,pab->pb", n, Rb)
+    rows[:, 3:6] = _cross(np.einsum("pba,pb->pa", Rb, p - ob), np.einsum("pba,pb->pa", Rb, n))
+    for i in range(2, len(chain.parents)):
+        moved = moved_by[joint, i]
+        if not moved.any():
+            continue
+        k, S = node[moved], chain.subspace[i]
+        if chain.kind[i] == 4:  # prismatic: the point moves along the joint's axis
+            velocity = oR[k, i] @ S[:3]
+        else:  # revolute: a_i x (p - o_i)
+            velocity = _cross(oR[k, i] @ S[3:], p[moved] - op[k, i])
+        rows[moved, chain.v_index[i]] = np.einsum("pa,pa->p", n[moved], velocity)
+    return rows
+
+
 class SceneDistances:
     """Signed distances and their gradients between the robot and the obstacles of a scene.
 
@@ -252,18 +301,7 @@ class SceneDistances:
         self._obstacle_R = np.array([o.placement.rotation for o in self.obstacles]).reshape(-1, 3, 3)
         self.cutoff = float(cutoff)
         self._chain = KinematicChain.from_robot(robot)
-        nj = len(self._chain.parents)
-        #: per joint, the arm joints (index >= 2) that move it (itself included)
-        self._movers = []
-        for j in range(nj):
-            movers, i = [], j
-            while i >= 2:
-                movers.append(i)
-                i = self._chain.parents[i]
-            self._movers.append(movers[::-1])
-        self._moved_by = np.zeros((nj, nj), dtype=bool)  # [j, i]: arm joint i moves joint j
-        for j, movers in enumerate(self._movers):
-            self._moved_by[j, movers] = True
+        self._moved_by = moved_by_matrix(self._chain)  # [j, i]: arm joint i moves joint j
         self._request = coal.DistanceRequest()
         self._request.enable_signed_distance = True
         self._request.gjk_tolerance = 1e-10  # distances exact enough for their gradients
@@ -421,21 +459,7 @@ class SceneDistances:
             return node, np.array(values), None
         if not nodes:
             return node, np.zeros(0), np.zeros((0, nv))
-        n, p = np.array(normals), np.array(points)
-        pair_joint = joint[np.array(objects)]
-        grad = np.zeros((len(nodes), nv))
-        Rb, ob = oR[node, 1], op[node, 1]
-        grad[:, :3] = -np.einsum("pa,pab->pb", n, Rb)  # base linear velocity (base frame)
-        grad[:, 3:6] = -np.cross(np.einsum("pba,pb->pa", Rb, p - ob), np.einsum("pba,pb->pa", Rb, n))
-        chain = self._chain
-        for i in range(2, len(chain.parents)):
-            moved = self._moved_by[pair_joint, i]
-            if not moved.any():
-                continue
-            k, S = node[moved], chain.subspace[i]
-            if chain.kind[i] == 4:  # prismatic: the point moves along the joint's axis
-                velocity = oR[k, i] @ S[:3]
-            else:  # revolute: a_i x (p - o_i)
-                velocity = np.cross(oR[k, i] @ S[3:], p[moved] - op[k, i])
-            grad[moved, chain.v_index[i]] = -np.einsum("pa,pa->p", n[moved], velocity)
+        rows = normal_velocity_rows(self._chain, self._moved_by, oR, op, node,
+                                    joint[np.array(objects)], np.array(points), np.array(normals))
+        grad = -rows  # the robot's point moving along the normal closes the gap
         return node, np.array(values), grad
