@@ -42,3 +42,25 @@ def box_stl(path: Path, half=(0.05, 0.05, 0.12)) -> None:
     lines.append("endsolid box")
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines) + "\n")
+
+
+def arch_obj(path: Path, width=1.0, height=1.0, depth=0.4, leg=0.2, top=0.2) -> None:
+    """A Wavefront OBJ of an arch (a concave "n" shape: two legs and a lintel) [m], standing on
+    z = 0, the opening under the lintel ``width - 2 leg`` wide and ``height - top`` high,
+    extruded along y over ``depth``; outward-facing triangles."""
+    w, h = width / 2, height
+    outline = [(-w, 0), (-w + leg, 0), (-w + leg, h - top), (w - leg, h - top), (w - leg, 0),
+               (w, 0), (w, h), (-w, h)]  # counter-clockwise in (x, z)
+    n = len(outline)
+    vertices = [(x, y, z) for y in (-depth / 2, depth / 2) for x, z in outline]
+    # the two n-gon faces as three convex pieces: left leg, right leg, lintel
+    pieces = [(0, 1, 2, 7), (7, 2, 3, 6), (6, 3, 4, 5)]
+    faces = []
+    for a, b, c, d in pieces:  # front (y = -depth/2) seen from -y is clockwise: reverse
+        faces += [(a, c, b), (a, d, c), (a + n, b + n, c + n), (a + n, c + n, d + n)]
+    for i in range(n):  # the side walls
+        j = (i + 1) % n
+        faces += [(i, j, j + n), (i, j + n, i + n)]
+    lines = [f"v {x} {y} {z}" for x, y, z in vertices]
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
+    Path(path).write_text("\n".join(lines) + "\n")

@@ -18,9 +18,10 @@ from wbmpc.evaluation.config import ExperimentConfig
 from wbmpc.evaluation.trial import run_trial
 from wbmpc.model.robot import load_robot
 from wbmpc.model.node_kinematics import KinematicChain
-from wbmpc.model.scene import Obstacle, Scene, SceneDistances, _point_to_shape, chain_placements
+from wbmpc.model.scene import (Obstacle, Scene, SceneDistances, _point_to_shape, chain_placements,
+                               convex_decomposition)
 
-from helpers import box_stl
+from helpers import arch_obj, box_stl
 
 ROOT = Path(__file__).resolve().parents[1]
 KINDS = [("box", (0.4, 0.6, 0.2)), ("sphere", (0.3,)), ("cylinder", (0.2, 1.0)),
@@ -250,6 +251,40 @@ def test_a_mesh_obstacle_is_its_convex_hull_everywhere(tmp_path):
     separated = d_b > 0
     assert separated.sum() > 20
     np.testing.assert_allclose(g_m[separated], g_b[separated], atol=1e-4)
+
+
+def test_a_concave_mesh_is_its_convex_decomposition_when_asked(tmp_path):
+    """An arch over the robot (its opening around the base and the arm): as its hull it is a
+    solid block the robot stands in (exit 2); decomposed (CoACD) into its legs and lintel it
+    leaves the robot clear, and the parts measure the distances of the arch itself."""
+    obj = tmp_path / "arch.obj"
+    arch_obj(obj, width=1.8, height=1.8, depth=0.4, leg=0.2, top=0.2)
+    arch = {"name": "arch", "shape": "mesh", "file": str(obj), "position": [0.0, 0.0, 0.0],
+            "rpy": [0.0, 0.0, 1.5707963268]}
+    result, _ = _validate(tmp_path, {"obstacles": [arch]})
+    assert result.returncode == 2 and "obstacle 'arch' overlaps the robot" in result.stderr
+    result, _ = _validate(tmp_path, {"obstacles": [dict(arch, convex="decomposition")]})
+    assert result.returncode == 0, result.stderr
+    parts = convex_decomposition(str(obj), (1.0, 1.0, 1.0), 0.05)
+    assert 3 <= len(parts) <= 8
+    robot = load_robot("mabi_mobile")
+    q0 = robot.initial_configuration()
+    obstacles = tuple(Obstacle(f"arch[{i}]", "convex", (), pin.SE3.Identity(), points=tuple(map(tuple, p)))
+                      for i, p in enumerate(parts))
+    probe, request = coal.Sphere(0.05), coal.DistanceRequest()
+    for point, true in (([0.0, 0.0, 0.5], 0.65), ([0.0, 0.0, 1.4], 0.15), ([0.5, 0.1, 1.0], 0.15)):
+        d = min(coal.distance(probe, coal.Transform3s(np.eye(3), np.array(point)), o.shape(),
+                              coal.Transform3s(), request, coal.DistanceResult()) for o in obstacles)
+        assert abs(d - true) < 0.01, (point, d)  # the legs at |x| >= 0.7, the lintel from 1.6 m
+    assert SceneDistances(robot, Scene(obstacles)).closest(q0).distance > 0.0
+
+
+def test_a_decomposition_without_coacd_names_what_to_install(monkeypatch, tmp_path):
+    obj = tmp_path / "arch.obj"
+    arch_obj(obj)
+    monkeypatch.setitem(sys.modules, "coacd", None)  # import coacd raises ImportError
+    with pytest.raises(ImportError, match=r"pip install 'wbmpc\[decomposition\]'"):
+        convex_decomposition(str(obj), (1.0, 1.0, 1.0), 0.0123)  # a threshold not cached
 
 
 def test_a_missing_or_unreadable_mesh_is_exit_2(tmp_path):

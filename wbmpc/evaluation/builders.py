@@ -27,7 +27,7 @@ from ..errors import ConfigError, RobotModelError, WbmpcError
 from ..model.kinematic_model import KinematicModel
 from ..model.lie import heading_rotation
 from ..model.robot import Robot, load_robot
-from ..model.scene import Obstacle, Scene, SceneDistances
+from ..model.scene import Obstacle, Scene, SceneDistances, convex_decomposition
 from ..model.self_distances import SelfDistances
 from ..sim import (PLANT_NAMES, KinematicPlant, MotionLog, Plant, Recorder, TrialMonitor,
                    period_us)
@@ -371,7 +371,12 @@ def build_plant(config: ExperimentConfig, robot: Robot, sim: str | None = None, 
 def build_scene(config: ExperimentConfig, robot: Robot, x0: np.ndarray) -> Scene:
     """The obstacles of ``environment:`` placed for a robot that starts at x0 (the plant's true
     initial state): ``relative`` poses from the initial end-effector position along the base
-    heading, ``world`` poses with z above the floor the wheels stand on."""
+    heading, ``world`` poses with z above the floor the wheels stand on. A mesh with
+    ``convex: decomposition`` becomes one ``convex`` obstacle per part, ``NAME[i]``.
+
+    Raises:
+        ImportError: CoACD is missing for a decomposition
+            (:data:`~wbmpc.model.scene.MISSING_DECOMPOSITION`)."""
     env = config.environment
     if env is None:
         return Scene()
@@ -385,6 +390,11 @@ def build_scene(config: ExperimentConfig, robot: Robot, x0: np.ndarray) -> Scene
             placement = pin.SE3(heading @ R, origin + heading @ np.asarray(o.position, float))
         else:
             placement = pin.SE3(R, np.asarray(o.position, float) + [0.0, 0.0, floor])
+        if o.shape == "mesh" and o.convex == "decomposition":
+            for i, points in enumerate(convex_decomposition(o.file, o.scale, o.decomposition_threshold)):
+                obstacles.append(Obstacle(f"{o.name}[{i}]", "convex", (), placement,
+                                          points=tuple(map(tuple, points))))
+            continue
         obstacles.append(Obstacle(o.name, o.shape, tuple(o.size), placement, o.file, tuple(o.scale)))
     return Scene(tuple(obstacles))
 

@@ -368,6 +368,12 @@ class ObstacleConfig(StrictModel):
                                                "relative to the config's folder)")
     scale: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = Field(
         (1.0, 1.0, 1.0), description="mesh: scale per axis (e.g. 0.001 for a CAD file in mm)")
+    convex: Literal["hull", "decomposition"] = Field(
+        "hull", description="mesh: used as its convex hull, or as the convex parts of a CoACD "
+                            "decomposition (a concave mesh: a shelf, an arch)")
+    decomposition_threshold: PositiveFloat = Field(
+        0.05, le=1.0, description="mesh with convex: decomposition: CoACD's concavity threshold "
+                                  "(smaller: more, tighter parts)")
     size: tuple[PositiveFloat, ...] = Field(
         (), max_length=3, description="box: x y z edges; sphere: radius; cylinder, capsule: "
                                       "radius, length (local z); plane: none [m]")
@@ -389,6 +395,8 @@ class ObstacleConfig(StrictModel):
             load_mesh_hull(self.file, self.scale)  # raises ValueError naming the file
         elif self.file is not None:
             raise ValueError(f"file is for mesh obstacles; a {self.shape} has none")
+        elif self.convex != "hull":
+            raise ValueError(f"convex is for mesh obstacles; a {self.shape} has none")
         return self
 
 
@@ -504,6 +512,10 @@ def canonical_dump(config: ExperimentConfig) -> dict:
     for key in ("environment", "initial_arm_configuration", "self_collision"):
         if data.get(key) is None:
             data.pop(key, None)
+    for obstacle in (data.get("environment") or {}).get("obstacles", []):
+        if obstacle.get("convex") == "hull" and obstacle.get("decomposition_threshold") == 0.05:
+            obstacle.pop("convex")  # the defaults of keys added later: the hash as before
+            obstacle.pop("decomposition_threshold")
     if data["base_collision"].get("delta") is None:
         data["base_collision"].pop("delta", None)
     return data

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..errors import ConfigError, WbmpcError
 from ..model.robot import load_robot
-from ..model.scene import SceneDistances
+from ..model.scene import SceneDistances, convex_decomposition
 from ..model.self_distances import SelfDistances
 from ..sim import period_us
 from ..solvers import check_solver
@@ -45,15 +45,27 @@ def _self_collision_margin_clear_at_the_start(cf: ConfigFile, robot) -> list:
 def _obstacles_clear_of_the_robot(cf: ConfigFile, robot) -> list:
     """An issue for every obstacle that touches or overlaps the robot at its initial
     configuration (the robot could never start)."""
+    issues = []
+    for b, o in enumerate(cf.config.environment.obstacles):
+        if o.shape == "mesh" and o.convex == "decomposition":
+            try:
+                convex_decomposition(o.file, o.scale, o.decomposition_threshold)
+            except (ImportError, RuntimeError, ValueError) as err:
+                issues.append((cf.location(("environment", "obstacles", b, "convex")),
+                               f"obstacle {o.name!r}: {err}"))
+    if issues:
+        return issues
     x0 = robot.initial_configuration()
     scene = build_scene(cf.config, robot, x0)
     checks = SceneDistances(robot, scene)
     distances = checks.distances(x0)
-    issues = []
+    index = {o.name: i for i, o in enumerate(cf.config.environment.obstacles)}
     for b, obstacle in enumerate(scene.obstacles):
         a = int(np.argmin(distances[:, b]))
         if distances[a, b] <= 0.0:
-            issues.append((cf.location(("environment", "obstacles", b)),
+            # a decomposed mesh's part NAME[i]: its mesh
+            entry = index.get(obstacle.name, index.get(obstacle.name.rsplit("[", 1)[0], 0))
+            issues.append((cf.location(("environment", "obstacles", entry)),
                            f"obstacle {obstacle.name!r} overlaps the robot at its initial "
                            f"configuration (signed distance {distances[a, b]:.3f} m to "
                            f"{checks.robot_objects[a]})"))

@@ -23,6 +23,7 @@ farther apart than that (``inf`` in the distance array).
 
 from __future__ import annotations
 
+import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -35,7 +36,12 @@ from .collision_model import robot_collision_model
 from .node_kinematics import KinematicChain, chain_placements_kernel
 from .robot import Robot
 
-__all__ = ["Obstacle", "Scene", "SceneDistances", "PairDistance"]
+__all__ = ["Obstacle", "Scene", "SceneDistances", "PairDistance", "load_mesh_hull",
+           "convex_decomposition", "MISSING_DECOMPOSITION"]
+
+#: What to install for ``convex: decomposition`` (CoACD).
+MISSING_DECOMPOSITION = ("a convex decomposition needs CoACD: pip install 'wbmpc[decomposition]' "
+                         "(or pip install coacd)")
 
 
 def load_mesh_hull(file: str, scale=(1.0, 1.0, 1.0)):
@@ -58,19 +64,70 @@ def load_mesh_hull(file: str, scale=(1.0, 1.0, 1.0)):
     return mesh.convex
 
 
+def _load_mesh(file: str, scale) -> tuple[np.ndarray, np.ndarray]:
+    """``(vertices (n, 3) [m], triangles (m, 3))`` of a mesh file read by coal, scaled."""
+    from pathlib import Path
+
+    if not Path(file).is_file():
+        raise ValueError(f"mesh file not found: {file}")
+    try:
+        mesh = coal.MeshLoader().load(str(file), np.asarray(scale, dtype=float))
+    except Exception as err:
+        raise ValueError(f"cannot read the mesh {file}: {str(err).splitlines()[-1]}") from err
+    triangles = [mesh.tri_indices(i) for i in range(mesh.num_tris)]
+    return (np.asarray(mesh.vertices(), dtype=float),
+            np.array([[t[0], t[1], t[2]] for t in triangles], dtype=np.int64).reshape(-1, 3))
+
+
+def convex_decomposition(file: str, scale=(1.0, 1.0, 1.0), threshold: float = 0.05) -> list[np.ndarray]:
+    """The convex parts of a (concave) mesh: each part's hull points (P_i, 3) [m] in the mesh's
+    frame, from CoACD (Wei et al., SIGGRAPH 2022; concavity ``threshold``, seed 0, so the same
+    file gives the same parts). Cached under ``~/.cache/wbmpc/decomposition/`` by the file's
+    content, the scale and the threshold.
+
+    Raises:
+        ValueError: the file is missing or unreadable.
+        ImportError: CoACD is not installed (:data:`MISSING_DECOMPOSITION`).
+    """
+    import hashlib
+    from pathlib import Path
+
+    vertices, triangles = _load_mesh(file, scale)
+    key = hashlib.sha256(Path(file).read_bytes() + np.asarray(scale, float).tobytes()
+                         + np.float64(threshold).tobytes()).hexdigest()[:20]
+    cache = Path.home() / ".cache" / "wbmpc" / "decomposition" / f"{key}.npz"
+    if cache.is_file():
+        with np.load(cache) as stored:
+            return [stored[f"part{i}"] for i in range(len(stored.files))]
+    try:
+        import coacd
+    except ImportError as err:
+        raise ImportError(MISSING_DECOMPOSITION) from err
+    coacd.set_log_level("error")
+    parts = coacd.run_coacd(coacd.Mesh(vertices, triangles), threshold=float(threshold), seed=0)
+    points = [np.asarray(part_vertices, dtype=float) for part_vertices, _ in parts]
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    partial = cache.with_suffix(f".{os.getpid()}.npz")
+    np.savez(partial, **{f"part{i}": p for i, p in enumerate(points)})
+    os.replace(partial, cache)
+    return points
+
+
 @dataclass(frozen=True)
 class Obstacle:
     """A static obstacle.
 
     Attributes:
         name: Its name in reports.
-        kind: ``box``, ``sphere``, ``cylinder``, ``capsule``, ``plane`` or ``mesh``.
+        kind: ``box``, ``sphere``, ``cylinder``, ``capsule``, ``plane``, ``mesh`` or
+            ``convex`` (the hull of ``points``: one part of a decomposed mesh).
         size: Box edge lengths (x, y, z); sphere (radius,); cylinder and capsule
             (radius, length along local z); a plane (): the half-space ``z <= 0`` of its
             placement (its normal is the local z axis, pointing out of the obstacle) [m].
         placement: World placement of the shape's centre (a plane: a point on it; a mesh: the
             origin of its file's coordinates).
         file, scale: A mesh's file and per-axis scale (used as its convex hull).
+        points: A ``convex`` obstacle's points [m] in its frame.
     """
 
     name: str
@@ -79,6 +136,7 @@ class Obstacle:
     placement: pin.SE3
     file: str | None = None
     scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    points: tuple[tuple[float, float, float], ...] | None = None
 
     def shape(self):
         """The coal shape in its local frame."""
@@ -95,6 +153,11 @@ class Obstacle:
             return coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
         if self.kind == "mesh":
             return load_mesh_hull(self.file, self.scale)
+        if self.kind == "convex":
+            points = coal.StdVec_Vec3s()
+            for point in np.asarray(self.points, dtype=float):
+                points.append(point)
+            return coal.Convex.convexHull(points, False, "Qt")
         raise ValueError(f"unknown obstacle kind {self.kind!r}")
 
 
@@ -131,7 +194,12 @@ _MESH_BOUNDS: dict = {}
 
 
 def _mesh_bounds(obstacle: Obstacle):
-    """(centre (3,), radius) of a mesh obstacle's bounding sphere in its frame (cached)."""
+    """(centre (3,), radius) of a mesh or convex obstacle's bounding sphere in its frame
+    (cached)."""
+    if obstacle.kind == "convex":
+        points = np.asarray(obstacle.points, dtype=float)
+        centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
+        return centre, float(np.linalg.norm(points - centre, axis=1).max())
     key = (obstacle.file, tuple(obstacle.scale))
     if key not in _MESH_BOUNDS:
         hull = load_mesh_hull(obstacle.file, obstacle.scale)
@@ -149,7 +217,7 @@ def _point_to_shape(obstacle: Obstacle, R: np.ndarray, centre: np.ndarray, point
         return local[:, 2]
     if obstacle.kind == "sphere":
         return np.linalg.norm(local, axis=1) - s[0]
-    if obstacle.kind == "mesh":  # its hull's bounding sphere: a lower bound
+    if obstacle.kind in ("mesh", "convex"):  # its hull's bounding sphere: a lower bound
         centre, radius = _mesh_bounds(obstacle)
         return np.linalg.norm(local - centre, axis=1) - radius
     if obstacle.kind == "capsule":

@@ -267,17 +267,19 @@ class MuJoCoPlant(SteppedPhysicsPlant):
         mujoco = self._mj
         kinds = {"box": mujoco.mjtGeom.mjGEOM_BOX, "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
                  "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
-                 "plane": mujoco.mjtGeom.mjGEOM_PLANE, "mesh": mujoco.mjtGeom.mjGEOM_MESH}
+                 "plane": mujoco.mjtGeom.mjGEOM_PLANE, "mesh": mujoco.mjtGeom.mjGEOM_MESH,
+                 "convex": mujoco.mjtGeom.mjGEOM_MESH}
         for obstacle in scene.obstacles:
             s = obstacle.size
             size = {"box": [s[0] / 2, s[1] / 2, s[2] / 2] if len(s) == 3 else None,
                     "sphere": [s[0], 0, 0] if s else None,
                     "cylinder": [s[0], s[1] / 2, 0] if len(s) == 2 else None,
                     "capsule": [s[0], s[1] / 2, 0] if len(s) == 2 else None,
-                    "plane": [0.0, 0.0, 1.0], "mesh": [0.0, 0.0, 0.0]}[obstacle.kind]
+                    "plane": [0.0, 0.0, 1.0], "mesh": [0.0, 0.0, 0.0],
+                    "convex": [0.0, 0.0, 0.0]}[obstacle.kind]
             x, y, z, w = pin.Quaternion(obstacle.placement.rotation).coeffs()
             extra = {}
-            if obstacle.kind == "mesh":  # the hull's points: MuJoCo collides their hull, as coal
+            if obstacle.kind in ("mesh", "convex"):  # the hull's points: MuJoCo collides their hull, as coal
                 mesh_name = f"obstacle_mesh/{obstacle.name}"
                 points = np.array(obstacle.shape().points(), dtype=float)
                 self._spec.add_mesh(name=mesh_name, uservert=points.ravel().tolist())

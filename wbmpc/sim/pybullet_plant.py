@@ -183,7 +183,7 @@ class PyBulletPlant(SteppedPhysicsPlant):
             elif obstacle.kind == "capsule":
                 shape = pybullet.createCollisionShape(pybullet.GEOM_CAPSULE, radius=s[0], height=s[1],
                                                       physicsClientId=c)
-            elif obstacle.kind == "mesh":  # the hull's points (any format coal reads; PyBullet's
+            elif obstacle.kind in ("mesh", "convex"):  # the hull's points (any format coal reads; PyBullet's
                 # own STL reader takes binary files only and crashes on ASCII ones)
                 points = np.array(obstacle.shape().points(), dtype=float)
                 shape = pybullet.createCollisionShape(pybullet.GEOM_MESH, vertices=points.tolist(),
