@@ -123,6 +123,29 @@ def test_the_horizon_pass_equals_the_per_node_reference(robot_name):
     assert distances.horizon(Q, gradients=False)[1] == pytest.approx(d, abs=0)
 
 
+@pytest.mark.parametrize("shape", [coal.Box(0.8, 0.7, 0.25), coal.Cylinder(0.05, 0.3),
+                                   coal.Capsule(0.04, 0.2), coal.Sphere(0.1),
+                                   coal.Cylinder(0.15, 0.06)], ids=lambda g: type(g).__name__)
+def test_the_covering_spheres_contain_their_shape(shape):
+    """Every point of the shape (sampled inside it: coal's signed distance from a 1e-9 m sphere
+    is negative) lies in one of its covering spheres: the broad phase's bound is a bound."""
+    from wbmpc.model.scene import covering_spheres
+
+    centres, radii = covering_spheres(shape)
+    shape.computeLocalAABB()
+    rng = np.random.default_rng(0)
+    lo, hi = np.array(shape.aabb_local.min_), np.array(shape.aabb_local.max_)
+    request, inside = coal.DistanceRequest(), 0
+    request.enable_signed_distance = True
+    for p in rng.uniform(lo, hi, (3000, 3)):
+        d = coal.distance(coal.Sphere(1e-9), coal.Transform3s(np.eye(3), p), shape, coal.Transform3s(),
+                          request, coal.DistanceResult())
+        if d < 0:
+            inside += 1
+            assert (np.linalg.norm(centres - p, axis=1) <= radii + 1e-12).any()
+    assert inside > 500
+
+
 @pytest.mark.parametrize("robot_name", ["mabi_mobile", "ur5_diffdrive", "panda_diffdrive"])
 def test_chain_placements_compiled_and_numpy_equal_pinocchio(robot_name):
     robot = load_robot(robot_name)

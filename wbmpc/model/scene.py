@@ -273,6 +273,35 @@ def chain_placements(chain: KinematicChain, Q: np.ndarray, compiled: bool = True
     return oR, op
 
 
+def covering_spheres(shape) -> tuple[np.ndarray, np.ndarray]:
+    """``(centres (S, 3), radii (S,))`` [m] of spheres, in the shape's frame, whose union
+    contains the coal shape: a sphere itself; a cylinder or capsule as spheres along its axis
+    (and a capsule's two end spheres); anything else its local bounding box cut into near-cubic
+    cells, a sphere around each. The broad phase bounds a distance from below by the closest
+    of these spheres, which is tighter than one bounding sphere (the MabiMobile's base box:
+    12 spheres of 0.20 m radius instead of one of 0.56 m)."""
+    if isinstance(shape, coal.Sphere):
+        return np.zeros((1, 3)), np.array([shape.radius])
+    if isinstance(shape, (coal.Cylinder, coal.Capsule)):
+        r, h = shape.radius, shape.halfLength
+        n = max(1, int(np.ceil(h / r)))
+        z = -h + (2 * np.arange(n) + 1) * h / n
+        centres = np.column_stack([np.zeros(n), np.zeros(n), z])
+        radii = np.full(n, np.hypot(r, h / n))
+        if isinstance(shape, coal.Capsule):
+            centres = np.vstack([centres, [[0, 0, -h], [0, 0, h]]])
+            radii = np.concatenate([radii, [r, r]])
+        return centres, radii
+    shape.computeLocalAABB()
+    lo, hi = np.array(shape.aabb_local.min_), np.array(shape.aabb_local.max_)
+    half = np.maximum(0.5 * (hi - lo), 1e-9)
+    counts = np.maximum(1, np.ceil(half / half.min() - 1e-9).astype(int))
+    cell = half / counts
+    axes = [lo[i] + (2 * np.arange(counts[i]) + 1) * cell[i] for i in range(3)]
+    centres = np.array(np.meshgrid(*axes, indexing="ij")).reshape(3, -1).T
+    return centres, np.full(len(centres), float(np.linalg.norm(cell)))
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross products of (P, 3) arrays (np.cross costs some 30 µs of overhead)."""
     out = np.empty_like(a)
@@ -355,7 +384,20 @@ class SceneDistances:
         # bounding-sphere centres in their joint's frame, and the joints' placements per query
         self._centre_in_joint = np.array([geom.geometryObjects[i].placement.act(c)
                                           for i, c in zip(self._objects, centre)]).reshape(-1, 3)
+        # the spheres covering each object (covering_spheres), in its joint's frame
+        sphere_centres, sphere_radii, owner = [], [], []
+        for slot, i in enumerate(self._objects):
+            obj = geom.geometryObjects[i]
+            centres, radii = covering_spheres(obj.geometry)
+            sphere_centres.append(centres @ np.array(obj.placement.rotation).T + obj.placement.translation)
+            sphere_radii.append(radii)
+            owner += [slot] * len(radii)
+        self._sphere_in_joint = np.vstack(sphere_centres)
+        self._sphere_radius = np.concatenate(sphere_radii)
+        self._sphere_joint = self._joint[np.array(owner)]
+        self._sphere_start = np.flatnonzero(np.r_[True, np.diff(owner) != 0])  # first per object
         self._joints_used, self._joint_slot = np.unique(self._joint, return_inverse=True)
+        self._sphere_slot = self._joint_slot[np.array(owner)]
         self._object_shapes = [geom.geometryObjects[i].geometry for i in self._objects]
         self._object_R = np.array([geom.geometryObjects[i].placement.rotation for i in self._objects])
         self._object_t = np.array([geom.geometryObjects[i].placement.translation for i in self._objects])
@@ -390,6 +432,9 @@ class SceneDistances:
                 self._joint_t[slot] = M.translation
         R = self._joint_R[self._joint_slot]
         self._centres = np.einsum("nij,nj->ni", R, self._centre_in_joint) + self._joint_t[self._joint_slot]
+        R = self._joint_R[self._sphere_slot]
+        self._sphere_centres = (np.einsum("nij,nj->ni", R, self._sphere_in_joint)
+                                + self._joint_t[self._sphere_slot])
 
     def _object_transform(self, a: int):
         """World placement of robot object a (rotation, translation) from its joint's."""
@@ -399,13 +444,20 @@ class SceneDistances:
 
     def _lower_bounds(self) -> np.ndarray:
         """(n_objects, n_obstacles) lower bounds [m] of the pair distances at the placements of
-        the last :meth:`_placements`: the distance from an object's bounding-sphere centre to
-        the obstacle minus the sphere's radius (the object lies inside its sphere)."""
-        gaps = np.empty((len(self._objects), len(self.obstacles)))
+        the last :meth:`_placements`: over the spheres covering an object, the smallest
+        distance from a sphere's centre to the obstacle minus its radius."""
+        return self._bounds(self._sphere_centres)
+
+    def _bounds(self, sphere_centres: np.ndarray) -> np.ndarray:
+        """:meth:`_lower_bounds` for sphere centres (..., S, 3): (..., n_objects, n_obstacles)."""
+        lead = sphere_centres.shape[:-2]
+        flat = sphere_centres.reshape(-1, 3)
+        out = np.empty(lead + (len(self._objects), len(self.obstacles)))
         for b, obstacle in enumerate(self.obstacles):
-            gaps[:, b] = _point_to_shape(obstacle, self._obstacle_R[b], self._obstacle_centre[b],
-                                         self._centres) - self._radius
-        return gaps
+            gap = (_point_to_shape(obstacle, self._obstacle_R[b], self._obstacle_centre[b], flat)
+                   .reshape(lead + (-1,)) - self._sphere_radius)
+            out[..., b] = np.minimum.reduceat(gap, self._sphere_start, axis=-1)
+        return out
 
     def _candidates(self):
         """(object index into _objects, obstacle index) pairs that pass the broad phase: their
@@ -502,11 +554,12 @@ class SceneDistances:
         self._placement_buffers = (oR, op)
         joint = self._joint
         centres = np.einsum("knab,nb->kna", oR[:, joint], self._centre_in_joint) + op[:, joint]
+        spheres = (np.einsum("knab,nb->kna", oR[:, self._sphere_joint], self._sphere_in_joint)
+                   + op[:, self._sphere_joint])
+        bounds = self._bounds(spheres)  # (K, n_objects, n_obstacles)
         found = []
-        for b, obstacle in enumerate(self.obstacles):
-            gap = _point_to_shape(obstacle, self._obstacle_R[b], self._obstacle_centre[b],
-                                  centres.reshape(-1, 3)).reshape(K, -1) - self._radius
-            for k, a in zip(*np.nonzero(gap < self.cutoff)):
+        for b in range(len(self.obstacles)):
+            for k, a in zip(*np.nonzero(bounds[:, :, b] < self.cutoff)):
                 found.append((int(k), int(a), b))
         nodes, values, objects, normals, points = [], [], [], [], []
         for k, a, b in found:
