@@ -2,6 +2,7 @@
 cost, obstacles as bodies in the physics plants, and the scenario of configs/obstacles.yaml."""
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -17,6 +18,7 @@ from wbmpc.evaluation import load_config
 from wbmpc.evaluation.config import ExperimentConfig
 from wbmpc.evaluation.trial import run_trial
 from wbmpc.model.robot import load_robot
+from wbmpc.model.distance_field import DistanceField
 from wbmpc.model.node_kinematics import KinematicChain
 from wbmpc.model.scene import (Obstacle, Scene, SceneDistances, _point_to_shape, chain_placements,
                                convex_decomposition)
@@ -323,7 +325,7 @@ def test_a_missing_or_unreadable_mesh_is_exit_2(tmp_path):
 
 
 # ----------------------------------------------------------------------------- plants
-@pytest.mark.parametrize("shape", ["box", "mesh"])
+@pytest.mark.parametrize("shape", ["box", "mesh", "points"])
 @pytest.mark.parametrize("sim", ["pybullet", "mujoco"])
 def test_obstacles_are_bodies_in_the_physics_plants(sim, shape, tmp_path):
     """A block 0.5 m ahead of the base's front (a box, or the same box as an STL mesh): driven
@@ -341,6 +343,9 @@ def test_obstacles_are_bodies_in_the_physics_plants(sim, shape, tmp_path):
     placement = pin.SE3(np.eye(3), np.array([front + 0.6, 0, 0.3]))
     if shape == "box":
         box = Obstacle("block", "box", (0.2, 1.5, 0.6), placement)
+    elif shape == "points":  # the block's surface as a sensor's cloud, 4 cm voxels
+        field = DistanceField(_box_surface_points((0.2, 1.5, 0.6), 8000), 0.04, 0.5)
+        box = Obstacle("block", "field", (), placement, field=field)
     else:
         box_stl(tmp_path / "block.stl", half=(0.1, 0.75, 0.3))
         box = Obstacle("block", "mesh", (), placement, str(tmp_path / "block.stl"))
@@ -354,6 +359,112 @@ def test_obstacles_are_bodies_in_the_physics_plants(sim, shape, tmp_path):
     distances = SceneDistances(robot, Scene((box,)))
     assert distances.distances(x).min() > -0.02  # but not through the box (penetration < 2 cm)
     plant.close()
+
+
+def _box_surface_points(size, n, seed=0) -> np.ndarray:
+    """n points on the surface of a box of edges ``size`` centred at the origin [m]."""
+    rng = np.random.default_rng(seed)
+    half = np.asarray(size) / 2
+    points = rng.uniform(-half, half, (n, 3))
+    axis = rng.integers(3, size=n)
+    points[np.arange(n), axis] = half[axis] * rng.choice([-1.0, 1.0], n)
+    return points
+
+
+def test_a_distance_field_measures_a_cloud_to_a_voxel_and_its_gradient_is_exact():
+    """A sphere's surface as 20 000 points, 2 cm voxels: outside the sphere the field is the
+    distance to it within one voxel; the gradient is the trilinear interpolant's own (central
+    differences, away from the cell faces where it jumps); beyond the padding the field is inf."""
+    rng = np.random.default_rng(0)
+    directions = rng.normal(size=(20000, 3))
+    cloud = 0.3 * directions / np.linalg.norm(directions, axis=1)[:, None]
+    field = DistanceField(cloud, 0.02, 0.3)
+    points = rng.uniform(-0.55, 0.55, (3000, 3))
+    radius = np.linalg.norm(points, axis=1)
+    distance, gradient = field.query(points)
+    outside = (radius > 0.34) & np.isfinite(distance)
+    assert outside.sum() > 1000
+    assert np.abs(distance[outside] - (radius[outside] - 0.3)).max() < 0.02 * 1.25
+    hollow = (radius < 0.26) & np.isfinite(distance)  # a cloud is a surface: free inside it
+    assert np.abs(distance[hollow] - (0.3 - radius[hollow])).max() < 0.02 * 1.5
+    u = (points - field.origin) / field.voxel
+    interior = np.all(np.abs(u - np.round(u)) > 0.01, axis=1) & np.isfinite(distance)
+    eps = 1e-7
+    fd = np.stack([(field.query(points + eps * e)[0] - field.query(points - eps * e)[0]) / (2 * eps)
+                   for e in np.eye(3)], axis=1)
+    np.testing.assert_allclose(fd[interior], gradient[interior], atol=1e-5)
+    far, _ = field.query(np.array([[2.0, 0.0, 0.0]]))
+    assert far[0] == np.inf
+
+
+def test_a_point_cloud_obstacle_measures_as_its_solid_and_its_gradients_are_exact(tmp_path):
+    """A block's surface cloud against the block itself: each link's closest surface point
+    measures as the solid to a voxel and the sampling (2 cm each); the cost's per-sphere
+    gradients (the covering spheres) match finite differences."""
+    robot = load_robot("mabi_mobile")
+    q0 = robot.initial_configuration()
+    centre = robot.end_effector_placement(q0).translation + [0.25, -0.3, -0.1]
+    placement = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, 0.3), centre)
+    size = (0.3, 0.6, 0.4)
+    field = DistanceField(_box_surface_points(size, 12000), 0.02, 1.0)
+    cloud = SceneDistances(robot, Scene((Obstacle("cloud", "field", (), placement, field=field),)))
+    solid = SceneDistances(robot, Scene((Obstacle("block", "box", size, placement),)))
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        q = pin.integrate(robot.model, q0, rng.normal(0, 0.2, robot.nv))
+        d_cloud, d_solid = cloud.distances(q)[:, 0], solid.distances(q)[:, 0]
+        near = np.isfinite(d_cloud) & (d_solid > 0)
+        assert near.sum() >= 3
+        np.testing.assert_allclose(d_cloud[near], d_solid[near], atol=0.03)
+    Q = np.array([pin.integrate(robot.model, q0, rng.normal(0, 0.1, robot.nv)) for _ in range(3)])
+    cloud.cutoff = 0.3
+    node, d, g = cloud.horizon(Q)
+    assert len(d) > 10
+    eps, errors = 1e-6, []
+    for j in range(robot.nv):
+        step = np.zeros(robot.nv)
+        step[j] = eps
+        plus = cloud.horizon(np.array([pin.integrate(robot.model, q, step) for q in Q]), gradients=False)
+        minus = cloud.horizon(np.array([pin.integrate(robot.model, q, -step) for q in Q]), gradients=False)
+        if len(plus[1]) == len(d) == len(minus[1]):
+            errors.append(np.abs((plus[1] - minus[1]) / (2 * eps) - g[:, j]))
+    errors = np.concatenate(errors)
+    assert len(errors) >= 6 * len(d) and np.median(errors) < 1e-6 and np.mean(errors < 1e-4) > 0.95
+
+
+def test_point_clouds_are_read_from_every_file_type(tmp_path):
+    from plyfile import PlyData, PlyElement
+
+    from wbmpc.model.distance_field import load_point_cloud
+
+    points = np.random.default_rng(1).normal(size=(40, 3))
+    np.savez(tmp_path / "a.npz", points=points)
+    np.save(tmp_path / "b.npy", points)
+    np.savetxt(tmp_path / "c.xyz", points)
+    np.savetxt(tmp_path / "d.csv", np.column_stack([points, np.ones(40)]), delimiter=",")
+    vertex = np.array([tuple(p) for p in points], dtype=[("x", "f8"), ("y", "f8"), ("z", "f8")])
+    PlyData([PlyElement.describe(vertex, "vertex")]).write(str(tmp_path / "e.ply"))
+    for name in ("a.npz", "b.npy", "c.xyz", "d.csv", "e.ply"):
+        np.testing.assert_allclose(load_point_cloud(str(tmp_path / name)), points, atol=1e-12)
+    np.testing.assert_allclose(load_point_cloud(str(tmp_path / "a.npz"), (1e-3,) * 3), points * 1e-3)
+    np.save(tmp_path / "flat.npy", points[:, :2])
+    with pytest.raises(ValueError, match=r"flat\.npy: needs N x 3 points"):
+        load_point_cloud(str(tmp_path / "flat.npy"))
+
+
+def test_a_point_cloud_config_validates_and_its_errors_name_the_field(tmp_path):
+    cloud = tmp_path / "board.xyz"
+    np.savetxt(cloud, _box_surface_points((0.05, 1.0, 0.6), 3000) + [1.2, 0.0, 0.0])
+    ok = {"name": "board", "shape": "points", "file": str(cloud), "voxel": 0.02,
+          "position": [0.0, 0.0, 0.0], "frame": "relative"}
+    result, _ = _validate(tmp_path, {"obstacles": [ok]})
+    assert result.returncode == 0, result.stderr
+    for bad, message in ((dict(ok, voxel=None), "needs a file (the cloud) and a voxel size"),
+                         (dict(ok, file=str(tmp_path / "none.npz")), "point cloud file not found"),
+                         (dict(ok, file=str(tmp_path / "cfg.yaml")), "a point cloud is one of")):
+        result, path = _validate(tmp_path, {"obstacles": [bad]}, name="bad.yaml")
+        assert result.returncode == 2 and message in result.stderr, result.stderr
+        assert re.search(rf"{re.escape(str(path))}:\d+:\d+: environment\.obstacles\.0", result.stderr)
 
 
 # ----------------------------------------------------------------------------- scenario

@@ -27,6 +27,7 @@ from ..errors import ConfigError, RobotModelError, WbmpcError
 from ..model.kinematic_model import KinematicModel
 from ..model.lie import heading_rotation
 from ..model.robot import Robot, load_robot
+from ..model.distance_field import DistanceField, load_point_cloud
 from ..model.scene import Obstacle, Scene, SceneDistances, convex_decomposition
 from ..model.self_distances import SelfDistances
 from ..sim import (PLANT_NAMES, KinematicPlant, MotionLog, Plant, Recorder, TrialMonitor,
@@ -390,6 +391,12 @@ def build_scene(config: ExperimentConfig, robot: Robot, x0: np.ndarray) -> Scene
             placement = pin.SE3(heading @ R, origin + heading @ np.asarray(o.position, float))
         else:
             placement = pin.SE3(R, np.asarray(o.position, float) + [0.0, 0.0, floor])
+        if o.shape == "points":
+            cloud = load_point_cloud(o.file, o.scale)
+            field = DistanceField(cloud, o.voxel, padding=max(0.5, env.activation + 0.25))
+            obstacles.append(Obstacle(o.name, "field", (), placement, o.file, tuple(o.scale),
+                                      field=field))
+            continue
         if o.shape == "mesh" and o.convex == "decomposition":
             for i, points in enumerate(convex_decomposition(o.file, o.scale, o.decomposition_threshold)):
                 obstacles.append(Obstacle(f"{o.name}[{i}]", "convex", (), placement,

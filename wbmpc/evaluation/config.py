@@ -346,7 +346,7 @@ class RegressionConfig(StrictModel):
 
 #: Size values per obstacle shape (what ``size`` holds, in metres).
 OBSTACLE_SIZES = {"box": ("x", "y", "z"), "sphere": ("radius",), "cylinder": ("radius", "length"),
-                  "capsule": ("radius", "length"), "plane": (), "mesh": ()}
+                  "capsule": ("radius", "length"), "plane": (), "mesh": (), "points": ()}
 
 
 class ObstacleConfig(StrictModel):
@@ -363,9 +363,12 @@ class ObstacleConfig(StrictModel):
     """
 
     name: str = Field(min_length=1)
-    shape: Literal["box", "sphere", "cylinder", "capsule", "plane", "mesh"]
-    file: str | None = Field(None, description="mesh: the mesh file (STL, OBJ, DAE, PLY; "
-                                               "relative to the config's folder)")
+    shape: Literal["box", "sphere", "cylinder", "capsule", "plane", "mesh", "points"]
+    file: str | None = Field(None, description="mesh: the mesh file (STL, OBJ, DAE, PLY); points: "
+                                               "the point cloud (.npz, .npy, .xyz, .txt, .csv, "
+                                               ".ply); relative to the config's folder")
+    voxel: PositiveFloat | None = Field(
+        None, description="points: edge of the distance grid's voxels [m]")
     scale: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = Field(
         (1.0, 1.0, 1.0), description="mesh: scale per axis (e.g. 0.001 for a CAD file in mm)")
     convex: Literal["hull", "decomposition"] = Field(
@@ -387,14 +390,25 @@ class ObstacleConfig(StrictModel):
         if len(self.size) != len(names):
             want = f"[{', '.join(names)}]" if names else "no size"
             raise ValueError(f"a {self.shape} takes size {want}, got {list(self.size)}")
+        if self.shape == "points":
+            if not self.file or self.voxel is None:
+                raise ValueError("a points obstacle needs a file (the cloud) and a voxel size")
+            from ..model.distance_field import load_point_cloud
+
+            try:
+                load_point_cloud(self.file, self.scale)  # raises ValueError naming the file
+            except ImportError as err:
+                raise ValueError(str(err)) from None
+        elif self.voxel is not None:
+            raise ValueError(f"voxel is for points obstacles; a {self.shape} has none")
         if self.shape == "mesh":
             if not self.file:
                 raise ValueError("a mesh obstacle needs a file")
             from ..model.scene import load_mesh_hull
 
             load_mesh_hull(self.file, self.scale)  # raises ValueError naming the file
-        elif self.file is not None:
-            raise ValueError(f"file is for mesh obstacles; a {self.shape} has none")
+        elif self.file is not None and self.shape != "points":
+            raise ValueError(f"file is for mesh and points obstacles; a {self.shape} has none")
         elif self.convex != "hull":
             raise ValueError(f"convex is for mesh obstacles; a {self.shape} has none")
         return self
@@ -516,6 +530,8 @@ def canonical_dump(config: ExperimentConfig) -> dict:
         if obstacle.get("convex") == "hull" and obstacle.get("decomposition_threshold") == 0.05:
             obstacle.pop("convex")  # the defaults of keys added later: the hash as before
             obstacle.pop("decomposition_threshold")
+        if obstacle.get("voxel") is None:
+            obstacle.pop("voxel", None)
     if data["base_collision"].get("delta") is None:
         data["base_collision"].pop("delta", None)
     return data

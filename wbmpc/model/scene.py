@@ -26,6 +26,7 @@ from __future__ import annotations
 import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from dataclasses import field as dataclass_field
 from typing import NamedTuple
 
 import coal
@@ -37,7 +38,7 @@ from .node_kinematics import KinematicChain, chain_placements_kernel
 from .robot import Robot
 
 __all__ = ["Obstacle", "Scene", "SceneDistances", "PairDistance", "load_mesh_hull",
-           "convex_decomposition", "MISSING_DECOMPOSITION"]
+           "convex_decomposition", "MISSING_DECOMPOSITION", "voxel_centres", "MAX_ENGINE_VOXELS"]
 
 #: What to install for ``convex: decomposition`` (CoACD).
 MISSING_DECOMPOSITION = ("a convex decomposition needs CoACD: pip install 'wbmpc[decomposition]' "
@@ -119,8 +120,9 @@ class Obstacle:
 
     Attributes:
         name: Its name in reports.
-        kind: ``box``, ``sphere``, ``cylinder``, ``capsule``, ``plane``, ``mesh`` or
-            ``convex`` (the hull of ``points``: one part of a decomposed mesh).
+        kind: ``box``, ``sphere``, ``cylinder``, ``capsule``, ``plane``, ``mesh``, ``convex``
+            (the hull of ``points``: one part of a decomposed mesh) or ``field`` (a distance
+            field from a point cloud).
         size: Box edge lengths (x, y, z); sphere (radius,); cylinder and capsule
             (radius, length along local z); a plane (): the half-space ``z <= 0`` of its
             placement (its normal is the local z axis, pointing out of the obstacle) [m].
@@ -128,6 +130,8 @@ class Obstacle:
             origin of its file's coordinates).
         file, scale: A mesh's file and per-axis scale (used as its convex hull).
         points: A ``convex`` obstacle's points [m] in its frame.
+        field: A ``field`` obstacle's :class:`~wbmpc.model.distance_field.DistanceField` (a
+            point cloud; the robot is measured as the spheres covering its links).
     """
 
     name: str
@@ -137,6 +141,7 @@ class Obstacle:
     file: str | None = None
     scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     points: tuple[tuple[float, float, float], ...] | None = None
+    field: object = dataclass_field(default=None, compare=False, repr=False)
 
     def shape(self):
         """The coal shape in its local frame."""
@@ -153,12 +158,34 @@ class Obstacle:
             return coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
         if self.kind == "mesh":
             return load_mesh_hull(self.file, self.scale)
+        if self.kind == "field":
+            return None  # not a coal shape: measured through its distance field
         if self.kind == "convex":
             points = coal.StdVec_Vec3s()
             for point in np.asarray(self.points, dtype=float):
                 points.append(point)
             return coal.Convex.convexHull(points, False, "Qt")
         raise ValueError(f"unknown obstacle kind {self.kind!r}")
+
+
+#: The most occupied voxels of a point-cloud obstacle the physics engines get as cubes.
+MAX_ENGINE_VOXELS = 20_000
+
+
+def voxel_centres(obstacle: Obstacle) -> np.ndarray:
+    """(M, 3) centres [m, in the obstacle's frame] of a field obstacle's occupied voxels, the
+    cubes the physics engines collide with.
+
+    Raises:
+        ValueError: more than :data:`MAX_ENGINE_VOXELS` (the message says what voxel works).
+    """
+    centres = obstacle.field.occupied_centres()
+    if len(centres) > MAX_ENGINE_VOXELS:
+        coarser = obstacle.field.voxel * np.sqrt(len(centres) / MAX_ENGINE_VOXELS)
+        raise ValueError(f"obstacle {obstacle.name!r}: {len(centres)} occupied voxels are too many "
+                         f"for the physics engines (at most {MAX_ENGINE_VOXELS}); use a voxel of "
+                         f"about {coarser:.3f} m or more")
+    return centres
 
 
 @dataclass(frozen=True)
@@ -302,6 +329,61 @@ def covering_spheres(shape) -> tuple[np.ndarray, np.ndarray]:
     return centres, np.full(len(centres), float(np.linalg.norm(cell)))
 
 
+def surface_points(shape, spacing: float = 0.02) -> np.ndarray:
+    """(P, 3) points [m] on the surface of a coal shape, in its frame, about ``spacing`` apart:
+    boxes, cylinders, capsules and spheres sampled exactly; a convex hull its vertices; anything
+    else its local bounding box's surface. A distance field measures a link by the closest of
+    these (its covering spheres, which the cost uses, overstate a box by up to their excess)."""
+    def grid(a: float, b: float):
+        na, nb = max(2, int(np.ceil(2 * a / spacing)) + 1), max(2, int(np.ceil(2 * b / spacing)) + 1)
+        u, v = np.meshgrid(np.linspace(-a, a, na), np.linspace(-b, b, nb), indexing="ij")
+        return u.ravel(), v.ravel()
+
+    def ring(radius: float, z: float):
+        n = max(6, int(np.ceil(2 * np.pi * radius / spacing)))
+        t = 2 * np.pi * np.arange(n) / n
+        return np.column_stack([radius * np.cos(t), radius * np.sin(t), np.full(n, z)])
+
+    if isinstance(shape, coal.ConvexBase):
+        return np.asarray(shape.points(), dtype=float)
+    if isinstance(shape, coal.Sphere):
+        n = max(12, int(np.ceil(4 * np.pi * shape.radius ** 2 / spacing ** 2)))
+        i = np.arange(n) + 0.5
+        z = 1 - 2 * i / n
+        t = np.pi * (1 + 5 ** 0.5) * i
+        r = np.sqrt(1 - z * z)
+        return shape.radius * np.column_stack([r * np.cos(t), r * np.sin(t), z])
+    if isinstance(shape, (coal.Cylinder, coal.Capsule)):
+        r, h = shape.radius, shape.halfLength
+        levels = np.linspace(-h, h, max(2, int(np.ceil(2 * h / spacing)) + 1))
+        parts = [ring(r, z) for z in levels]
+        if isinstance(shape, coal.Cylinder):
+            for z in (-h, h):
+                parts += [ring(rr, z) for rr in np.linspace(0, r, max(2, int(np.ceil(r / spacing)) + 1))[1:-1]]
+                parts.append(np.array([[0.0, 0.0, z]]))
+        else:
+            for sign in (-1.0, 1.0):
+                for angle in np.linspace(0, np.pi / 2, max(2, int(np.ceil(np.pi * r / 2 / spacing)) + 1))[1:]:
+                    parts.append(ring(r * np.cos(angle), sign * (h + r * np.sin(angle))))
+        return np.vstack(parts)
+    if isinstance(shape, coal.Box):
+        half = np.asarray(shape.halfSide, dtype=float)
+    else:
+        shape.computeLocalAABB()
+        lo, hi = np.array(shape.aabb_local.min_), np.array(shape.aabb_local.max_)
+        centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        return surface_points(coal.Box(*(2 * half)), spacing) + centre
+    faces = []
+    for axis in range(3):
+        a, b = [i for i in range(3) if i != axis]
+        u, v = grid(half[a], half[b])
+        for sign in (-1.0, 1.0):
+            face = np.empty((len(u), 3))
+            face[:, axis], face[:, a], face[:, b] = sign * half[axis], u, v
+            faces.append(face)
+    return np.vstack(faces)
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross products of (P, 3) arrays (np.cross costs some 30 µs of overhead)."""
     out = np.empty_like(a)
@@ -396,6 +478,12 @@ class SceneDistances:
         self._sphere_radius = np.concatenate(sphere_radii)
         self._sphere_joint = self._joint[np.array(owner)]
         self._sphere_start = np.flatnonzero(np.r_[True, np.diff(owner) != 0])  # first per object
+        self._sphere_end = np.r_[self._sphere_start[1:], len(owner)]
+        self._sphere_owner = np.array(owner)
+        self._surface_in_joint = [] if not any(o.kind == "field" for o in scene.obstacles) else [
+            surface_points(geom.geometryObjects[i].geometry) @ np.array(
+                geom.geometryObjects[i].placement.rotation).T + geom.geometryObjects[i].placement.translation
+            for i in self._objects]
         self._joints_used, self._joint_slot = np.unique(self._joint, return_inverse=True)
         self._sphere_slot = self._joint_slot[np.array(owner)]
         self._object_shapes = [geom.geometryObjects[i].geometry for i in self._objects]
@@ -448,16 +536,33 @@ class SceneDistances:
         distance from a sphere's centre to the obstacle minus its radius."""
         return self._bounds(self._sphere_centres)
 
-    def _bounds(self, sphere_centres: np.ndarray) -> np.ndarray:
-        """:meth:`_lower_bounds` for sphere centres (..., S, 3): (..., n_objects, n_obstacles)."""
+    def _bounds(self, sphere_centres: np.ndarray, fields: bool = True) -> np.ndarray:
+        """:meth:`_lower_bounds` for sphere centres (..., S, 3): (..., n_objects, n_obstacles)
+        (``fields=False``: field obstacles' columns left unset)."""
         lead = sphere_centres.shape[:-2]
         flat = sphere_centres.reshape(-1, 3)
         out = np.empty(lead + (len(self._objects), len(self.obstacles)))
         for b, obstacle in enumerate(self.obstacles):
-            gap = (_point_to_shape(obstacle, self._obstacle_R[b], self._obstacle_centre[b], flat)
-                   .reshape(lead + (-1,)) - self._sphere_radius)
+            if obstacle.kind == "field" and not fields:
+                continue
+            if obstacle.kind == "field":
+                local = (flat - self._obstacle_centre[b]) @ self._obstacle_R[b]
+                distance = obstacle.field.query(local)[0]
+            else:
+                distance = _point_to_shape(obstacle, self._obstacle_R[b], self._obstacle_centre[b],
+                                           flat)
+            gap = distance.reshape(lead + (-1,)) - self._sphere_radius
             out[..., b] = np.minimum.reduceat(gap, self._sphere_start, axis=-1)
         return out
+
+    def _field_spheres(self, b: int, centres: np.ndarray, radii: np.ndarray):
+        """For field obstacle b and spheres at centres (S, 3) [m, world] of radii (S,):
+        ``(d (S,), normal (S, 3))``, d the field's distance minus the radius, normal minus the
+        field's gradient in the world (towards the obstacle: a point moving along it closes
+        the gap at that rate)."""
+        R, c = self._obstacle_R[b], self._obstacle_centre[b]
+        distance, gradient = self.obstacles[b].field.query((centres - c) @ R)
+        return distance - radii, -(gradient @ R.T)
 
     def _candidates(self):
         """(object index into _objects, obstacle index) pairs that pass the broad phase: their
@@ -467,6 +572,12 @@ class SceneDistances:
         return [(int(a[i]), int(b[i])) for i in order]
 
     def _exact(self, a: int, b: int):
+        if self.obstacles[b].kind == "field":  # the closest of the object's surface points
+            slot = self._joint_slot[a]
+            points = self._surface_in_joint[a] @ self._joint_R[slot].T + self._joint_t[slot]
+            d, normal = self._field_spheres(b, points, np.zeros(len(points)))
+            i = int(np.argmin(d))
+            return float(d[i]), points[i], points[i] - d[i] * normal[i], normal[i]
         R, t = self._object_transform(a)
         return self._query(a, b, R, t, self._centres[a])
 
@@ -556,9 +667,11 @@ class SceneDistances:
         centres = np.einsum("knab,nb->kna", oR[:, joint], self._centre_in_joint) + op[:, joint]
         spheres = (np.einsum("knab,nb->kna", oR[:, self._sphere_joint], self._sphere_in_joint)
                    + op[:, self._sphere_joint])
-        bounds = self._bounds(spheres)  # (K, n_objects, n_obstacles)
+        bounds = self._bounds(spheres, fields=False)  # (K, n_objects, n_obstacles)
         found = []
         for b in range(len(self.obstacles)):
+            if self.obstacles[b].kind == "field":
+                continue  # below: every covering sphere within the cutoff is its own pair
             for k, a in zip(*np.nonzero(bounds[:, :, b] < self.cutoff)):
                 found.append((int(k), int(a), b))
         nodes, values, objects, normals, points = [], [], [], [], []
@@ -575,6 +688,19 @@ class SceneDistances:
                 objects.append(a)
                 normals.append(normal)
                 points.append(p_robot)
+        for b, obstacle in enumerate(self.obstacles):
+            if obstacle.kind != "field":
+                continue
+            d, normal = self._field_spheres(b, spheres.reshape(-1, 3), np.tile(self._sphere_radius, K))
+            S = len(self._sphere_radius)
+            for flat in np.flatnonzero(d < self.cutoff):
+                k, s_ = divmod(int(flat), S)
+                nodes.append(k)
+                values.append(float(d[flat]))
+                if gradients:
+                    objects.append(int(self._sphere_owner[s_]))
+                    normals.append(normal[flat])
+                    points.append(spheres[k, s_])
         node = np.array(nodes, dtype=int)
         if not gradients:
             return node, np.array(values), None

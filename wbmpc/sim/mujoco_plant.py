@@ -42,7 +42,7 @@ from ..errors import WbmpcError
 import pinocchio as pin
 
 from ..model.robot import Robot
-from ..model.scene import Scene
+from ..model.scene import Scene, voxel_centres
 from ..model.urdf_assembly import assemble_urdf
 from .estimator import StateEstimator
 from .physical_robot import SteppedPhysicsPlant, castor_joints, joint_efforts
@@ -270,6 +270,16 @@ class MuJoCoPlant(SteppedPhysicsPlant):
                  "plane": mujoco.mjtGeom.mjGEOM_PLANE, "mesh": mujoco.mjtGeom.mjGEOM_MESH,
                  "convex": mujoco.mjtGeom.mjGEOM_MESH}
         for obstacle in scene.obstacles:
+            if obstacle.kind == "field":  # a point cloud: its occupied voxels as static cubes
+                x, y, z, w = pin.Quaternion(obstacle.placement.rotation).coeffs()
+                half = obstacle.field.voxel / 2
+                for i, centre in enumerate(voxel_centres(obstacle)):
+                    self._spec.worldbody.add_geom(
+                        name=f"obstacle/{obstacle.name}/{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                        size=[half] * 3, pos=obstacle.placement.act(centre), quat=[w, x, y, z],
+                        contype=_GROUND_CONTYPE, conaffinity=_ROBOT_CONTYPE,
+                        friction=[0.5, 0.005, 0.0001])
+                continue
             s = obstacle.size
             size = {"box": [s[0] / 2, s[1] / 2, s[2] / 2] if len(s) == 3 else None,
                     "sphere": [s[0], 0, 0] if s else None,

@@ -31,7 +31,7 @@ import pybullet
 
 from ..errors import WbmpcError
 from ..model.robot import Robot
-from ..model.scene import Scene
+from ..model.scene import Scene, voxel_centres
 from .estimator import StateEstimator
 from .physical_robot import SteppedPhysicsPlant, castor_joints
 
@@ -172,6 +172,17 @@ class PyBulletPlant(SteppedPhysicsPlant):
         c = self.client
         for obstacle in scene.obstacles:
             s = obstacle.size
+            x, y, z, w = pin.Quaternion(obstacle.placement.rotation).coeffs()
+            if obstacle.kind == "field":  # a point cloud: its occupied voxels as static cubes
+                centres = [obstacle.placement.act(p) for p in voxel_centres(obstacle)]
+                half = obstacle.field.voxel / 2
+                shape = pybullet.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[half] * 3,
+                                                      physicsClientId=c)
+                bodies = pybullet.createMultiBody(0, shape, baseOrientation=[x, y, z, w],
+                                                  batchPositions=[list(p) for p in centres],
+                                                  physicsClientId=c)
+                self.obstacles[obstacle.name] = bodies
+                continue
             if obstacle.kind == "box":
                 shape = pybullet.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[v / 2 for v in s],
                                                       physicsClientId=c)
@@ -191,7 +202,6 @@ class PyBulletPlant(SteppedPhysicsPlant):
             else:  # plane: the half-space below the local x-y plane
                 shape = pybullet.createCollisionShape(pybullet.GEOM_PLANE, planeNormal=[0, 0, 1],
                                                       physicsClientId=c)
-            x, y, z, w = pin.Quaternion(obstacle.placement.rotation).coeffs()
             body = pybullet.createMultiBody(0, shape, basePosition=list(obstacle.placement.translation),
                                             baseOrientation=[x, y, z, w], physicsClientId=c)
             self.obstacles[obstacle.name] = body

@@ -1,0 +1,144 @@
+"""A signed distance field (an ESDF) from a point cloud, for scenes that come from a sensor.
+
+The points are binned into a voxel grid of edge ``voxel`` [m] (padded by ``padding`` [m] on every
+side); an occupied voxel is a solid cube. With scipy's exact Euclidean distance transform, the
+signed distance at a voxel centre is
+
+    d = EDT_free - voxel / 2      (free voxels: to the nearest occupied voxel's surface),
+    d = -(EDT_occupied - voxel / 2)  (occupied voxels: to the nearest free one, negative),
+
+and between centres ``d`` and its gradient are the trilinear interpolant and its exact
+derivative. Outside the grid the field is ``+inf`` (no obstacle within ``padding``). The
+robot is queried as the spheres covering its collision objects
+(:func:`~wbmpc.model.scene.covering_spheres`): a sphere of radius r at c is ``d(c) - r`` from
+the cloud.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["DistanceField", "load_point_cloud", "POINT_CLOUD_SUFFIXES", "MISSING_PLY"]
+
+#: File types a point cloud is read from.
+POINT_CLOUD_SUFFIXES = (".npz", ".npy", ".xyz", ".txt", ".csv", ".ply")
+#: What to install for PLY clouds.
+MISSING_PLY = "PLY point clouds need plyfile: pip install 'wbmpc[pointcloud]' (or pip install plyfile)"
+
+
+def load_point_cloud(file: str, scale=(1.0, 1.0, 1.0)) -> np.ndarray:
+    """The (N, 3) points [m] of a cloud file, scaled per axis: ``.npz`` (the array ``points``, or
+    its only array), ``.npy``, ``.xyz`` / ``.txt`` / ``.csv`` (x y z per line, comma or
+    whitespace separated; more columns are ignored), ``.ply`` (the vertex x, y, z; plyfile).
+
+    Raises:
+        ValueError: the file is missing, of another type, unreadable or without points (the
+            message names the file).
+        ImportError: a PLY file without plyfile installed (:data:`MISSING_PLY`).
+    """
+    path = Path(file)
+    if not path.is_file():
+        raise ValueError(f"point cloud file not found: {file}")
+    suffix = path.suffix.lower()
+    if suffix not in POINT_CLOUD_SUFFIXES:
+        raise ValueError(f"{file}: a point cloud is one of {', '.join(POINT_CLOUD_SUFFIXES)}")
+    try:
+        if suffix == ".npz":
+            with np.load(path) as data:
+                names = list(data.files)
+                key = "points" if "points" in names else (names[0] if len(names) == 1 else None)
+                if key is None:
+                    raise ValueError(f"no array 'points' among {names}")
+                points = np.asarray(data[key], dtype=float)
+        elif suffix == ".npy":
+            points = np.asarray(np.load(path), dtype=float)
+        elif suffix == ".ply":
+            try:
+                from plyfile import PlyData
+            except ImportError as err:
+                raise ImportError(MISSING_PLY) from err
+            vertex = PlyData.read(str(path))["vertex"]
+            points = np.column_stack([vertex["x"], vertex["y"], vertex["z"]]).astype(float)
+        else:
+            text = path.read_text().replace(",", " ")
+            points = np.loadtxt(text.splitlines(), dtype=float, ndmin=2)[:, :3]
+    except ImportError:
+        raise
+    except Exception as err:
+        raise ValueError(f"cannot read the point cloud {file}: {err}") from err
+    if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0:
+        raise ValueError(f"{file}: needs N x 3 points, got an array of shape {points.shape}")
+    if not np.all(np.isfinite(points)):
+        raise ValueError(f"{file}: has points that are not finite")
+    return points * np.asarray(scale, dtype=float)
+
+
+class DistanceField:
+    """A signed distance field on a voxel grid (see the module docstring).
+
+    Attributes:
+        origin: (3,) centre of voxel (0, 0, 0) in the cloud's frame [m].
+        voxel: Edge of a voxel [m].
+        values: (nx, ny, nz) signed distances at the voxel centres [m].
+        occupied: (nx, ny, nz) the voxels holding points.
+    """
+
+    def __init__(self, points: np.ndarray, voxel: float, padding: float):
+        from scipy.ndimage import distance_transform_edt
+
+        points = np.asarray(points, dtype=float)
+        self.voxel = float(voxel)
+        pad = int(np.ceil(padding / voxel)) + 1
+        low = np.floor(points.min(axis=0) / voxel).astype(int) - pad
+        high = np.floor(points.max(axis=0) / voxel).astype(int) + pad
+        shape = tuple(high - low + 1)
+        if np.prod(shape) > 20_000_000:
+            raise ValueError(f"a distance grid of {shape} voxels is too large: use a voxel "
+                             f"larger than {voxel} m")
+        self.origin = (low + 0.5) * voxel
+        index = np.floor(points / voxel).astype(int) - low
+        self.occupied = np.zeros(shape, dtype=bool)
+        self.occupied[tuple(index.T)] = True
+        outside = distance_transform_edt(~self.occupied, sampling=voxel) - voxel / 2
+        inside = distance_transform_edt(self.occupied, sampling=voxel) - voxel / 2
+        self.values = np.where(self.occupied, -inside, outside)
+        self._shape = np.array(shape)
+
+    def occupied_centres(self) -> np.ndarray:
+        """(M, 3) centres [m] of the occupied voxels (the cloud as cubes, for the engines)."""
+        return np.argwhere(self.occupied) * self.voxel + self.origin
+
+    def query(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(distance (P,) [m], gradient (P, 3))`` at points (P, 3) in the cloud's frame: the
+        trilinear interpolant of the grid and its exact derivative; ``+inf`` and zero outside
+        the grid."""
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        u = (points - self.origin) / self.voxel  # grid coordinates
+        base = np.floor(u).astype(int)
+        inside = np.all((base >= 0) & (base < self._shape - 1), axis=1)
+        distance = np.full(len(points), np.inf)
+        gradient = np.zeros((len(points), 3))
+        if not inside.any():
+            return distance, gradient
+        b, f = base[inside], u[inside] - base[inside]
+        v = self.values
+        corners = np.empty((len(b), 2, 2, 2))
+        for i in (0, 1):
+            for j in (0, 1):
+                for k in (0, 1):
+                    corners[:, i, j, k] = v[b[:, 0] + i, b[:, 1] + j, b[:, 2] + k]
+        fx, fy, fz = f[:, 0], f[:, 1], f[:, 2]
+        # interpolate along z, then y, then x; the derivative of each step by the product rule
+        c_z = corners[:, :, :, 0] * (1 - fz)[:, None, None] + corners[:, :, :, 1] * fz[:, None, None]
+        dc_z = corners[:, :, :, 1] - corners[:, :, :, 0]
+        c_yz = c_z[:, :, 0] * (1 - fy)[:, None] + c_z[:, :, 1] * fy[:, None]
+        dc_yz_dy = c_z[:, :, 1] - c_z[:, :, 0]
+        dc_yz_dz = dc_z[:, :, 0] * (1 - fy)[:, None] + dc_z[:, :, 1] * fy[:, None]
+        distance[inside] = c_yz[:, 0] * (1 - fx) + c_yz[:, 1] * fx
+        gradient[inside, 0] = c_yz[:, 1] - c_yz[:, 0]
+        gradient[inside, 1] = dc_yz_dy[:, 0] * (1 - fx) + dc_yz_dy[:, 1] * fx
+        gradient[inside, 2] = dc_yz_dz[:, 0] * (1 - fx) + dc_yz_dz[:, 1] * fx
+        gradient[inside] /= self.voxel
+        return distance, gradient
