@@ -106,6 +106,10 @@ def test_bench_json_has_the_documented_keys(tmp_path):
         assert key in row
     assert row["N"] == 10 and row["updates"] == 20
     assert 0 < row["linearize_ms_median"] < row["update_ms_median"]
+    # the paper experiment has the wall and its cost: timed again without the obstacle term
+    assert row["obstacles"] == 1 and 0 < row["update_ms_median_without_obstacles"]
+    assert row["obstacle_ms"] == pytest.approx(row["update_ms_median"]
+                                               - row["update_ms_median_without_obstacles"])
 
 
 def test_bench_out_keeps_measured_results_and_measures_only_the_rest(tmp_path):

@@ -400,9 +400,11 @@ def bench(config, solver_arg, steps_list, updates, sim, fmt, out_file):
     (solver, N) with keys N, solver, sim, updates, horizon_s, config_hash, machine, compiled,
     update_ms_median, update_ms_p95, linearize_ms_median/p95, solve_ms_median/p95,
     qp_ms_median/p95, floor_ms, update_over_floor and compile_s (compiling or loading the
-    kernels before the first N). With --out FILE a run that is cut keeps what it measured; run
-    the same command again to measure only the rest. WBMPC_COMPILED=0 times the reference
-    implementation.
+    kernels before the first N). A config with obstacles (and their cost) is timed once more
+    without the obstacle term: update_ms_median_without_obstacles, obstacle_ms (what the
+    obstacles add per update) and obstacles. With --out FILE a run that is cut keeps what it
+    measured; run the same command again to measure only the rest. WBMPC_COMPILED=0 times the
+    reference implementation.
     """
     cf = _load_all(_default_paths([config] if config else []), check_models=False)[0]
     cfg = cf.config
@@ -430,12 +432,16 @@ def bench(config, solver_arg, steps_list, updates, sim, fmt, out_file):
         return
     click.echo(f"machine: {machine_description()}")
     click.echo(f"{updates} updates per N, horizon {cfg.mpc.horizon} s, {sim} plant; times in ms")
+    with_obstacles = any("obstacle_ms" in r for r in results)
     click.echo(f"{'solver':>14} {'N':>4} {'update':>8} {'p95':>8} {'linearize':>10} {'solve':>8} "
-               f"{'qp':>8} {'floor':>8} {'/floor':>7}")
+               f"{'qp':>8} {'floor':>8} {'/floor':>7}" + (" obstacles" if with_obstacles else ""))
     for r in results:
+        obstacles = (f" {r['obstacle_ms']:>+9.3f} ({r['obstacles']} obstacles)"
+                     if "obstacle_ms" in r else "")
         click.echo(f"{r['solver']:>14} {r['N']:>4} {r['update_ms_median']:>8.3f} {r['update_ms_p95']:>8.3f} "
                    f"{r['linearize_ms_median']:>10.3f} {r['solve_ms_median']:>8.3f} {r['qp_ms_median']:>8.3f} "
-                   f"{r.get('floor_ms', float('nan')):>8.3f} {r.get('update_over_floor', float('nan')):>7.2f}")
+                   f"{r.get('floor_ms', float('nan')):>8.3f} {r.get('update_over_floor', float('nan')):>7.2f}"
+                   f"{obstacles}")
     compile_s = {r["solver"]: r.get("compile_s") for r in results if r.get("compile_s") is not None}
     if compile_s:
         click.echo("kernels compiled or loaded from cache before timing: "

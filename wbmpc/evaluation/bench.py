@@ -61,6 +61,9 @@ def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str
     after ``warmup``), ``floor_ms`` (the median of :func:`pinocchio_floor_ms`, 30 repeats just
     before and 30 just after the timed trial), ``update_over_floor`` and ``compile_s`` (the
     kernels' compilation or cache load before the first N, :func:`~wbmpc.evaluation.compilation.warm_up`).
+    A config with obstacles and their cost adds ``update_ms_median_without_obstacles`` (the same
+    trial without the obstacle term, timed right after), ``obstacle_ms`` (the difference) and
+    ``obstacles`` (how many).
     """
     trajectory = config.trajectories[0]
     duration = (updates + warmup + 1) / config.mpc.rate_hz
@@ -86,6 +89,16 @@ def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str
             result[f"{name}_ms_median"], result[f"{name}_ms_p95"] = median_p95(values)
         result.update(floor_ms=floor, update_over_floor=result["update_ms_median"] / floor,
                       compile_s=compile_s)
+        if cfg.environment is not None and cfg.environment.cost:
+            # the same trial without the obstacle term (the obstacles stay in the plant), timed
+            # right after: what the obstacles cost per update
+            env = cfg.environment.model_copy(update={"cost": False})
+            bare = run_trial(cfg.model_copy(update={"environment": env}), trajectory, solver,
+                             robot=robot, sim=sim, until_s=duration)
+            without, _ = median_p95(bare.update_ms[warmup:warmup + updates])
+            result.update(update_ms_median_without_obstacles=without,
+                          obstacle_ms=result["update_ms_median"] - without,
+                          obstacles=len(cfg.environment.obstacles))
         yield result
 
 
