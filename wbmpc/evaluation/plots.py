@@ -158,8 +158,9 @@ def plot_base_collision(config, folder: Path) -> Path:
 
 
 def _footprint(obstacle, span=3.0):
-    """(N, 2) outline of an obstacle seen from above [m] (a plane: a 2*span segment of its
-    trace on the floor, when it is vertical)."""
+    """(N, 2) outline of an obstacle seen from above [m]: the convex hull of its projection (a
+    plane: a 2*span segment of its trace on the floor, when it is vertical; a point cloud: of its
+    occupied voxels)."""
     import coal
 
     R, c = obstacle.placement.rotation, obstacle.placement.translation
@@ -176,7 +177,11 @@ def _footprint(obstacle, span=3.0):
     elif obstacle.kind == "box":
         points = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) \
             * 0.5 * np.asarray(obstacle.size)
-    else:  # mesh: its hull's points
+    elif obstacle.kind == "field":  # a point cloud: the corners of its occupied voxels
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        centres = obstacle.field.occupied_centres()
+        points = (centres[:, None, :] + 0.5 * obstacle.field.voxel * corners).reshape(-1, 3)
+    else:  # mesh or convex part: its hull's points
         shape = obstacle.shape()
         points = np.array(shape.points()) if isinstance(shape, coal.ConvexBase) else np.zeros((1, 3))
     world = points @ R.T + c
