@@ -192,7 +192,8 @@ def test_outputs_of_evaluate(reference_run):
     for needle in ("pin ", "coal ", "pybullet ", "qpsolvers ", "git commit", "config hash", "command"):
         assert needle in report, needle
     plots = sorted(p.name for p in (reference_run / "plots").iterdir())
-    assert plots == ["tiny_base_collision.png", *[f"tiny_dash_{i}_motion.gif" for i in range(4)],
+    assert plots == ["tiny_base_collision.png", "tiny_clearance.png",
+                     *[f"tiny_dash_{i}_motion.gif" for i in range(4)],
                      "tiny_riccati_errors.png", "tiny_riccati_wall.png"]
 
 
