@@ -478,7 +478,6 @@ class SceneDistances:
         self._sphere_radius = np.concatenate(sphere_radii)
         self._sphere_joint = self._joint[np.array(owner)]
         self._sphere_start = np.flatnonzero(np.r_[True, np.diff(owner) != 0])  # first per object
-        self._sphere_end = np.r_[self._sphere_start[1:], len(owner)]
         self._sphere_owner = np.array(owner)
         self._surface_in_joint = [] if not any(o.kind == "field" for o in scene.obstacles) else [
             surface_points(geom.geometryObjects[i].geometry) @ np.array(

@@ -122,7 +122,6 @@ class SelfDistances:
         a, b = self._a, self._b
         bound = (segment_distances(ends[:, a, 0], ends[:, a, 1], ends[:, b, 0], ends[:, b, 1])
                  - self._radius[a] - self._radius[b])
-        centres = ends.mean(axis=2)
         candidates = np.nonzero(bound < self.cutoff)
         if len(candidates[0]):
             # world placements of the objects of the candidate pairs' nodes, all at once
@@ -137,10 +136,9 @@ class SelfDistances:
                               shapes[ib], coal.Transform3s(R_world[k, ib], t_world[k, ib]),
                               request, result)
             if not d > -1e3:  # EPA failed: a deep penetration
-                between = centres[k, ib] - centres[k, ia]
-                n = between / max(np.linalg.norm(between), 1e-12)
+                pa, pb = ends[k, ia].mean(axis=0), ends[k, ib].mean(axis=0)  # the capsules' centres
+                n = (pb - pa) / max(np.linalg.norm(pb - pa), 1e-12)
                 d = -float(min(self._radius[ia], self._radius[ib]))
-                pa, pb = centres[k, ia], centres[k, ib]
             else:
                 # copies: the result's arrays are overwritten by the next query
                 n = np.array(result.normal)
