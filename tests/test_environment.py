@@ -21,7 +21,8 @@ from wbmpc.model.robot import load_robot
 from wbmpc.model.distance_field import DistanceField
 from wbmpc.model.node_kinematics import KinematicChain
 from wbmpc.model.scene import (Obstacle, Scene, SceneDistances, _point_to_shape, chain_placements,
-                               convex_decomposition)
+                               convex_decomposition, normal_velocity_rows)
+from wbmpc.model.scene_kernels import normal_velocity_rows_kernel
 
 from helpers import arch_obj, box_stl
 
@@ -123,6 +124,87 @@ def test_the_horizon_pass_equals_the_per_node_reference(robot_name):
     errors = np.array(errors)
     assert compared > 100 and errors.max() < 1e-4 and np.mean(errors < 1e-9) > 0.9
     assert distances.horizon(Q, gradients=False)[1] == pytest.approx(d, abs=0)
+
+
+def _compiled_and_reference(robot, scene, cutoff):
+    """The same distance queries compiled (numba kernels) and as the numpy reference."""
+    return (SceneDistances(robot, scene, cutoff=cutoff),
+            SceneDistances(robot, scene, cutoff=cutoff, compiled=False))
+
+
+@pytest.mark.parametrize("robot_name", ["mabi_mobile", "ur5_diffdrive", "panda_diffdrive"])
+def test_the_compiled_broad_phase_rows_and_cost_equal_the_numpy_reference(robot_name, tmp_path):
+    """The compiled horizon pass (broad-phase kernel with its per-object coarse test, coal
+    through one functor per pair, the gradient-row kernel) gives what the numpy reference
+    gives: the same pairs and distances, the same gradients (up to the witness-point choice on
+    parallel faces), the same closest pair; the row kernel and the compiled pair-cost
+    accumulation equal their numpy versions on the same inputs to rounding. Random
+    configurations near obstacles of every kind, a mesh hull among them; the broad-phase
+    bounds agree below the cutoff and lie above it elsewhere."""
+    robot = load_robot(robot_name)
+    rng = np.random.default_rng(11)
+    q0 = robot.initial_configuration()
+    scene = _scene(rng, robot.end_effector_placement(q0).translation)
+    stl = tmp_path / "block.stl"
+    box_stl(stl, half=(150.0, 100.0, 250.0))  # mm
+    hull = Obstacle("hull", "mesh", (), pin.SE3(pin.rpy.rpyToMatrix(0.3, 0.0, 0.5),
+                                                robot.end_effector_placement(q0).translation + [0.2, 0.3, 0.0]),
+                    str(stl), (1e-3,) * 3)
+    scene = Scene(scene.obstacles + (hull,))
+    cutoff = 0.3
+    compiled, reference = _compiled_and_reference(robot, scene, cutoff)
+    costs = [EnvironmentCollision(1e-2, compiled, RelaxedBarrier(0.01), margin=0.05, activation=cutoff)]
+    pairs = closest = 0
+    for _ in range(5):
+        Q = np.array([pin.integrate(robot.model, q0, rng.normal(0, 0.3, robot.nv)) for _ in range(21)])
+        oR, op = chain_placements(compiled._chain, Q)
+        fast, slow = compiled._horizon_bounds(oR, op), reference._horizon_bounds(oR, op)
+        near = slow < cutoff
+        np.testing.assert_allclose(fast[near], slow[near], atol=1e-12)
+        assert np.all(fast[~near] >= cutoff) and np.all(fast[~near] <= slow[~near] + 1e-12)
+        (n1, d1, g1), (n2, d2, g2) = compiled.horizon(Q), reference.horizon(Q)
+        np.testing.assert_array_equal(n1, n2)
+        separated = d2 > 0  # penetration depths: coal's EPA, to its tolerance
+        np.testing.assert_allclose(d1[separated], d2[separated], atol=1e-9)
+        np.testing.assert_allclose(d1[~separated], d2[~separated], atol=1e-6)
+        # placements differ by rounding, and where faces lie parallel that picks another
+        # witness point (see test_the_horizon_pass_equals_the_per_node_reference); EPA's
+        # witness points (penetrating pairs) move with its tolerance
+        errors = np.abs(g1 - g2).max(axis=1)
+        assert errors[separated].max() < 1e-4 and np.mean(errors < 1e-10) > 0.9
+        pairs += len(n1)
+        # the row kernel on the same inputs as the numpy rows
+        points, normals = rng.normal(0, 1, (len(n1), 3)), rng.normal(0, 1, (len(n1), 3))
+        joints = compiled._joint[rng.integers(0, len(compiled._joint), len(n1))]
+        rows = np.empty((len(n1), robot.nv))
+        normal_velocity_rows_kernel(compiled._chain.kind, compiled._chain.subspace,
+                                    compiled._chain.v_index, compiled._moved_by, oR, op, n1, joints,
+                                    points, normals, rows)
+        np.testing.assert_allclose(rows, normal_velocity_rows(compiled._chain, compiled._moved_by, oR,
+                                                              op, n1, joints, points, normals),
+                                   rtol=1e-13, atol=1e-13)
+        # the compiled pair-cost accumulation against pair_cost and np.add.at on the same pairs
+        cost = costs[0]
+        grad, hess = np.zeros((len(Q), robot.nv)), np.zeros((len(Q), robot.nv, robot.nv))
+        values = cost.evaluate(Q, None, np.zeros(len(Q)), grad, hess)
+        c, dc, ddc = cost.pair_cost(d1 - cost.margin)
+        expected = [np.zeros(len(Q)), np.zeros_like(grad), np.zeros_like(hess)]
+        np.add.at(expected[0], n1, cost.weight * c)
+        np.add.at(expected[1], n1, (cost.weight * dc)[:, None] * g1)
+        np.add.at(expected[2], n1, (cost.weight * ddc)[:, None, None] * g1[:, :, None] * g1[:, None, :])
+        for mine, theirs in zip((values, grad, hess), expected):
+            np.testing.assert_allclose(mine, theirs, rtol=1e-14, atol=1e-300)
+        assert np.array_equal(cost.evaluate(Q, None, np.zeros(len(Q))), values)
+        # one configuration (the trial monitor's queries): the same closest pair
+        for q in Q[::5]:
+            a, b = compiled.closest(q), reference.closest(q)
+            assert (a is None) == (b is None)
+            if a is None:
+                continue
+            closest += 1
+            assert (a.robot_object, a.obstacle) == (b.robot_object, b.obstacle)
+            assert a.distance == pytest.approx(b.distance, abs=1e-10)
+    assert pairs > 100 and closest > 5
 
 
 @pytest.mark.parametrize("shape", [coal.Box(0.8, 0.7, 0.25), coal.Cylinder(0.05, 0.3),

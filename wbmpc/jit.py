@@ -8,14 +8,14 @@
 - ``nogil=True``: kernels release the GIL.
 
 :func:`kernel` is for functions Python calls; :func:`helper` for functions only other kernels
-call (no CPython wrapper is compiled for them).
+call (no CPython wrapper is compiled for them); :func:`inline_helper` for small ones inlined.
 """
 
 from __future__ import annotations
 
 from numba import njit
 
-__all__ = ["OPTIONS", "kernel", "helper"]
+__all__ = ["OPTIONS", "kernel", "helper", "inline_helper"]
 
 OPTIONS = dict(cache=True, nogil=True, error_model="numpy")
 
@@ -28,3 +28,10 @@ def kernel(function):
 def helper(function):
     """Compile ``function`` for use by other kernels only (no CPython wrapper)."""
     return njit(no_cpython_wrapper=True, **OPTIONS)(function)
+
+
+def inline_helper(function):
+    """:func:`helper`, inlined into its callers at numba's IR level (``inline="always"``): for a
+    small function called in an inner loop, where the call itself would cost as much as its
+    body."""
+    return njit(no_cpython_wrapper=True, inline="always", **OPTIONS)(function)

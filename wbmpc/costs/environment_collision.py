@@ -18,14 +18,54 @@ than ``activation`` from the obstacle are not computed (the broad phase).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from ..jit import kernel
 from ..model.node_kinematics import NodeKinematics
 from ..model.scene import SceneDistances
 from .barrier import RelaxedBarrier
 from .cost import StateCost
 
-__all__ = ["EnvironmentCollision", "SelfCollision"]
+__all__ = ["EnvironmentCollision", "SelfCollision", "barrier_pairs_kernel"]
+
+
+@kernel
+def barrier_pairs_kernel(node, h, log_h, delta, log_delta, h_on, b_on, db_on, weight, g,
+                         values, grad, hess, derivatives):
+    """The pair costs of :meth:`EnvironmentCollision.pair_cost` at gaps h [m] (``log_h`` =
+    ``log(max(h, delta))``, numpy's, so that the values round as the reference's), summed into
+    their nodes pair by pair in order, as ``np.add.at`` does: ``values[k] += w c_p``,
+    ``grad[k] += (w c'_p) g_p``, ``hess[k] += ((w c''_p) g_p) g_p^T`` for each pair p at node
+    k = node[p]. Each operation is the reference's, in its order (the same bits)."""
+    for p in range(node.shape[0]):
+        k = node[p]
+        c = dc = ddc = 0.0
+        if h[p] < h_on:
+            if h[p] > delta:
+                value, slope, curvature = -log_h[p], -1.0 / h[p], 1.0 / (h[p] * h[p])
+            else:
+                r = (h[p] - 2 * delta) / delta
+                value = -log_delta + 0.5 * (r * r) - 0.5
+                slope, curvature = (h[p] - 2 * delta) / (delta * delta), 1.0 / (delta * delta)
+            c = value - b_on - db_on * (h[p] - h_on)
+            dc = slope - db_on
+            ddc = curvature
+        values[k] += weight * c
+        if not derivatives:
+            continue
+        slope = weight * dc
+        curvature = weight * ddc
+        for a in range(g.shape[1]):
+            grad[k, a] += slope * g[p, a]
+            scaled = curvature * g[p, a]
+            for b in range(g.shape[1]):
+                hess[k, a, b] += scaled * g[p, b]
+
+
+#: Placeholders for the kernel when only values are wanted.
+_NO_GRADIENTS, _NO_GRAD, _NO_HESS = np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 0, 0))
 
 
 class EnvironmentCollision(StateCost):
@@ -53,6 +93,7 @@ class EnvironmentCollision(StateCost):
         self._h_on = self.activation - self.margin
         self._b_on = float(barrier.value(np.array([self._h_on]))[0])
         self._db_on = float(barrier.first_derivative(np.array([self._h_on]))[0])
+        self._log_delta = math.log(barrier.delta)
 
     def pair_cost(self, h: np.ndarray):
         """``(c, c', c'')`` of each pair at gaps h [m] (zero beyond ``activation - margin``)."""
@@ -71,8 +112,19 @@ class EnvironmentCollision(StateCost):
         node, d, g = self.distances.horizon(Q, gradients=derivatives)[:3]
         if not len(d):
             return values
-        c, dc, ddc = self.pair_cost(d - self.margin)
         w = self.weight
+        if self.distances.compiled:
+            h = d - self.margin
+            b = self.barrier
+            log_h = np.log(np.maximum(h, b.delta))
+            if derivatives:
+                barrier_pairs_kernel(node, h, log_h, b.delta, self._log_delta, self._h_on, self._b_on,
+                                     self._db_on, w, g, values, grad, hess, True)
+            else:
+                barrier_pairs_kernel(node, h, log_h, b.delta, self._log_delta, self._h_on, self._b_on,
+                                     self._db_on, w, _NO_GRADIENTS, values, _NO_GRAD, _NO_HESS, False)
+            return values
+        c, dc, ddc = self.pair_cost(d - self.margin)
         np.add.at(values, node, w * c)
         if derivatives:
             np.add.at(grad, node, (w * dc)[:, None] * g)

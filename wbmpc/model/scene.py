@@ -36,6 +36,7 @@ import pinocchio as pin
 from .collision_model import robot_collision_model
 from .node_kinematics import KinematicChain, chain_placements_kernel
 from .robot import Robot
+from .scene_kernels import OBSTACLE_CODES, normal_velocity_rows_kernel, sphere_bounds_kernel
 
 __all__ = ["Obstacle", "Scene", "SceneDistances", "PairDistance", "load_mesh_hull",
            "convex_decomposition", "MISSING_DECOMPOSITION", "voxel_centres", "MAX_ENGINE_VOXELS"]
@@ -499,6 +500,30 @@ class SceneDistances:
         self.cutoff = float(cutoff)
         self._chain = KinematicChain.from_robot(robot)
         self._moved_by = moved_by_matrix(self._chain)  # [j, i]: arm joint i moves joint j
+        # the broad phase's obstacle table (scene_kernels.sphere_bounds_kernel)
+        n_obstacles = len(self.obstacles)
+        self._obstacle_codes = np.array([OBSTACLE_CODES[o.kind] for o in self.obstacles], dtype=np.int64)
+        self._obstacle_sizes = np.zeros((n_obstacles, 3))
+        self._bound_centres = np.zeros((n_obstacles, 3))
+        self._bound_radii = np.zeros(n_obstacles)
+        for b, obstacle in enumerate(self.obstacles):
+            self._obstacle_sizes[b, :len(obstacle.size)] = obstacle.size
+            if obstacle.kind in ("mesh", "convex"):
+                self._bound_centres[b], self._bound_radii[b] = _mesh_bounds(obstacle)
+        self._has_fields = any(o.kind == "field" for o in self.obstacles)
+        self._object_joint = np.ascontiguousarray(self._joint, dtype=np.int64)
+        self._sphere_ranges = np.r_[self._sphere_start, len(self._sphere_radius)].astype(np.int64)
+        # how far each object's covering spheres reach from its centre (the coarse test)
+        self._object_reach = np.array([
+            (np.linalg.norm(self._sphere_in_joint[lo:hi] - self._centre_in_joint[a], axis=1)
+             + self._sphere_radius[lo:hi]).max()
+            for a, (lo, hi) in enumerate(zip(self._sphere_ranges[:-1], self._sphere_ranges[1:]))])
+        self._bound_buffers: dict = {}  # output arrays of the broad-phase kernel, by shape
+        # one coal distance functor per (object, obstacle) ([a][b]; None for a field), and one
+        # transform reused for the robot object
+        self._functors = [[None if shape is None else coal.ComputeDistance(self._object_shapes[a], shape)
+                           for shape in self._shapes] for a in range(len(self._objects))]
+        self._robot_tf = coal.Transform3s()
         self._request = coal.DistanceRequest()
         self._request.enable_signed_distance = True
         self._request.gjk_tolerance = 1e-10  # distances exact enough for their gradients
@@ -519,9 +544,10 @@ class SceneDistances:
                 self._joint_t[slot] = M.translation
         R = self._joint_R[self._joint_slot]
         self._centres = np.einsum("nij,nj->ni", R, self._centre_in_joint) + self._joint_t[self._joint_slot]
-        R = self._joint_R[self._sphere_slot]
-        self._sphere_centres = (np.einsum("nij,nj->ni", R, self._sphere_in_joint)
-                                + self._joint_t[self._sphere_slot])
+        if not self.compiled or self._has_fields:  # the compiled bounds need no sphere centres
+            R = self._joint_R[self._sphere_slot]
+            self._sphere_centres = (np.einsum("nij,nj->ni", R, self._sphere_in_joint)
+                                    + self._joint_t[self._sphere_slot])
 
     def _object_transform(self, a: int):
         """World placement of robot object a (rotation, translation) from its joint's."""
@@ -533,7 +559,10 @@ class SceneDistances:
         """(n_objects, n_obstacles) lower bounds [m] of the pair distances at the placements of
         the last :meth:`_placements`: over the spheres covering an object, the smallest
         distance from a sphere's centre to the obstacle minus its radius."""
-        return self._bounds(self._sphere_centres)
+        if not self.compiled or self._has_fields:
+            return self._bounds(self._sphere_centres)
+        oR, op = self._single_buffers
+        return self._horizon_bounds(oR, op, single=True)[:, 0, :].T
 
     def _bounds(self, sphere_centres: np.ndarray, fields: bool = True) -> np.ndarray:
         """:meth:`_lower_bounds` for sphere centres (..., S, 3): (..., n_objects, n_obstacles)
@@ -585,16 +614,29 @@ class SceneDistances:
         robot object a at world placement (R, t) and obstacle b. Where coal's EPA fails on a
         deep penetration (it returns -DBL_MAX) the pair is "deep": minus the object's bounding
         radius, at its centre, pushed away from the obstacle's centre."""
-        result = self._result
-        result.clear()
-        d = coal.distance(self._object_shapes[a], coal.Transform3s(R, t),
-                          self._shapes[b], self._tf[b], self._request, result)
+        d = self._coal_distance(a, b, R, t)
         if not d > -1e3:
-            away = self._obstacle_centre[b] - centre
-            normal = away / max(np.linalg.norm(away), 1e-12)
-            return -float(self._radius[a]), centre.copy(), centre.copy(), normal
+            return self._deep(a, b, centre)
+        result = self._result
         return float(d), np.array(result.getNearestPoint1()), np.array(result.getNearestPoint2()), \
             np.array(result.normal)
+
+    def _coal_distance(self, a: int, b: int, R: np.ndarray, t: np.ndarray) -> float:
+        """coal's signed distance [m] of robot object a at world placement (R, t) and obstacle b
+        (witness points and normal left in ``self._result``; below -1e3: EPA failed). One
+        ``coal.ComputeDistance`` per pair, built on first use, and one reused transform: what
+        ``coal.distance`` computes without its per-call dispatch and allocations."""
+        tf = self._robot_tf
+        tf.setTransform(R, t)
+        result = self._result
+        result.clear()
+        return self._functors[a][b](tf, self._tf[b], self._request, result)
+
+    def _deep(self, a: int, b: int, centre: np.ndarray):
+        """The fallback of :meth:`_query` for a pair coal's EPA cannot measure."""
+        away = self._obstacle_centre[b] - centre
+        normal = away / max(np.linalg.norm(away), 1e-12)
+        return -float(self._radius[a]), centre.copy(), centre.copy(), normal
 
     def distances(self, q: np.ndarray) -> np.ndarray:
         """(n_objects, n_obstacles) signed distances [m] at q (``inf`` beyond the cutoff)."""
@@ -651,61 +693,107 @@ class SceneDistances:
             grads[row] = np.cross(normal, r) @ J[3:] - normal @ J[:3]  # -n^T (J_lin - [r]x J_ang)
         return values, grads, [(a, b) for a, b, *_ in close]
 
+    def _horizon_bounds(self, oR: np.ndarray, op: np.ndarray, single: bool = False) -> np.ndarray:
+        """(n_obstacles, K, n_objects) broad-phase lower bounds [m] (:meth:`_lower_bounds`) at
+        the joint placements of K nodes; a field obstacle's rows are ``inf`` (its pairs are its
+        covering spheres, see :meth:`horizon`). Compiled, a pair whose bound is at least the
+        cutoff may hold a smaller (coarser) bound that is still at least the cutoff.
+        ``single``: the buffer of the one-configuration queries."""
+        K = len(oR)
+        shape = (len(self.obstacles), K, len(self._objects))
+        if not self.compiled:
+            joint = self._sphere_joint
+            spheres = np.einsum("knab,nb->kna", oR[:, joint], self._sphere_in_joint) + op[:, joint]
+            bounds = np.moveaxis(self._bounds(spheres, fields=False), -1, 0).copy()
+        else:
+            bounds = self._bound_buffers.get((single, shape))
+            if bounds is None:
+                bounds = self._bound_buffers[single, shape] = np.empty(shape)
+            sphere_bounds_kernel(oR, op, self._object_joint, self._centre_in_joint, self._object_reach,
+                                 self._sphere_ranges, self._sphere_in_joint, self._sphere_radius,
+                                 self._obstacle_codes, self._obstacle_R, self._obstacle_centre,
+                                 self._obstacle_sizes, self._bound_centres, self._bound_radii,
+                                 self.cutoff, bounds)
+            return bounds
+        bounds[self._obstacle_codes < 0] = np.inf
+        return bounds
+
     def horizon(self, Q: np.ndarray, gradients: bool = True):
         """Every pair closer than the cutoff at every configuration of Q (K, nq), in one pass:
         ``(node (P,), distance (P,), gradient (P, nv) or None)``. The joint placements of all
         nodes come from one vectorised kinematics pass (:func:`chain_placements`), the broad
-        phase is vectorised over nodes and objects, and the exact distances and the point
-        Jacobians (base columns ``[R_b, -[p - o_b]x R_b]``, arm joint i ``a_i x (p - o_i)``)
-        are computed only for the pairs that pass."""
+        phase is vectorised over nodes, objects and obstacles (compiled:
+        :func:`~wbmpc.model.scene_kernels.sphere_bounds_kernel`), and the exact distances and
+        the point Jacobians (base columns ``[R_b, -[p - o_b]x R_b]``, arm joint i
+        ``a_i x (p - o_i)``) are computed only for the pairs that pass."""
         Q = np.asarray(Q, float)
         K, nv = len(Q), self.model.nv
         oR, op = chain_placements(self._chain, Q, self.compiled, self._placement_buffers)
         self._placement_buffers = (oR, op)
         joint = self._joint
-        centres = np.einsum("knab,nb->kna", oR[:, joint], self._centre_in_joint) + op[:, joint]
-        spheres = (np.einsum("knab,nb->kna", oR[:, self._sphere_joint], self._sphere_in_joint)
-                   + op[:, self._sphere_joint])
-        bounds = self._bounds(spheres, fields=False)  # (K, n_objects, n_obstacles)
-        found = []
-        for b in range(len(self.obstacles)):
-            if self.obstacles[b].kind == "field":
-                continue  # below: every covering sphere within the cutoff is its own pair
-            for k, a in zip(*np.nonzero(bounds[:, :, b] < self.cutoff)):
-                found.append((int(k), int(a), b))
-        nodes, values, objects, normals, points = [], [], [], [], []
-        for k, a, b in found:
-            j = int(joint[a])
-            R = oR[k, j] @ self._object_R[a]
-            t = oR[k, j] @ self._object_t[a] + op[k, j]
-            d, p_robot, _, normal = self._query(a, b, R, t, centres[k, a])
-            if d >= self.cutoff:
-                continue
-            nodes.append(k)
-            values.append(d)
-            if gradients:
-                objects.append(a)
-                normals.append(normal)
-                points.append(p_robot)
+        # obstacle by obstacle, node by node, object by object: the order the pairs are summed in
+        pair_b, pair_k, pair_a = np.nonzero(self._horizon_bounds(oR, op) < self.cutoff)
+        # the objects' world placements, batched (numpy's matmul rounds a stack as it rounds
+        # each matrix: the same bits as one product per pair)
+        pair_joint = joint[pair_a]
+        joint_R = oR[pair_k, pair_joint]
+        object_R = joint_R @ self._object_R[pair_a]
+        object_t = (joint_R @ self._object_t[pair_a][:, :, None])[:, :, 0] + op[pair_k, pair_joint]
+        P = len(pair_k)
+        distance, witness, normal_out = np.empty(P), [], np.empty((P, 3))
+        # the exact distances: coal, one functor per pair, the loop kept lean (it is the cost)
+        functors, tf, request, result = self._functors, self._robot_tf, self._request, self._result
+        obstacle_tf, set_transform = self._tf, tf.setTransform
+        centres = None  # the objects' bounding-sphere centres, only for a deep penetration
+        for i, (a, b, R, t) in enumerate(zip(pair_a.tolist(), pair_b.tolist(), list(object_R), list(object_t))):
+            functor = functors[a][b]
+            set_transform(R, t)
+            result.clear()
+            d = functor(tf, obstacle_tf[b], request, result)
+            if not d > -1e3:
+                if centres is None:
+                    centres = np.einsum("knab,nb->kna", oR[:, joint], self._centre_in_joint) + op[:, joint]
+                d, p_robot, _, normal = self._deep(a, b, centres[pair_k[i], a])
+                witness.append(p_robot)
+                normal_out[i] = normal
+            else:
+                witness.append(result.getNearestPoint1())  # a copy
+                normal_out[i] = result.normal  # a view into the result: copied here
+            distance[i] = d
+        close = distance < self.cutoff
+        nodes, values, objects = [pair_k[close]], [distance[close]], [pair_a[close]]
+        normals = [normal_out[close]]
+        points = [np.array(witness).reshape(-1, 3)[close]]
+        if self._has_fields:
+            spheres = (np.einsum("knab,nb->kna", oR[:, self._sphere_joint], self._sphere_in_joint)
+                       + op[:, self._sphere_joint])
         for b, obstacle in enumerate(self.obstacles):
             if obstacle.kind != "field":
-                continue
-            d, normal = self._field_spheres(b, spheres.reshape(-1, 3), np.tile(self._sphere_radius, K))
-            S = len(self._sphere_radius)
-            for flat in np.flatnonzero(d < self.cutoff):
-                k, s_ = divmod(int(flat), S)
-                nodes.append(k)
-                values.append(float(d[flat]))
-                if gradients:
-                    objects.append(int(self._sphere_owner[s_]))
-                    normals.append(normal[flat])
-                    points.append(spheres[k, s_])
-        node = np.array(nodes, dtype=int)
+                continue  # a field's pairs: every covering sphere within the cutoff
+            flat_centres = spheres.reshape(-1, 3)
+            d, normal = self._field_spheres(b, flat_centres, np.tile(self._sphere_radius, K))
+            flat = np.flatnonzero(d < self.cutoff)
+            node_of, sphere_of = np.divmod(flat, len(self._sphere_radius))
+            nodes.append(node_of)
+            values.append(d[flat])
+            objects.append(self._sphere_owner[sphere_of])
+            normals.append(normal[flat])
+            points.append(flat_centres[flat])
+        node = np.concatenate(nodes).astype(int)
+        value = np.concatenate(values)
         if not gradients:
-            return node, np.array(values), None
-        if not nodes:
+            return node, value, None
+        if not len(node):
             return node, np.zeros(0), np.zeros((0, nv))
-        rows = normal_velocity_rows(self._chain, self._moved_by, oR, op, node,
-                                    joint[np.array(objects)], np.array(points), np.array(normals))
+        object_joint = joint[np.concatenate(objects)]
+        point, unit_normal = np.concatenate(points), np.concatenate(normals)
+        if self.compiled:
+            rows = np.empty((len(node), nv))
+            normal_velocity_rows_kernel(self._chain.kind, self._chain.subspace, self._chain.v_index,
+                                        self._moved_by, oR, op, node, object_joint, point,
+                                        unit_normal, rows)
+        else:
+            rows = normal_velocity_rows(self._chain, self._moved_by, oR, op, node, object_joint,
+                                        point, unit_normal)
         grad = -rows  # the robot's point moving along the normal closes the gap
-        return node, np.array(values), grad
+        return node, value, grad

@@ -1,0 +1,178 @@
+"""Compiled (numba) kernels of the robot-scene distance queries (:mod:`~wbmpc.model.scene`).
+
+Two loops of :meth:`~wbmpc.model.scene.SceneDistances.horizon` run here, over every node of a
+horizon at once; the numpy versions in :mod:`~wbmpc.model.scene` stay as their reference
+(tests compare the two):
+
+- the broad phase (:func:`sphere_bounds_kernel`): the world centres of the spheres covering
+  each robot object, from the joint placements, and the signed distance from each centre to
+  each primitive obstacle minus the sphere's radius, minimised over an object's spheres: a
+  lower bound of the object-obstacle distance;
+- the gradient rows (:func:`normal_velocity_rows_kernel`): ``n^T J_p``, the velocity along a
+  unit normal n of a point p fixed to a joint's body per unit of tangent velocity.
+
+The exact distances of the pairs that pass stay coal's (called from Python).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..jit import inline_helper, kernel
+
+__all__ = ["OBSTACLE_CODES", "sphere_bounds_kernel", "normal_velocity_rows_kernel"]
+
+#: Obstacle kinds as the broad-phase kernel takes them; a field (-1) is left to numpy.
+OBSTACLE_CODES = {"plane": 0, "sphere": 1, "mesh": 2, "convex": 2, "capsule": 3, "box": 4,
+                  "cylinder": 5, "field": -1}
+
+
+@inline_helper
+def _point_to_obstacle(code, s0, s1, s2, bx, by, bz, bound_radius, x, y, z):
+    """Signed distance [m] from the point (x, y, z), in an obstacle's frame, to its surface
+    (negative inside), the obstacle's sizes (s0, s1, s2) as :class:`~wbmpc.model.scene.Obstacle`
+    has them; a mesh or convex obstacle (code 2): to its bounding sphere (centre (bx, by, bz),
+    radius ``bound_radius``)."""
+    if code == 0:  # half-space z <= 0
+        return z
+    if code == 1:
+        return np.sqrt(x * x + y * y + z * z) - s0
+    if code == 2:
+        dx, dy, dz = x - bx, y - by, z - bz
+        return np.sqrt(dx * dx + dy * dy + dz * dz) - bound_radius
+    if code == 3:  # capsule: distance to its axis segment
+        half = 0.5 * s1
+        dz = z - min(max(z, -half), half)
+        return np.sqrt(x * x + y * y + dz * dz) - s0
+    if code == 4:  # box: the exterior distance plus the (negative) interior one
+        ex = abs(x) - 0.5 * s0
+        ey = abs(y) - 0.5 * s1
+        ez = abs(z) - 0.5 * s2
+        ox, oy, oz = max(ex, 0.0), max(ey, 0.0), max(ez, 0.0)
+        return np.sqrt(ox * ox + oy * oy + oz * oz) + min(max(ex, max(ey, ez)), 0.0)
+    # cylinder (code 5): radial and axial excess
+    er = np.sqrt(x * x + y * y) - s0
+    ea = abs(z) - 0.5 * s1
+    o_r, o_a = max(er, 0.0), max(ea, 0.0)
+    return np.sqrt(o_r * o_r + o_a * o_a) + min(max(er, ea), 0.0)
+
+
+@inline_helper
+def _obstacle_gap(b, codes, obstacle_R, obstacle_centre, sizes, bound_centres, bound_radii, wx, wy, wz):
+    """Signed distance [m] from the world point (wx, wy, wz) to obstacle b."""
+    dx = wx - obstacle_centre[b, 0]
+    dy = wy - obstacle_centre[b, 1]
+    dz = wz - obstacle_centre[b, 2]
+    lx = obstacle_R[b, 0, 0] * dx + obstacle_R[b, 1, 0] * dy + obstacle_R[b, 2, 0] * dz
+    ly = obstacle_R[b, 0, 1] * dx + obstacle_R[b, 1, 1] * dy + obstacle_R[b, 2, 1] * dz
+    lz = obstacle_R[b, 0, 2] * dx + obstacle_R[b, 1, 2] * dy + obstacle_R[b, 2, 2] * dz
+    return _point_to_obstacle(codes[b], sizes[b, 0], sizes[b, 1], sizes[b, 2], bound_centres[b, 0],
+                              bound_centres[b, 1], bound_centres[b, 2], bound_radii[b], lx, ly, lz)
+
+
+@kernel
+def sphere_bounds_kernel(oR, op, object_joint, object_centre, object_reach, sphere_start,
+                         sphere_in_joint, sphere_radius, codes, obstacle_R, obstacle_centre, sizes,
+                         bound_centres, bound_radii, cutoff, out):
+    """Broad-phase lower bounds over K nodes into ``out`` (n_obstacles, K, n_objects):
+    ``out[b, k, a] = min_s (d_b(c_s) - r_s)`` over the spheres s of object a, with
+    ``c_s = oR[k, j_a] c_s^j + op[k, j_a]`` and d_b the signed distance to obstacle b
+    (:func:`_point_to_obstacle`, evaluated in its frame: ``R_b^T (c - o_b)``); a field
+    obstacle's (code -1) entries are ``inf``.
+
+    An object first: every d_b here is 1-Lipschitz, so ``d_b(c_a) - reach_a`` (c_a the object's
+    centre, ``reach_a = max_s |c_s - c_a| + r_s``) bounds each of its spheres' gaps from below;
+    where that is already at least ``cutoff`` it is stored instead (the pair fails the broad
+    phase either way) and the spheres are skipped.
+
+    Args:
+        oR, op: (K, nj, 3, 3), (K, nj, 3) joint placements per node.
+        object_joint, object_centre, object_reach: per robot object its joint, its centre in
+            that joint's frame [m] and the reach of its spheres about it [m].
+        sphere_start: (n_objects + 1,) the objects' ranges in the sphere arrays;
+            sphere_in_joint, sphere_radius: each covering sphere's centre in its object's joint
+            frame and radius [m].
+        codes: (n_obstacles,) :data:`OBSTACLE_CODES`; obstacle_R, obstacle_centre: their
+            placements; sizes: (n_obstacles, 3) their sizes (zero-padded); bound_centres,
+            bound_radii: a mesh's bounding sphere in its frame.
+        cutoff: The broad-phase distance [m] (``inf``: no skipping).
+    """
+    K = oR.shape[0]
+    n_obstacles = codes.shape[0]
+    # scalars and full indices only: an array view per iteration costs reference counting
+    for k in range(K):
+        for a in range(object_joint.shape[0]):
+            j = object_joint[a]
+            cx, cy, cz = object_centre[a, 0], object_centre[a, 1], object_centre[a, 2]
+            ox = oR[k, j, 0, 0] * cx + oR[k, j, 0, 1] * cy + oR[k, j, 0, 2] * cz + op[k, j, 0]
+            oy = oR[k, j, 1, 0] * cx + oR[k, j, 1, 1] * cy + oR[k, j, 1, 2] * cz + op[k, j, 1]
+            oz = oR[k, j, 2, 0] * cx + oR[k, j, 2, 1] * cy + oR[k, j, 2, 2] * cz + op[k, j, 2]
+            for b in range(n_obstacles):
+                if codes[b] < 0:
+                    out[b, k, a] = np.inf
+                    continue
+                coarse = _obstacle_gap(b, codes, obstacle_R, obstacle_centre, sizes, bound_centres,
+                                       bound_radii, ox, oy, oz) - object_reach[a]
+                if coarse >= cutoff:
+                    out[b, k, a] = coarse
+                    continue
+                best = np.inf
+                for s in range(sphere_start[a], sphere_start[a + 1]):
+                    cx, cy, cz = sphere_in_joint[s, 0], sphere_in_joint[s, 1], sphere_in_joint[s, 2]
+                    wx = oR[k, j, 0, 0] * cx + oR[k, j, 0, 1] * cy + oR[k, j, 0, 2] * cz + op[k, j, 0]
+                    wy = oR[k, j, 1, 0] * cx + oR[k, j, 1, 1] * cy + oR[k, j, 1, 2] * cz + op[k, j, 1]
+                    wz = oR[k, j, 2, 0] * cx + oR[k, j, 2, 1] * cy + oR[k, j, 2, 2] * cz + op[k, j, 2]
+                    gap = _obstacle_gap(b, codes, obstacle_R, obstacle_centre, sizes, bound_centres,
+                                        bound_radii, wx, wy, wz) - sphere_radius[s]
+                    if gap < best:
+                        best = gap
+                out[b, k, a] = best
+
+
+@kernel
+def normal_velocity_rows_kernel(kind, subspace, v_index, moved_by, oR, op, node, joint, p, n, rows):
+    """Rows ``n_p^T J_p`` (see :func:`~wbmpc.model.scene.normal_velocity_rows`) into ``rows``
+    (P, nv): the base's columns ``n^T R_b`` and ``(R_b^T (p - o_b)) x (R_b^T n)``, an arm joint i
+    that moves the point's body ``n . (a_i x (p - o_i))`` (revolute) or ``n . a_i`` (prismatic),
+    with ``a_i`` the joint's axis in the world. The sums run in the reference's order (the same
+    rounding, so that results computed either way are bit-identical)."""
+    nj = kind.shape[0]
+    for r in range(node.shape[0]):
+        k = node[r]
+        Rb, ob = oR[k, 1], op[k, 1]
+        for c in range(rows.shape[1]):
+            rows[r, c] = 0.0
+        px, py, pz = p[r, 0], p[r, 1], p[r, 2]
+        nx, ny, nz = n[r, 0], n[r, 1], n[r, 2]
+        for b in range(3):
+            rows[r, b] = nx * Rb[0, b] + ny * Rb[1, b] + nz * Rb[2, b]
+        dx, dy, dz = px - ob[0], py - ob[1], pz - ob[2]
+        lx = dx * Rb[0, 0] + dy * Rb[1, 0] + dz * Rb[2, 0]
+        ly = dx * Rb[0, 1] + dy * Rb[1, 1] + dz * Rb[2, 1]
+        lz = dx * Rb[0, 2] + dy * Rb[1, 2] + dz * Rb[2, 2]
+        mx = nx * Rb[0, 0] + ny * Rb[1, 0] + nz * Rb[2, 0]
+        my = nx * Rb[0, 1] + ny * Rb[1, 1] + nz * Rb[2, 1]
+        mz = nx * Rb[0, 2] + ny * Rb[1, 2] + nz * Rb[2, 2]
+        rows[r, 3] = ly * mz - lz * my
+        rows[r, 4] = lz * mx - lx * mz
+        rows[r, 5] = lx * my - ly * mx
+        for i in range(2, nj):
+            if not moved_by[joint[r], i]:
+                continue
+            Ri, oi = oR[k, i], op[k, i]
+            if kind[i] == 4:  # prismatic: the point moves along the joint's axis
+                S = subspace[i]
+                vx = Ri[0, 0] * S[0] + Ri[0, 1] * S[1] + Ri[0, 2] * S[2]
+                vy = Ri[1, 0] * S[0] + Ri[1, 1] * S[1] + Ri[1, 2] * S[2]
+                vz = Ri[2, 0] * S[0] + Ri[2, 1] * S[1] + Ri[2, 2] * S[2]
+            else:  # revolute: a_i x (p - o_i)
+                S = subspace[i]
+                ax = Ri[0, 0] * S[3] + Ri[0, 1] * S[4] + Ri[0, 2] * S[5]
+                ay = Ri[1, 0] * S[3] + Ri[1, 1] * S[4] + Ri[1, 2] * S[5]
+                az = Ri[2, 0] * S[3] + Ri[2, 1] * S[4] + Ri[2, 2] * S[5]
+                ex, ey, ez = px - oi[0], py - oi[1], pz - oi[2]
+                vx = ay * ez - az * ey
+                vy = az * ex - ax * ez
+                vz = ax * ey - ay * ex
+            # summed as numpy's einsum sums a contiguous 3-vector dot (two lanes): the same bits
+            rows[r, v_index[i]] = (nx * vx + nz * vz) + ny * vy
