@@ -308,3 +308,48 @@ def test_compare_writes_one_row_per_solver(tmp_path):
     assert (table["qp_ms_median"] > 0).all()
     # the three solve the same QPs: the same closed loop to well below the error itself
     assert table["worst_mu_pos_m"].max() - table["worst_mu_pos_m"].min() < 1e-5
+
+
+# ----------------------------------------------------------------------------- active-set gains
+@pytest.mark.parametrize("backend", ["clarabel", "piqp-native"])
+def test_active_set_gains_are_the_qp_solutions_sensitivity(mabi, backend):
+    """With hard bounds active, the policy's gains are the derivative of the QP's solution
+    with respect to the initial state: central finite differences of the QP solution in each
+    tangent direction of dx_0 satisfy d dU_k = K_k d dX_k at every stage (the active set does
+    not change under the 1e-6 perturbation), and they differ from the unconstrained Riccati
+    gains where bounds are active. Without active bounds the gains are Riccati's (above)."""
+    cfg = _hard_config()
+    x0 = mabi.initial_configuration()
+    ocp = build_ocp(cfg, mabi, build_reference(cfg.trajectories[0], mabi, x0))
+    ocp.set_time(0.7)
+    xs = x0.copy()
+    xs[0] -= 0.8
+    xs[1] += 0.3
+    xs[7:] += 0.4
+    xs[8] = -0.03
+    U = np.zeros((ocp.horizon_steps, ocp.nu))
+    lq = ocp.linearize(ocp.rollout(xs, U), U, xs)
+    solver = make_solver(backend, ocp, SolverSettings(qp=QPSettings(eps_abs=1e-11)))
+    solution = solver._solve_lq(lq.copy())
+    K, dX = solution.K.copy(), solution.dX.copy()
+    assert solver.diagnostics.active_bounds >= 4
+    unconstrained = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu).solve(lq.copy()).K.copy()
+    assert np.abs(K - unconstrained).max() > 1e-2  # the active set changes the feedback
+    eps = 1e-6
+    dU_dx, dX_dx = [], []
+    for i in range(ocp.nx):
+        steps = []
+        for sign in (1.0, -1.0):
+            perturbed = lq.copy()
+            perturbed.dx0 = lq.dx0 + sign * eps * np.eye(ocp.nx)[i]
+            s = solver._solve_lq(perturbed)
+            steps.append((s.dU.copy(), s.dX.copy()))
+        dU_dx.append((steps[0][0] - steps[1][0]) / (2 * eps))
+        dX_dx.append((steps[0][1] - steps[1][1]) / (2 * eps))
+    dU_dx = np.stack(dU_dx, axis=-1)  # (N, nu, nx): d dU_k / d dx_0
+    dX_dx = np.stack(dX_dx, axis=-1)  # (N+1, nx, nx)
+    predicted = np.einsum("kij,kjl->kil", K, dX_dx[:-1])
+    np.testing.assert_allclose(dU_dx, predicted, atol=1e-4 * max(1.0, np.abs(dU_dx).max()))
+    np.testing.assert_allclose(dX_dx[0], np.eye(ocp.nx), atol=1e-6)
+    # the unconstrained gains predict a different response
+    assert np.abs(np.einsum("kij,kjl->kil", unconstrained, dX_dx[:-1]) - dU_dx).max() > 1e-2

@@ -27,8 +27,16 @@ class Plan:
         step_norm: Max-norm of the last accepted input step.
         linearize_s, solve_s: Wall time [s] spent building LQ subproblems and solving them
             (including line searches and rollouts).
-        qp_s: Part of ``solve_s`` [s] spent solving the LQ subproblems themselves (for a QP
-            backend: refreshing the QP, validating it, the backend call and the gains' pass).
+        qp_s: Part of ``solve_s`` [s] spent solving the LQ subproblems themselves: the
+            Riccati pass of the built-in solvers; for a QP backend, the backend call alone.
+        gains_s: For a QP backend, the part of ``solve_s`` [s] spent on the policy's gains
+            (Riccati pass and active-set gains).
+        transcription_s: For a QP backend, the part [s] spent refreshing and validating the QP.
+        qp_iterations: The QP backend's iterations in the last QP solve (-1: not reported).
+        primal_residual, duality_gap: Of the last QP solution (nan: not a QP backend, or no
+            multipliers).
+        bound_violation: How far the last QP's steps lie outside the hard bounds (>= 0).
+        active_bounds: Hard bounds active at the last QP solution.
         backend: Name of the solver / LQ backend that produced the plan.
     """
 
@@ -45,6 +53,13 @@ class Plan:
     linearize_s: float = 0.0
     solve_s: float = 0.0
     qp_s: float = 0.0
+    gains_s: float = 0.0
+    transcription_s: float = 0.0
+    qp_iterations: int = -1
+    primal_residual: float = float("nan")
+    duality_gap: float = float("nan")
+    bound_violation: float = 0.0
+    active_bounds: int = 0
     backend: str = ""
 
     @property

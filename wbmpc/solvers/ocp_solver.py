@@ -44,6 +44,8 @@ class SolveTimes:
     linearize_s: float = 0.0
     solve_s: float = 0.0
     qp_s: float = 0.0
+    gains_s: float = 0.0
+    transcription_s: float = 0.0
 
 
 class OCPSolver(ABC):
@@ -74,4 +76,5 @@ class OCPSolver(ABC):
         """The :class:`~wbmpc.control.Plan` of this solve on the OCP's current horizon."""
         return Plan(self.ocp.t0, self.ocp.dt, X, U, gains, status=status, iterations=iterations,
                     linearize_s=times.linearize_s, solve_s=times.solve_s, qp_s=times.qp_s,
+                    gains_s=times.gains_s, transcription_s=times.transcription_s,
                     backend=self.name, **diagnostics)

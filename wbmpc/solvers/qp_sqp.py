@@ -3,27 +3,66 @@
 Same iteration as :class:`~wbmpc.solvers.sqp.SQPSolver` (linearise, solve, retract, optional
 merit line search); only the subproblem solve differs:
 
-1. refresh the QP transcription in place from the LQ data (sparse or condensed form),
-2. validate it (shapes, finiteness, bound order) before the backend sees it,
-3. solve it with the backend; a failed, raising, over-time or non-finite solve raises
+1. refresh the QP transcription in place from the LQ data (sparse or condensed form) and
+   validate it (shapes, finiteness, bound order) before the backend sees it;
+2. solve it with the backend; a failed, raising, over-time or non-finite solve raises
    :class:`~wbmpc.errors.NoSolutionError` with the backend's status, so the MPC keeps its
-   previous plan and counts the failure,
-4. feedback gains for the 250 Hz affine policy: a Riccati backward pass on the same LQ data.
-   Without hard limits the QP's solution *is* the Riccati solution, so these are its exact
-   gains; with hard limits they are the gains of the unconstrained LQ (the policy then clips
-   its output to the hard input bounds).
+   previous plan and counts the failure;
+3. feedback gains for the 250 Hz affine policy from the QP's own solution: a Riccati pass on
+   the same LQ data, and where hard bounds are active at the solution, the gains of the LQ with
+   those bounds as equalities (:mod:`~wbmpc.solvers.active_set`). Without active bounds the
+   QP's solution *is* the Riccati solution and these are its exact gains.
+
+Each step is timed apart (:class:`LQTimes`): ``qp_s`` is the backend call alone. Each solve
+also leaves :class:`QPDiagnostics` (iterations, primal residual, duality gap, the plan's bound
+violation, active bounds), which the plans carry to the reports.
 """
 
 from __future__ import annotations
 
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
 from ..errors import NoSolutionError
+from .active_set import active_bounds, active_set_gains
 from .ocp_solver import SolverSettings
-from .qp.backends import QPBackend, QPResult
+from .qp.backends import QPBackend, QPResult, duality_gap, primal_residual
 from .qp.transcription import CondensedTranscription, SparseTranscription, validate_qp
 from .riccati import LQSolution
 from .sqp import SQPSolver
 
-__all__ = ["QPSQPSolver"]
+__all__ = ["QPSQPSolver", "LQTimes", "QPDiagnostics"]
+
+
+@dataclass
+class LQTimes:
+    """Wall time [s] of one LQ solve by a QP backend, by part."""
+
+    transcription_s: float = 0.0  # refreshing and validating the QP
+    qp_s: float = 0.0  # the backend call
+    gains_s: float = 0.0  # the Riccati pass and the active-set gains
+
+
+@dataclass
+class QPDiagnostics:
+    """What one QP solve returned, beyond its solution.
+
+    Attributes:
+        iterations: The backend's iterations (-1 where it does not say).
+        primal_residual: ``max(|A z - b|, [G z - h]^+, bounds)`` at its solution.
+        duality_gap: qpsolvers' duality gap at its primal-dual pair (nan without duals).
+        bound_violation: How far the plan's steps lie outside the hard bounds (>= 0) [input /
+            tangent units].
+        active_bounds: Hard bounds active at the solution.
+    """
+
+    iterations: int = -1
+    primal_residual: float = float("nan")
+    duality_gap: float = float("nan")
+    bound_violation: float = 0.0
+    active_bounds: int = 0
 
 
 class QPSQPSolver(SQPSolver):
@@ -33,6 +72,8 @@ class QPSQPSolver(SQPSolver):
         backend: The QP backend.
         transcription: The QP form it is given (built once, refreshed in place).
         last_result: The last :class:`~wbmpc.solvers.qp.backends.QPResult`.
+        lq_times: :class:`LQTimes` of the last LQ solve.
+        diagnostics: :class:`QPDiagnostics` of the last LQ solve.
     """
 
     supports_inequalities = True
@@ -42,8 +83,10 @@ class QPSQPSolver(SQPSolver):
         super().__init__(ocp, settings)
         self.backend = backend
         hb = ocp.hard_bounds
-        n_joints = len(hb.joint_lower) if hb.has_joints else 0
+        self.n_bounded_joints = n_joints = len(hb.joint_lower) if hb.has_joints else 0
         N, nx, nu = ocp.horizon_steps, ocp.nx, ocp.nu
+        if hasattr(backend, "configure"):
+            backend.configure(N, nx, nu)
         if backend.form == "sparse":
             self.transcription = SparseTranscription(
                 N, nx, nu, hb.has_inputs, n_joints,
@@ -54,14 +97,44 @@ class QPSQPSolver(SQPSolver):
         else:
             raise ValueError(f"unknown QP form {backend.form!r}; valid forms: sparse, condensed")
         self.last_result: QPResult | None = None
+        self.lq_times = LQTimes()
+        self.diagnostics = QPDiagnostics()
 
     def _solve_lq(self, lq) -> LQSolution:
-        self.riccati.backward(lq)
+        tic = time.perf_counter()
         qp = self.transcription.update(lq)
         validate_qp(qp)
+        toc = time.perf_counter()
         result = self.backend.solve(qp)
+        done = time.perf_counter()
         self.last_result = result
+        self.lq_times = LQTimes(transcription_s=toc - tic, qp_s=done - toc)
         if not result.ok:
+            self.diagnostics = QPDiagnostics(iterations=-1 if result.iterations is None else result.iterations)
             raise NoSolutionError(f"{self.name}: {result.status}: {result.message}", result.status)
         dX, dU = self.transcription.unpack(result.x)
-        return LQSolution(dX, dU, self.riccati.K, self.riccati.kff)
+        self.riccati.backward(lq)
+        inputs, joints = active_bounds(lq, dX, dU, self.n_bounded_joints)
+        n_active = int(inputs.sum() + joints.sum())
+        gains = self.riccati.K
+        if n_active:
+            gains = active_set_gains(lq, self.riccati.P, self.riccati.K, inputs, joints)
+        self.lq_times.gains_s = time.perf_counter() - done
+        self.diagnostics = QPDiagnostics(
+            iterations=-1 if result.iterations is None else int(result.iterations),
+            primal_residual=primal_residual(qp, result.x),
+            duality_gap=duality_gap(qp, result, self.transcription.form == "sparse"
+                                    and self.backend.upper_triangular_cost),
+            bound_violation=self._bound_violation(lq, dX, dU), active_bounds=n_active)
+        return LQSolution(dX, dU, gains, self.riccati.kff)
+
+    def _bound_violation(self, lq, dX: np.ndarray, dU: np.ndarray) -> float:
+        """Largest excess of the steps over their hard bounds (0 inside them)."""
+        excess = 0.0
+        if lq.du_lower is not None:
+            excess = max(excess, float(np.max(dU - lq.du_upper)), float(np.max(lq.du_lower - dU)))
+        nb = self.n_bounded_joints
+        if nb and lq.dq_lower is not None:
+            dq = dX[1:, -nb:]
+            excess = max(excess, float(np.max(dq - lq.dq_upper[1:])), float(np.max(lq.dq_lower[1:] - dq)))
+        return max(excess, 0.0)

@@ -7,7 +7,12 @@ Names:
   ``clarabel``, ``daqp``, ``quadprog``, ``highs``, ...): SQP with that backend's QP solve
   through ``qpsolvers.solve_problem``;
 - ``proxqp-native``, ``piqp-native``: the same backends through their own update / warm-start
-  APIs (set up once, updated in place);
+  APIs (set up once, updated in place); ``piqp-multistage``: piqp with its multistage KKT
+  solver; ``hpipm``: HPIPM through CasADi's ``conic`` interface, the OCP structure given (it
+  replaces qpsolvers' ``hpipm``, whose Python interface is not on PyPI);
+- third-party QP backends from the entry-point group ``wbmpc.qp_backends``: each entry point
+  names a :class:`~wbmpc.solvers.qp.backends.QPBackend` subclass, run inside the SQP as the
+  built-in backends are (see docs/plugins.md);
 - third-party solvers from the entry-point group ``wbmpc.solvers``: each entry point names an
   :class:`~wbmpc.solvers.ocp_solver.OCPSolver` subclass, constructed as ``cls(ocp, settings)``.
 
@@ -26,21 +31,25 @@ from typing import Callable
 
 from ..errors import SolverNotFoundError, SolverUnavailableError
 from .ocp_solver import OCPSolver, SolverSettings
-from .qp.backends import BACKEND_INFO, PiqpNativeBackend, ProxqpNativeBackend, QpsolversBackend
+from .qp.backends import (BACKEND_INFO, HpipmBackend, PiqpMultistageBackend, PiqpNativeBackend,
+                          ProxqpNativeBackend, QPBackend, QpsolversBackend)
 from .qp_sqp import QPSQPSolver
 from .slq import SLQSolver
 from .sqp import SQPSolver
 
-__all__ = ["SolverEntry", "ENTRY_POINT_GROUP", "registered_solvers", "solver_entry",
-           "solver_names", "make_solver", "check_solver"]
+__all__ = ["SolverEntry", "ENTRY_POINT_GROUP", "QP_ENTRY_POINT_GROUP", "registered_solvers",
+           "solver_entry", "solver_names", "make_solver", "check_solver"]
 
 ENTRY_POINT_GROUP = "wbmpc.solvers"
+#: Entry points naming :class:`~wbmpc.solvers.qp.backends.QPBackend` subclasses.
+QP_ENTRY_POINT_GROUP = "wbmpc.qp_backends"
 
 #: Extras of pyproject.toml, by solver name.
 EXTRAS = {name: name for name in ("proxqp", "piqp", "osqp", "clarabel", "scs", "qpalm", "highs",
                                   "cvxopt", "kvxopt", "daqp", "quadprog", "ecos", "pyqpmad",
                                   "gurobi", "mosek")}
-EXTRAS.update({"proxqp-native": "proxqp", "piqp-native": "piqp"})
+EXTRAS.update({"proxqp-native": "proxqp", "piqp-native": "piqp", "piqp-multistage": "piqp",
+               "hpipm": "hpipm"})
 
 
 @dataclass(frozen=True)
@@ -49,7 +58,8 @@ class SolverEntry:
 
     Attributes:
         name: Registry name (what configs and ``--solver`` take).
-        kind: ``builtin``, ``qpsolvers``, ``native`` or ``plugin``.
+        kind: ``builtin``, ``qpsolvers``, ``native``, ``qp-plugin`` (a QP backend plugin) or
+            ``plugin`` (a whole-solver plugin).
         description: One line.
         usable: Whether it can run here.
         reason: Why not, and what fixes it (empty when usable).
@@ -109,7 +119,11 @@ def _native_entries() -> list[SolverEntry]:
             ("proxqp-native", "proxsuite", ProxqpNativeBackend,
              "SQP + proxsuite sparse ProxQP, set up once, updated and warm-started in place"),
             ("piqp-native", "piqp", PiqpNativeBackend,
-             "SQP + piqp sparse interior point, set up once, updated in place")):
+             "SQP + piqp sparse interior point, set up once, updated in place"),
+            ("piqp-multistage", "piqp", PiqpMultistageBackend,
+             "SQP + piqp sparse interior point with its multistage (stage-wise) KKT solver"),
+            ("hpipm", "casadi", HpipmBackend,
+             "SQP + HPIPM (acados' QP solver) via CasADi's conic interface, OCP structure given")):
         usable = importlib.util.find_spec(module) is not None
 
         def factory(ocp, settings, _cls=cls):
@@ -118,6 +132,38 @@ def _native_entries() -> list[SolverEntry]:
         out.append(SolverEntry(name, "native", text, usable,
                                "" if usable else _install_hint(name, module), True, "sparse",
                                factory if usable else None))
+    return out
+
+
+def _qp_plugin_entries(taken: set[str]) -> list[SolverEntry]:
+    """QP backends from the entry-point group :data:`QP_ENTRY_POINT_GROUP`, each run as the
+    subproblem solver of the SQP (:class:`~wbmpc.solvers.qp_sqp.QPSQPSolver`)."""
+    out = []
+    for ep in importlib.metadata.entry_points(group=QP_ENTRY_POINT_GROUP):
+        if ep.name in taken:
+            warnings.warn(f"QP backend plugin {ep.value!r} ignored: the name {ep.name!r} is taken",
+                          stacklevel=2)
+            continue
+        try:
+            cls = ep.load()
+            if not (isinstance(cls, type) and issubclass(cls, QPBackend)):
+                raise TypeError(f"{ep.value} is not a QPBackend subclass")
+            if cls.form not in ("sparse", "condensed"):
+                raise TypeError(f"{ep.value}.form is {cls.form!r}; valid forms: sparse, condensed")
+        except Exception as err:  # noqa: BLE001 - a broken plugin is listed, not fatal
+            out.append(SolverEntry(ep.name, "qp-plugin", f"QP backend plugin {ep.value}", False,
+                                   f"plugin failed to load: {type(err).__name__}: {err}", False))
+            continue
+
+        def factory(ocp, settings, _cls=cls, _name=ep.name):
+            backend = _cls(settings.qp)
+            backend.name = _name
+            return QPSQPSolver(ocp, settings, backend)
+
+        out.append(SolverEntry(ep.name, "qp-plugin",
+                               f"SQP + {cls.description or ep.value} (QP backend plugin)", True, "",
+                               True, cls.form, factory))
+    taken.update(e.name for e in out)
     return out
 
 
@@ -157,8 +203,10 @@ def _registry() -> dict[str, SolverEntry]:
                     lambda ocp, settings: SLQSolver(ocp, settings)),
     ]
     entries += _native_entries()
-    entries += _qpsolvers_entries()
+    native = {e.name for e in entries}
+    entries += [e for e in _qpsolvers_entries() if e.name not in native]  # hpipm: CasADi's
     taken = {e.name for e in entries}
+    entries += _qp_plugin_entries(taken)
     entries += _plugin_entries(taken)
     return {e.name: e for e in entries}
 

@@ -86,10 +86,10 @@ class SQPSolver(OCPSolver):
             except NoSolutionError as err:
                 elapsed = time.perf_counter() - toc
                 times.solve_s += elapsed
-                times.qp_s += elapsed
+                self._add_lq_times(times, elapsed)
                 return self._plan(X, U, gains, err.status, iterations, times,
-                                  cost=lq.cost, defect_norm=lq.defect_norm)
-            times.qp_s += time.perf_counter() - toc
+                                  cost=lq.cost, defect_norm=lq.defect_norm, **self._lq_diagnostics())
+            self._add_lq_times(times, time.perf_counter() - toc)
             gains[:] = sol.K
             cost, defect = lq.cost, lq.defect_norm
             alpha = 1.0
@@ -113,7 +113,27 @@ class SQPSolver(OCPSolver):
                 status = "solved"
                 break
         return self._plan(X, U, gains, status, iterations, times,
-                          cost=cost, defect_norm=defect, step_norm=step_norm)
+                          cost=cost, defect_norm=defect, step_norm=step_norm, **self._lq_diagnostics())
+
+    def _add_lq_times(self, times: SolveTimes, elapsed: float) -> None:
+        """Book one LQ solve of ``elapsed`` seconds: all of it the LQ solve (Riccati); a QP
+        solver books its parts (see :class:`~wbmpc.solvers.qp_sqp.LQTimes`)."""
+        parts = getattr(self, "lq_times", None)
+        if parts is None:
+            times.qp_s += elapsed
+            return
+        times.qp_s += parts.qp_s
+        times.gains_s += parts.gains_s
+        times.transcription_s += parts.transcription_s
+
+    def _lq_diagnostics(self) -> dict:
+        """The plan fields of the last QP solve (none for the Riccati solver)."""
+        d = getattr(self, "diagnostics", None)
+        if d is None:
+            return {}
+        return {"qp_iterations": d.iterations, "primal_residual": d.primal_residual,
+                "duality_gap": d.duality_gap, "bound_violation": d.bound_violation,
+                "active_bounds": d.active_bounds}
 
     def _line_search(self, lq, sol, X, U):
         ocp, settings = self.ocp, self.settings

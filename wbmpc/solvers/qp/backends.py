@@ -1,4 +1,5 @@
-"""QP backends: every solver qpsolvers supports, plus native warm-started proxsuite and piqp.
+"""QP backends: every solver qpsolvers supports, plus native proxsuite, piqp (its general
+sparse and its multistage KKT solvers) and HPIPM (through CasADi's ``conic`` interface).
 
 A backend takes a validated :class:`~wbmpc.solvers.qp.transcription.QPData` and returns a
 :class:`QPResult`. It never raises for a failed solve: a backend that fails, raises or returns
@@ -22,7 +23,8 @@ import scipy.sparse as spa
 from .transcription import QPData
 
 __all__ = ["QPSettings", "QPResult", "QPBackend", "QpsolversBackend", "ProxqpNativeBackend",
-           "PiqpNativeBackend", "SETTING_NAMES", "BACKEND_INFO", "backend_settings"]
+           "PiqpNativeBackend", "PiqpMultistageBackend", "HpipmBackend", "SETTING_NAMES",
+           "BACKEND_INFO", "backend_settings"]
 
 
 @dataclass(frozen=True)
@@ -68,6 +70,9 @@ SETTING_NAMES: dict[str, dict[str, tuple[str, ...]]] = {
     "kvxopt": {"eps_abs": ("abstol", "feastol"), "eps_rel": ("reltol",), "max_iter": ("maxiters",)},
     "ecos": {"eps_abs": ("abstol", "feastol"), "eps_rel": ("reltol",), "max_iter": ("max_iters",)},
     "pyqpmad": {"eps_abs": ("tolerance",), "max_iter": ("max_iter",)},
+    # HPIPM's own names (CasADi's ``hpipm`` options dict): stationarity, equality, inequality
+    # and complementarity tolerances
+    "hpipm": {"eps_abs": ("res_g_max", "res_b_max", "res_d_max", "res_m_max"), "max_iter": ("iter_max",)},
     "gurobi": {"eps_abs": ("OptimalityTol", "FeasibilityTol"), "max_iter": ("BarIterLimit",),
                "time_limit_s": ("TimeLimit",)},
 }
@@ -76,7 +81,10 @@ SETTING_NAMES: dict[str, dict[str, tuple[str, ...]]] = {
 # progress below ~1e-10 in double precision; 0 relative tolerance is refused by some).
 _FLOORS = {"eps_abs": 1e-12, "eps_rel": 0.0}
 # ECOS refuses a zero relative tolerance and reports "inaccurate" below ~1e-8 on these QPs
-_BACKEND_FLOORS = {"ecos": {"eps_abs": 1e-7, "eps_rel": 1e-7}}
+_BACKEND_FLOORS = {"ecos": {"eps_abs": 1e-7, "eps_rel": 1e-7},
+                   # HPIPM stalls at its iteration limit below ~1e-9 on these QPs (1e-8: 2e-9 on
+                   # the steps, 12 iterations)
+                   "hpipm": {"eps_abs": 1e-8}}
 #: Backends (through qpsolvers) given the sparse form's hard bounds as lb/ub with infinite
 #: entries instead of +-G rows; empty: qpsolvers' box conversion does not filter infinities.
 _BOX_BOUNDS: set[str] = set()
@@ -108,7 +116,6 @@ BACKEND_INFO: dict[str, tuple[str, str, str]] = {
     "copt": ("sparse", "coptpy", "interior-point"),
     "qpoases": ("condensed", "", "active-set"),
     "qpswift": ("condensed", "", "interior-point"),
-    "hpipm": ("condensed", "", "interior-point"),
     "sip": ("sparse", "sip-python", "interior-point"),
     "nppro": ("condensed", "", "active-set"),
     "jaxopt_osqp": ("condensed", "jaxopt", "first-order"),
@@ -142,26 +149,104 @@ def backend_settings(backend: str, settings: QPSettings) -> dict:
 
 @dataclass
 class QPResult:
-    """Outcome of one QP solve: ``x`` (None on failure), a status, the wall time [s]."""
+    """Outcome of one QP solve.
+
+    Attributes:
+        x: The primal solution (None on failure).
+        status: ``solved`` or why not (``qp_failed``, ``qp_error``, ``qp_time_limit``,
+            ``qp_non_finite``).
+        solve_s: Wall time of the backend call [s].
+        message: The backend's own words on a failure.
+        iterations: The backend's iteration count (None where it does not say).
+        y, z, z_box: Multipliers of ``A x = b``, ``G x <= h`` and ``lb <= x <= ub`` in
+            qpsolvers' convention (``P x + q + A^T y + G^T z + z_box = 0``, ``z >= 0``,
+            ``z_box`` negative at a lower bound); None where the backend gives none.
+    """
 
     x: np.ndarray | None
     status: str
     solve_s: float
     message: str = ""
+    iterations: int | None = None
+    y: np.ndarray | None = None
+    z: np.ndarray | None = None
+    z_box: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:
         return self.status == "solved"
 
 
+def primal_residual(qp: QPData, x: np.ndarray) -> float:
+    """``max(|A x - b|_inf, [G x - h]^+, [lb - x]^+, [x - ub]^+)`` of a solution x (qpsolvers'
+    ``Solution.primal_residual``, in the problem's units)."""
+    parts = [0.0]
+    if qp.A is not None:
+        parts.append(float(np.abs(qp.A @ x - qp.b).max(initial=0.0)))
+    if qp.G is not None:
+        parts.append(float((qp.G @ x - qp.h).max(initial=0.0)))
+    if qp.lb is not None:
+        parts.append(float((qp.lb - x).max(initial=0.0)))
+        parts.append(float((x - qp.ub).max(initial=0.0)))
+    return max(parts)
+
+
+def duality_gap(qp: QPData, result: QPResult, upper_triangular_cost: bool = False) -> float:
+    """``|x^T P x + q^T x + b^T y + h^T z + lb^T z_box^- + ub^T z_box^+|`` at the returned
+    primal-dual pair (qpsolvers' ``Solution.duality_gap``; zero at the optimum), ``nan``
+    where the backend returns no multipliers. ``upper_triangular_cost``: P holds only its
+    upper triangle (``x^T P x = 2 x^T P_u x - sum diag(P_u) x^2``)."""
+    x = result.x
+    if x is None:
+        return float("nan")
+    if (qp.A is not None and result.y is None) or (qp.G is not None and result.z is None) \
+            or (qp.lb is not None and result.z_box is None):
+        return float("nan")
+    Px = qp.P @ x
+    xPx = float(x @ Px)
+    if upper_triangular_cost:
+        diagonal = qp.P.diagonal() if spa.issparse(qp.P) else np.diag(qp.P)
+        xPx = 2.0 * xPx - float(diagonal @ (x * x))
+    gap = xPx + float(qp.q @ x)
+    if qp.A is not None:
+        gap += float(qp.b @ result.y)
+    if qp.G is not None:
+        gap += float(qp.h @ result.z)
+    if qp.lb is not None:
+        z = result.z_box
+        finite = np.isfinite(qp.lb)
+        gap += float(qp.lb[finite] @ np.minimum(z, 0.0)[finite])
+        finite = np.isfinite(qp.ub)
+        gap += float(qp.ub[finite] @ np.maximum(z, 0.0)[finite])
+    return abs(gap)
+
+
 class QPBackend:
-    """One QP solver behind a uniform call; ``form`` is the transcription it wants."""
+    """A QP solver behind one call: the public interface of QP backends, built-in or plugged in.
+
+    A backend declares the transcription it wants and solves the QP it is given:
+
+    - ``name``: its registry name;
+    - ``form``: ``sparse`` (multiple shooting, variables ``[dx_0 du_0 dx_1 ... dx_N]``, the
+      dynamics as equalities) or ``condensed`` (dense, inputs only); see
+      :mod:`~wbmpc.solvers.qp.transcription`;
+    - ``upper_triangular_cost``: the sparse form's P holds its upper triangle only;
+    - ``bounds_as_box``: hard bounds as ``lb <= x <= ub`` (infinite entries for the free
+      variables) instead of ``G x <= h`` rows;
+    - :meth:`solve` takes the (validated) :class:`~wbmpc.solvers.qp.transcription.QPData`,
+      refreshed in place each MPC update (same sparsity pattern every time), and returns a
+      :class:`QPResult`. It never raises for a failed solve: the result's status says so.
+
+    Constructed as ``cls(settings)`` with the run's :class:`QPSettings`. A third-party backend
+    is registered through the entry-point group ``wbmpc.qp_backends`` (see docs/plugins.md).
+    """
 
     name = "qp"
     form = "sparse"
     upper_triangular_cost = False
     #: Hard bounds as lb/ub with infinite entries (True) or as finite G rows (False).
     bounds_as_box = False
+    description = ""
 
     def __init__(self, settings: QPSettings = QPSettings()):
         self.settings = settings
@@ -169,17 +254,18 @@ class QPBackend:
     def solve(self, qp: QPData) -> QPResult:  # pragma: no cover - interface
         raise NotImplementedError
 
-    def _finish(self, x, found: bool, tic: float, message: str = "") -> QPResult:
+    def _finish(self, x, found: bool, tic: float, message: str = "", **extra) -> QPResult:
         elapsed = time.perf_counter() - tic
         limit = self.settings.time_limit_s
         if limit is not None and elapsed > limit:
             return QPResult(None, "qp_time_limit", elapsed, f"{elapsed:.3g} s > {limit:g} s")
         if not found or x is None:
-            return QPResult(None, "qp_failed", elapsed, message or "backend found no solution")
+            return QPResult(None, "qp_failed", elapsed, message or "backend found no solution",
+                            iterations=extra.get("iterations"))
         x = np.asarray(x, dtype=float)
         if not np.all(np.isfinite(x)):
             return QPResult(None, "qp_non_finite", elapsed, "backend returned non-finite values")
-        return QPResult(x, "solved", elapsed)
+        return QPResult(x, "solved", elapsed, **extra)
 
 
 class QpsolversBackend(QPBackend):
@@ -219,7 +305,8 @@ class QpsolversBackend(QPBackend):
         except Exception as err:  # noqa: BLE001 - the adapter boundary, see module docstring
             return QPResult(None, "qp_error", time.perf_counter() - tic,
                             f"{type(err).__name__}: {err}")
-        return self._finish(solution.x, bool(solution.found), tic)
+        return self._finish(solution.x, bool(solution.found), tic, y=solution.y, z=solution.z,
+                            z_box=solution.z_box)
 
 
 class ProxqpNativeBackend(QPBackend):
@@ -275,7 +362,9 @@ class ProxqpNativeBackend(QPBackend):
                 self._z = np.array(solver.results.z)
             else:
                 self._y = self._z = None
-            return self._finish(np.array(solver.results.x), found, tic, str(status))
+            return self._finish(np.array(solver.results.x), found, tic, str(status),
+                                iterations=int(solver.results.info.iter),
+                                y=self._y, z=None if self._z is None else np.maximum(self._z, 0.0))
         except Exception as err:  # noqa: BLE001 - adapter boundary
             self._qp = None
             return QPResult(None, "qp_error", time.perf_counter() - tic, f"{type(err).__name__}: {err}")
@@ -293,6 +382,8 @@ class PiqpNativeBackend(QPBackend):
     form = "sparse"
     upper_triangular_cost = True
     bounds_as_box = True
+    #: piqp's KKT solver by its ``piqp.KKTSolver`` name (None: piqp's default, sparse LDLT).
+    kkt_solver: str | None = None
 
     def __init__(self, settings: QPSettings = QPSettings()):
         super().__init__(settings)
@@ -308,6 +399,8 @@ class PiqpNativeBackend(QPBackend):
                 for key, value in backend_settings("piqp", self.settings).items():
                     setattr(solver.settings, key, value)
                 solver.settings.verbose = False
+                if self.kkt_solver is not None:
+                    solver.settings.kkt_solver = getattr(piqp.KKTSolver, self.kkt_solver)
                 solver.setup(qp.P, qp.q, qp.A, qp.b, qp.G, None, qp.h, qp.lb, qp.ub)
                 self._solver = solver
             else:
@@ -315,7 +408,129 @@ class PiqpNativeBackend(QPBackend):
                                     x_l=qp.lb, x_u=qp.ub)
             status = self._solver.solve()
             found = status == piqp.PIQP_SOLVED
-            return self._finish(np.array(self._solver.result.x), found, tic, str(status))
+            result = self._solver.result
+            return self._finish(np.array(result.x), found, tic, str(status),
+                                iterations=int(result.info.iter), y=np.array(result.y),
+                                z=None if qp.G is None else np.array(result.z_u),
+                                z_box=None if qp.lb is None else np.array(result.z_bu) - np.array(result.z_bl))
+        except Exception as err:  # noqa: BLE001 - adapter boundary
+            self._solver = None
+            return QPResult(None, "qp_error", time.perf_counter() - tic, f"{type(err).__name__}: {err}")
+
+
+class PiqpMultistageBackend(PiqpNativeBackend):
+    """:class:`PiqpNativeBackend` with piqp's ``sparse_multistage`` KKT solver: it finds the
+    stage structure of the multiple-shooting QP (block-banded KKT) and factorises it stage by
+    stage, as a Riccati recursion does, instead of with a general sparse LDLT."""
+
+    name = "piqp-multistage"
+    kkt_solver = "sparse_multistage"
+
+
+class HpipmBackend(QPBackend):
+    """HPIPM (the interior-point engine of acados), through CasADi's ``conic`` interface.
+
+    HPIPM wants the OCP structure: variables ``[x_0 u_0 x_1 u_1 ... x_N]`` (the sparse form's
+    order), the constraints as gap rows ``A_k x_k + B_k u_k - x_{k+1}`` (the sparse form's
+    dynamics rows negated, right-hand side ``-c_k``) and simple bounds; the initial state
+    ``dx_0 = x0 (-) X_0`` is the bound ``lbx = ubx`` on x_0 and the hard limits are bounds on
+    u_k and on the joints of x_k. Dimensions N, nx (N+1), nu (N, 0 at the end), ng (0) are
+    given, not detected. Mode ``speed``. The CasADi function is built on the first solve
+    (CasADi compiles nothing: a setup of some 40 ms); afterwards only values change.
+    Warm start: the zero step (the shifted plan).
+    """
+
+    name = "hpipm"
+    form = "sparse"
+    bounds_as_box = True
+    #: HPIPM's mode: ``speed_abs``, ``speed``, ``balance`` or ``robust``.
+    mode = "speed"
+    #: What an infinite bound becomes: CasADi's interface gives HPIPM a bound on every
+    #: variable, the infinite ones replaced by this [tangent / input units].
+    infinity = 1e8
+    description = "SQP + HPIPM (acados' QP solver) via CasADi's conic interface, OCP structure given"
+
+    def __init__(self, settings: QPSettings = QPSettings()):
+        super().__init__(settings)
+        self._solver = None
+
+    def configure(self, N: int, nx: int, nu: int) -> None:
+        """The OCP dimensions (set by the SQP solver before the first solve)."""
+        self._dims = (N, nx, nu)
+
+    def _setup(self, qp: QPData):
+        import casadi
+
+        N, nx, nu = self._dims
+        A = qp.A.tocsc()
+        # the data map from the sparse form's A (CSC data order) to the gap rows' CSC data
+        marker = spa.csc_matrix((np.arange(1, A.nnz + 1, dtype=float), A.indices, A.indptr), shape=A.shape)
+        gaps = marker[nx:, :].tocsc()
+        gaps.sort_indices()
+        self._gap_order = gaps.data.astype(np.int64) - 1
+        P = qp.P.tocsc()
+        P.sort_indices()
+        self._P_pattern = (P.indptr.copy(), P.indices.copy())
+
+        def sparsity(M):
+            return casadi.Sparsity(M.shape[0], M.shape[1], M.indptr.tolist(), M.indices.tolist())
+
+        self._P_sparsity, self._gap_sparsity = sparsity(P), sparsity(gaps)
+        options = {"N": N, "nx": [nx] * (N + 1), "nu": [nu] * N + [0], "ng": [0] * (N + 1),
+                   "error_on_fail": False, "inf": self.infinity,
+                   "hpipm": {"mode": self.mode, "warm_start": 0,
+                             **backend_settings("hpipm", self.settings)}}
+        self._solver = casadi.conic("wbmpc_hpipm", "hpipm",
+                                    {"h": self._P_sparsity, "a": self._gap_sparsity}, options)
+        # evaluated on our own arrays (casadi's FunctionBuffer): no conversion per call, which
+        # costs some 0.25 us per nonzero through DM
+        m = gaps.shape[0]
+        self._inputs = {"h": np.zeros(P.nnz), "g": np.zeros(qp.n), "a": np.zeros(gaps.nnz),
+                        "lba": np.zeros(m), "uba": np.zeros(m), "lbx": np.zeros(qp.n),
+                        "ubx": np.zeros(qp.n), "x0": np.zeros(qp.n), "lam_x0": np.zeros(qp.n),
+                        "lam_a0": np.zeros(m)}
+        self._outputs = {"x": np.zeros(qp.n), "cost": np.zeros(1), "lam_a": np.zeros(m),
+                         "lam_x": np.zeros(qp.n)}
+        self._buffer, self._evaluate = self._solver.buffer()
+        for name, array in self._inputs.items():
+            self._buffer.set_arg(casadi.conic_in().index(name), memoryview(array))
+        self._result_slots = [(casadi.conic_out().index(name), memoryview(array))
+                              for name, array in self._outputs.items()]
+
+    def solve(self, qp: QPData) -> QPResult:
+        tic = time.perf_counter()
+        try:
+            if self._solver is None:
+                self._setup(qp)
+            nx = self._dims[1]
+            inputs, outputs = self._inputs, self._outputs
+            inputs["h"][:] = qp.P.data
+            inputs["g"][:] = qp.q
+            np.negative(qp.A.data[self._gap_order], out=inputs["a"])
+            np.negative(qp.b[nx:], out=inputs["lba"])
+            inputs["uba"][:] = inputs["lba"]
+            lbx, ubx = inputs["lbx"], inputs["ubx"]
+            if qp.lb is not None:
+                lbx[:], ubx[:] = qp.lb, qp.ub
+            else:
+                lbx[:], ubx[:] = -np.inf, np.inf
+            lbx[:nx] = ubx[:nx] = qp.b[:nx]
+            # outputs bound anew before each evaluation: after the first one the conic writes
+            # to the buffer's own vectors otherwise (seen with CasADi 3.8)
+            for slot, view in self._result_slots:
+                self._buffer.set_res(slot, view)
+            self._evaluate()
+            stats = self._buffer.stats()
+            found = self._buffer.ret() == 0 and bool(stats.get("success", False))
+            lam_x = outputs["lam_x"]
+            # CasADi: grad f + lam_x + A_gap^T lam_a = 0; our rows are -A_gap, x_0's bound is
+            # the equality dx_0 = b[:nx]
+            y = np.concatenate([lam_x[:nx], -outputs["lam_a"]])
+            z_box = lam_x.copy()
+            z_box[:nx] = 0.0
+            return self._finish(outputs["x"].copy(), found, tic, str(stats.get("return_status", "")),
+                                iterations=int(stats.get("iter_count", 0)), y=y,
+                                z_box=z_box if qp.lb is not None else None)
         except Exception as err:  # noqa: BLE001 - adapter boundary
             self._solver = None
             return QPResult(None, "qp_error", time.perf_counter() - tic, f"{type(err).__name__}: {err}")

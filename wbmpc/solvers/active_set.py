@@ -1,0 +1,98 @@
+"""Feedback gains from the active set of a QP solution (hard limits).
+
+With hard limits the QP's solution is not the unconstrained LQ's, and neither are its
+sensitivities: an input at its bound does not move when the state does, and a joint held at
+its position limit must stay there. For a fixed active set the QP is an equality-constrained
+LQ, whose solution is affine in the initial state; its gains are the affine policy's feedback.
+
+At stage k the active bounds are equalities ``E u + D x = f`` on ``(x_k, u_k)``:
+
+- an input at its bound: ``E`` row ``e_i``, ``D`` row 0;
+- joint j (tangent index s) at its bound at stage k+1: through the dynamics
+  ``x_{k+1}[s] = A[s] x_k + B[s] u_k + c[s]``, ``E`` row ``B[s]``, ``D`` row ``A[s]``.
+
+The backward pass (value Hessian ``P_{k+1}``) forms ``Quu = R + B^T P B``,
+``Qux = S + B^T P A``, ``Qxx = Q + A^T P A`` as the Riccati recursion does; with ``Z`` a basis
+of the null space of E (SVD, so that dependent rows, e.g. an input bound and the joint bound it
+implies, are handled) and ``E^+`` its pseudo-inverse,
+
+    u = K_0 x + Z v,  K_0 = -E^+ D,
+    v = K_v x,        K_v = -(Z^T Quu Z)^-1 Z^T (Qux + Quu K_0),
+    K_k = K_0 + Z K_v,
+    P_k = Qxx + Qux^T K_k + K_k^T Qux + K_k^T Quu K_k.
+
+Without active bounds this is the Riccati gain ``-Quu^-1 Qux``; after the last stage with an
+active bound the gains and value Hessians are the unconstrained pass's, so the recursion starts
+there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..control.lq_problem import LQProblem
+
+__all__ = ["active_bounds", "active_set_gains"]
+
+#: A bound is active when the solution lies within this of it [input / tangent units]; the QP
+#: backends solve to 1e-9 (first-order ones to about their tolerance).
+ACTIVE_TOLERANCE = 1e-6
+
+
+def active_bounds(lq: LQProblem, dX: np.ndarray, dU: np.ndarray, n_bounded_joints: int,
+                  tolerance: float = ACTIVE_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
+    """The active hard bounds of a QP solution (dX (N+1, nx), dU (N, nu)):
+    ``(inputs (N, nu), joints (N, nb))`` booleans, ``joints[k]`` for the joints of stage k+1
+    (stage 0 is fixed by the initial state)."""
+    N, nu = dU.shape
+    inputs = np.zeros((N, nu), dtype=bool)
+    if lq.du_lower is not None:
+        inputs = (np.abs(dU - lq.du_upper) <= tolerance) | (np.abs(dU - lq.du_lower) <= tolerance)
+    joints = np.zeros((N, n_bounded_joints), dtype=bool)
+    if n_bounded_joints and lq.dq_lower is not None:
+        dq = dX[1:, dX.shape[1] - n_bounded_joints:]
+        joints = (np.abs(dq - lq.dq_upper[1:]) <= tolerance) | (np.abs(dq - lq.dq_lower[1:]) <= tolerance)
+    return inputs, joints
+
+
+def active_set_gains(lq: LQProblem, P: np.ndarray, K: np.ndarray, active_inputs: np.ndarray,
+                     active_joints: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
+    """Gains (N, nu, nx) of the LQ with the active bounds as equalities (module docstring).
+
+    Args:
+        lq: The LQ subproblem.
+        P, K: Value Hessians (N+1, nx, nx) and gains (N, nu, nx) of its unconstrained Riccati
+            pass (used after the last stage with an active bound).
+        active_inputs, active_joints: :func:`active_bounds`.
+        rcond: Relative singular-value threshold of E's rank.
+    """
+    N, nu, nx = K.shape
+    nb = active_joints.shape[1]
+    stages = np.flatnonzero(active_inputs.any(axis=1) | active_joints.any(axis=1))
+    gains = K.copy()
+    if not len(stages):
+        return gains
+    value = P[stages[-1] + 1].copy()
+    for k in range(stages[-1], -1, -1):
+        A, B = lq.A[k], lq.B[k]
+        PA, PB = value @ A, value @ B
+        Quu = lq.R[k] + B.T @ PB
+        Qux = lq.S[k] + B.T @ PA
+        Qxx = lq.Q[k] + A.T @ PA
+        rows = [(np.eye(nu)[i], np.zeros(nx)) for i in np.flatnonzero(active_inputs[k])]
+        rows += [(B[nx - nb + j], A[nx - nb + j]) for j in np.flatnonzero(active_joints[k])]
+        if rows:
+            E = np.array([e for e, _ in rows])
+            D = np.array([d for _, d in rows])
+            _, singular, Vt = np.linalg.svd(E)
+            rank = int(np.sum(singular > rcond * singular[0]))
+            Z = Vt[rank:].T
+            Kk = -np.linalg.pinv(E, rcond=rcond) @ D
+            if Z.shape[1]:
+                Kk = Kk - Z @ np.linalg.solve(Z.T @ Quu @ Z, Z.T @ (Qux + Quu @ Kk))
+        else:
+            Kk = -np.linalg.solve(Quu, Qux)
+        gains[k] = Kk
+        value = Qxx + Qux.T @ Kk + Kk.T @ Qux + Kk.T @ Quu @ Kk
+        value = 0.5 * (value + value.T)
+    return gains
