@@ -332,7 +332,7 @@ def test_active_set_gains_are_the_qp_solutions_sensitivity(mabi, backend):
     solver = make_solver(backend, ocp, SolverSettings(qp=QPSettings(eps_abs=1e-11)))
     solution = solver._solve_lq(lq.copy())
     K, dX = solution.K.copy(), solution.dX.copy()
-    assert solver.diagnostics.active_bounds >= 4
+    assert solver.diagnostics.active_inputs + solver.diagnostics.active_joints >= 4
     unconstrained = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu).solve(lq.copy()).K.copy()
     assert np.abs(K - unconstrained).max() > 1e-2  # the active set changes the feedback
     eps = 1e-6

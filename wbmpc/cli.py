@@ -479,9 +479,13 @@ def solvers(fmt):
 def compare(configs, solver_list, sim, out_dir, workers, resume, executor, scheduler, plots, gui):
     """Run the same trials of CONFIGS with each solver and write OUT/solvers.csv.
 
-    One row per solver: usable, trials, failed trials, QP failures, worst mu_pos_m and
-    mu_rot_deg, MPC step median / p95 and QP median [ms]; the trials also go to
-    OUT/table1.csv and OUT/report.md. Without CONFIGS, the bundled paper experiment. Exit
+    One row per solver, as qpbenchmark reports backends: usable, trials, failed trials, QP
+    failures, success rate (share of MPC updates solved), worst mu_pos_m and mu_rot_deg, MPC
+    step median / p95, QP median and shifted geometric mean (shift 0.1 ms) [ms] of the
+    backend call alone, median iterations, the largest primal residual, duality gap and
+    bound violation of the plans, the share of updates with an active hard bound, and the
+    gains' and the QP refresh's medians [ms]; OUT/plots/performance_profile.png; the trials
+    also go to OUT/table1.csv and OUT/report.md. Without CONFIGS, the bundled paper experiment. Exit
     codes as for evaluate (3 also when a named solver is not usable here).
     """
     prov = provenance()
@@ -506,6 +510,12 @@ def compare(configs, solver_list, sim, out_dir, workers, resume, executor, sched
         write_csv_atomic(summary, out_dir / "solvers.csv")
         write_outputs(out_dir, result.records, [c for _, c in pairs],
                       plots=plots and not result.interrupted, prov=prov, run_notes=run_notes(result))
+        if plots and not result.interrupted:
+            from .evaluation.evaluate import performance_profile
+            from .evaluation.plots import plot_performance_profile
+            ran = [n for n in names if n in set(summary.loc[summary["usable"].astype(bool), "solver"])]
+            tau, profile = performance_profile(result.records, ran)
+            plot_performance_profile(tau, profile, out_dir / "plots")
     click.echo(summary.drop(columns=["reason"]).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     for _, row in summary[~summary["usable"].astype(bool)].iterrows():
         click.echo(f"{row['solver']}: {row['reason']}", err=True)

@@ -36,7 +36,8 @@ class Plan:
         primal_residual, duality_gap: Of the last QP solution (nan: not a QP backend, or no
             multipliers).
         bound_violation: How far the last QP's steps lie outside the hard bounds (>= 0).
-        active_bounds: Hard bounds active at the last QP solution.
+        active_inputs, active_joints: Input and joint position bounds active at the last QP
+            solution.
         backend: Name of the solver / LQ backend that produced the plan.
     """
 
@@ -59,7 +60,8 @@ class Plan:
     primal_residual: float = float("nan")
     duality_gap: float = float("nan")
     bound_violation: float = 0.0
-    active_bounds: int = 0
+    active_inputs: int = 0
+    active_joints: int = 0
     backend: str = ""
 
     @property

@@ -39,7 +39,7 @@ from ..tasks.reference import (CircleSegment, GoalSegment, LineSegment, Segment,
                                Trajectory, WaypointSegment)
 from .config import ExperimentConfig, TrajectoryConfig
 
-__all__ = ["use_compiled", "build_robot", "build_reference", "build_motion_log", "CostContext", "COST_TERMS", "build_costs",
+__all__ = ["use_compiled", "input_limits", "build_robot", "build_reference", "build_motion_log", "CostContext", "COST_TERMS", "build_costs",
            "build_ocp", "solver_settings", "build_controller", "build_plant", "build_monitor",
            "build_recorder"]
 
@@ -173,11 +173,26 @@ def _input(c: CostContext) -> InputCost:
     return InputRegularization(1.0, input_weights(c.config, c.robot))
 
 
+def input_limits(config: ExperimentConfig, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """``(lower, upper)`` input limits ``[v, omega, qdot_arm]`` [m/s, rad/s, rad/s]: the
+    robot's, with the config's ``limits.base_linear_velocity`` / ``base_angular_velocity`` /
+    ``arm_joint_velocity`` in their place where given (symmetric)."""
+    upper = np.array(robot.input_upper, dtype=float)
+    lower = np.array(robot.input_lower, dtype=float)
+    limits = config.limits
+    for index, value in ((slice(0, 1), limits.base_linear_velocity),
+                         (slice(1, 2), limits.base_angular_velocity),
+                         (slice(2, None), limits.arm_joint_velocity)):
+        if value is not None:
+            upper[index], lower[index] = value, -value
+    return lower, upper
+
+
 def _joint_velocity(c: CostContext) -> InputCost | None:
     if c.config.limits.input != "soft":
         return None
-    return InputLimits(c.config.weights.joint_velocity, c.robot.input_lower, c.robot.input_upper,
-                       c.barrier)
+    lower, upper = input_limits(c.config, c.robot)
+    return InputLimits(c.config.weights.joint_velocity, lower, upper, c.barrier)
 
 
 def _environment_collision(c: CostContext) -> StateCost | None:
@@ -232,8 +247,8 @@ def _hard_bounds(config: ExperimentConfig, robot: Robot) -> HardBounds:
         bounds.update(joint_lower=np.asarray(robot.arm_q_lower) + margin,
                       joint_upper=np.asarray(robot.arm_q_upper) - margin)
     if config.limits.input == "hard":
-        bounds.update(input_lower=np.asarray(robot.input_lower, float),
-                      input_upper=np.asarray(robot.input_upper, float))
+        lower, upper = input_limits(config, robot)
+        bounds.update(input_lower=lower, input_upper=upper)
     return HardBounds(**bounds)
 
 

@@ -56,10 +56,18 @@ class QPConfig(StrictModel):
 
 class LimitsConfig(StrictModel):
     """How each limit term is enforced: ``soft`` (the paper's relaxed barrier) or ``hard``
-    (QP inequalities: needs an inequality-capable backend)."""
+    (QP inequalities: needs an inequality-capable backend); and input limits tighter (or
+    looser) than the robot's own, which then hold for the barrier, the QP bounds and the
+    policy's clipping alike."""
 
     joint_position: Literal["soft", "hard"] = "soft"
     input: Literal["soft", "hard"] = "soft"
+    base_linear_velocity: PositiveFloat | None = Field(
+        None, description="|v| limit of the base [m/s] (default: the robot's)")
+    base_angular_velocity: PositiveFloat | None = Field(
+        None, description="|omega| limit of the base [rad/s] (default: the robot's)")
+    arm_joint_velocity: PositiveFloat | None = Field(
+        None, description="|qdot| limit of every arm joint [rad/s] (default: the robot's)")
 
     @property
     def any_hard(self) -> bool:
@@ -520,7 +528,8 @@ def config_hash(config: ExperimentConfig) -> str:
 
 def canonical_dump(config: ExperimentConfig) -> dict:
     """The config as JSON data for hashing: optional keys that are not set (``environment``,
-    ``initial_arm_configuration``, ``self_collision``, ``base_collision.delta``) are left out, so that a config
+    ``initial_arm_configuration``, ``self_collision``, ``base_collision.delta``, the
+    ``limits`` velocity overrides) are left out, so that a config
     without them hashes as it did before they existed."""
     data = config.model_dump(mode="json")
     for key in ("environment", "initial_arm_configuration", "self_collision"):
@@ -534,4 +543,7 @@ def canonical_dump(config: ExperimentConfig) -> dict:
             obstacle.pop("voxel", None)
     if data["base_collision"].get("delta") is None:
         data["base_collision"].pop("delta", None)
+    for key in ("base_linear_velocity", "base_angular_velocity", "arm_joint_velocity"):
+        if data["limits"].get(key) is None:
+            data["limits"].pop(key, None)
     return data

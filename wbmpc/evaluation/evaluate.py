@@ -28,7 +28,8 @@ from .trial_tasks import make_tasks, rerun_reason
 
 __all__ = ["TABLE1_COLUMNS", "TIMING_COLUMNS", "SOLVERS_COLUMNS", "EvaluationResult", "evaluate",
            "compare", "solver_summary", "table_from_records", "check_gates", "timing_summary",
-           "failed_rows", "run_notes", "Terminated", "on_sigterm"]
+           "failed_rows", "run_notes", "Terminated", "on_sigterm", "shifted_geometric_mean",
+           "SGM_SHIFT_MS", "performance_profile"]
 
 TABLE1_COLUMNS = [
     "config", "robot", "trajectory", "solver", "seed", "sim",
@@ -39,7 +40,7 @@ TABLE1_COLUMNS = [
 #: Wall-clock measurements: the only columns that differ between two runs of the same config.
 TIMING_COLUMNS = ["mpc_step_ms_median", "mpc_step_ms_p95", "qp_ms_median", "realtime_factor"]
 #: Record fields that never go to table1.csv (time series, bookkeeping).
-_NOT_IN_TABLE = {"series", "motion", "key", "index", "config_path", "error", "sim_time_s", "wall_time_s",
+_NOT_IN_TABLE = {"series", "motion", "qp", "key", "index", "config_path", "error", "sim_time_s", "wall_time_s",
                  "blas_threads", "compiled", "trial_hash", "source_hash", "robot_hash"}
 
 
@@ -240,9 +241,24 @@ def on_sigterm(signum, frame):
     raise Terminated()
 
 
-SOLVERS_COLUMNS = ["solver", "usable", "trials", "failed_trials", "failures", "worst_mu_pos_m",
-                   "worst_mu_rot_deg", "mpc_step_ms_median", "mpc_step_ms_p95", "qp_ms_median",
-                   "reason"]
+SOLVERS_COLUMNS = ["solver", "usable", "trials", "failed_trials", "failures", "success_rate",
+                   "worst_mu_pos_m", "worst_mu_rot_deg", "mpc_step_ms_median", "mpc_step_ms_p95",
+                   "qp_ms_median", "qp_ms_sgm", "qp_iterations_median", "primal_residual_max",
+                   "duality_gap_max", "bound_violation_max", "active_share", "input_active_share",
+                   "joint_active_share", "gains_ms_median",
+                   "transcription_ms_median", "reason"]
+#: Shift of the shifted geometric mean of the QP times [ms]: ``exp(mean(log(t + s))) - s``
+#: (qpbenchmark's measure: small times do not dominate it as they do a geometric mean).
+SGM_SHIFT_MS = 0.1
+
+
+def shifted_geometric_mean(values, shift: float = SGM_SHIFT_MS) -> float:
+    """``exp(mean(log(v + shift))) - shift`` of the finite values (nan if there are none)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return float("nan")
+    return float(np.exp(np.mean(np.log(v + shift))) - shift)
 
 
 def compare(configs, solvers: list[str], **evaluate_kwargs) -> tuple[pd.DataFrame, EvaluationResult]:
@@ -282,16 +298,47 @@ def solver_summary(records: list[dict], solvers: list[str], reasons: dict[str, s
                          "failures": 0, "reason": reasons[name]})
             continue
         mine = table[table["solver"] == name]
-        timing = timing_summary([r for r in records if r["solver"] == name])
+        own = [r for r in records if r["solver"] == name]
+        timing = timing_summary(own)
         rows.append({
             "solver": name, "usable": True, "trials": len(mine),
             "failed_trials": int((mine["status"] != "ok").sum()),
             "failures": int(mine["qp_failures"].fillna(0).sum()),
             "worst_mu_pos_m": float(mine["mu_pos_m"].max()),
             "worst_mu_rot_deg": float(mine["mu_rot_deg"].max()),
-            **timing, "reason": "",
+            **timing, **_qp_columns(own), "reason": "",
         })
     return pd.DataFrame(rows, columns=SOLVERS_COLUMNS)
+
+
+def _qp_columns(records: list[dict]) -> dict:
+    """The qpbenchmark-style columns of one solver's records: the share of its MPC updates
+    whose solve succeeded, the shifted geometric mean of its QP times (every update pooled),
+    the median of its trials' median iterations, the largest primal residual, duality gap and
+    plan bound violation, the share of updates with an active hard bound (any, an input
+    bound, a joint bound), and the medians of the gains' and the QP refresh's times."""
+    qp = [r["qp"] for r in records if r.get("qp")]
+    updates = sum(q["updates"] for q in qp)
+    series = [r["series"]["qp_ms"] for r in records if r.get("series")]
+
+    def over(key: str, reduce) -> float:
+        values = np.array([q[key] for q in qp], dtype=float)
+        values = values[np.isfinite(values)]
+        return float(reduce(values)) if len(values) else float("nan")
+
+    return {
+        "success_rate": sum(q["solved"] for q in qp) / updates if updates else float("nan"),
+        "qp_ms_sgm": shifted_geometric_mean(np.concatenate(series)) if series else float("nan"),
+        "qp_iterations_median": over("iterations_median", np.median),
+        "primal_residual_max": over("primal_residual_max", np.max),
+        "duality_gap_max": over("duality_gap_max", np.max),
+        "bound_violation_max": over("bound_violation_max", np.max),
+        "active_share": sum(q["active_updates"] for q in qp) / updates if updates else float("nan"),
+        "input_active_share": sum(q["input_active_updates"] for q in qp) / updates if updates else float("nan"),
+        "joint_active_share": sum(q["joint_active_updates"] for q in qp) / updates if updates else float("nan"),
+        "gains_ms_median": over("gains_ms_median", np.median),
+        "transcription_ms_median": over("transcription_ms_median", np.median),
+    }
 
 
 def timing_summary(records: list[dict]) -> dict[str, float]:
@@ -300,3 +347,37 @@ def timing_summary(records: list[dict]) -> dict[str, float]:
     step_median, step_p95 = median_p95(*[s["update_ms"] for s in series])
     qp_median, _ = median_p95(*[s["qp_ms"] for s in series])
     return {"mpc_step_ms_median": step_median, "mpc_step_ms_p95": step_p95, "qp_ms_median": qp_median}
+
+
+def performance_profile(records: list[dict], solvers: list[str]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Dolan-More performance profile of the QP times (as qpbenchmark draws it).
+
+    A problem is the k-th MPC update of a trial (config, trajectory, seed, plant), matched
+    across solvers (each solver's closed loop poses its own QPs, but the k-th ones of a trial
+    are alike); only updates every solver reached count. The ratio of solver s on problem p is
+    ``t_ps / min_s t_ps`` (inf where its solve failed), and its profile ``rho_s(tau)`` the share
+    of problems with ratio <= tau. Returns ``(tau, {solver: rho})``."""
+    by_trial: dict[tuple, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
+    for r in records:
+        if r["solver"] not in solvers or not r.get("series"):
+            continue
+        key = (r.get("config"), r.get("trajectory"), r.get("seed"), r.get("sim"))
+        times = np.asarray(r["series"]["qp_ms"], dtype=float)
+        solved = np.asarray(r["series"].get("qp_solved", np.ones(len(times))), dtype=bool)
+        by_trial.setdefault(key, {})[r["solver"]] = (times, solved)
+    ratios = {s: [] for s in solvers}
+    for per_solver in by_trial.values():
+        if set(per_solver) != set(solvers):
+            continue
+        n = min(len(t) for t, _ in per_solver.values())
+        T = np.array([np.where(per_solver[s][1][:n], per_solver[s][0][:n], np.inf) for s in solvers])
+        best = T.min(axis=0)
+        ok = np.isfinite(best) & (best > 0)
+        for i, s in enumerate(solvers):
+            ratios[s].append(T[i, ok] / best[ok])
+    tau = np.logspace(0, 3, 200)
+    profile = {}
+    for s in solvers:
+        r = np.concatenate(ratios[s]) if ratios[s] else np.zeros(0)
+        profile[s] = np.array([(r <= t).mean() if len(r) else np.nan for t in tau])
+    return tau, profile

@@ -14,7 +14,9 @@
   and end-effector paths from the motion log, with the closest approach (:func:`plot_scene`);
 - ``{config}_clearance.png``: clearance over time [mm] per trial, recomputed with coal from the
   motion log (float32 states): robot to obstacles, arm to base and arm to arm, the moving pairs
-  of the validation (:func:`plot_clearances`).
+  of the validation (:func:`plot_clearances`);
+- ``performance_profile.png`` (``wbmpc compare``): the share of MPC updates each solver
+  solved within a factor tau of the fastest, over tau, log scale (:func:`plot_performance_profile`).
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_records", "plot_base_collision", "animate_record", "plot_scene", "plot_clearances"]
+__all__ = ["plot_records", "plot_base_collision", "animate_record", "plot_scene", "plot_clearances",
+           "plot_performance_profile"]
 
 
 def _pyplot():
@@ -352,3 +355,26 @@ def animate_record(record: dict, robot, reference, path: Path, frames: int = 24)
     path.parent.mkdir(parents=True, exist_ok=True)
     images[0].save(path, save_all=True, append_images=images[1:], duration=round(1000 / 6), loop=0)
     return path
+
+
+def plot_performance_profile(tau: np.ndarray, profile: dict[str, np.ndarray], folder: Path,
+                             title: str = "") -> Path | None:
+    """The performance profile of :func:`~wbmpc.evaluation.evaluate.performance_profile`:
+    one line per solver, tau (ratio to the fastest solver's QP time) on a log axis, the share
+    of problems within it; a line that stays low failed or was slow on many updates."""
+    if not profile or all(np.all(np.isnan(v)) for v in profile.values()):
+        return None
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    order = sorted(profile, key=lambda s: -np.nan_to_num(profile[s]).mean())
+    for solver in order:
+        ax.step(tau, profile[solver], where="post", label=solver, linewidth=1.4)
+    ax.set_xscale("log")
+    ax.set_xlim(1, tau[-1])
+    ax.set_ylim(0, 1.02)
+    ax.set_xlabel("tau: QP time / fastest solver's on the same MPC update")
+    ax.set_ylabel("share of MPC updates within tau")
+    ax.set_title(title or "Performance profile of the QP times")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, ncol=2, loc="lower right")
+    return _save(plt, fig, folder, "performance_profile.png")

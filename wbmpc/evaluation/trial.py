@@ -34,7 +34,13 @@ class TrialResult:
         ee_positions, reference_positions: (M, 3) recorded (true) and desired positions [m].
         ee_positions_est: (M, 3) end-effector positions of the state estimate the MPC had [m].
         update_ms, linearize_ms, solve_ms: Wall time of each MPC update [ms].
-        qp_ms: Part of solve_ms spent in the LQ subproblem solves (see :class:`~wbmpc.control.Plan`).
+        qp_ms: Part of solve_ms spent in the LQ subproblem solves (a QP backend: its call
+            alone; see :class:`~wbmpc.control.Plan`).
+        gains_ms, transcription_ms: For a QP backend, the parts of solve_ms spent on the
+            policy's gains and on refreshing the QP [ms].
+        qp_stats: (updates, 7) per MPC update: solved, QP iterations, primal residual, duality
+            gap, bound violation, active input and joint bounds
+            (:data:`~wbmpc.sim.closed_loop.QP_STATS`).
         qp_failures: Updates whose solve failed (the previous plan was kept).
         sim_time_s: Simulated duration [s]; wall_time_s: wall-clock duration [s].
         heading_frame: (4, 3) origin [m] and axes (rows: forward, left, up) of the frame the
@@ -68,6 +74,9 @@ class TrialResult:
     motion_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     motion_states: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     extra_metrics: dict = field(default_factory=dict)
+    gains_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    transcription_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    qp_stats: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
 
 
 def heading_frame(robot: Robot, x0: np.ndarray) -> np.ndarray:
@@ -145,7 +154,9 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
         motion_times=motion.times.copy() if motion is not None else np.zeros(0),
         motion_states=motion.states.copy() if motion is not None else np.zeros((0, robot.nq)),
         update_ms=timing[:, 0], linearize_ms=timing[:, 1], solve_ms=timing[:, 2],
-        qp_ms=timing[:, 3], qp_failures=loop.qp_failures, sim_time_s=loop.sim_time_s,
+        qp_ms=timing[:, 3], gains_ms=timing[:, 4], transcription_ms=timing[:, 5],
+        qp_stats=loop.qp_stats if loop.qp_stats is not None else np.zeros((0, 7)),
+        qp_failures=loop.qp_failures, sim_time_s=loop.sim_time_s,
         wall_time_s=wall, heading_frame=heading_frame(robot, loop.x0), ee_positions_est=ee_est,
         extra_metrics=metrics,
     )

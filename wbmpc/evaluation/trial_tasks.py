@@ -187,6 +187,37 @@ def failed_record(task: TrialTask, status: str, error: str) -> dict:
     return record
 
 
+def qp_summary(trial) -> dict:
+    """What the QP solves of a trial returned (record field ``qp``; see
+    :func:`~wbmpc.evaluation.evaluate.solver_summary`): updates, solved QPs, the median of
+    the backend's iterations (-1: not reported), the largest primal residual, duality gap
+    and plan bound violation over the solved QPs, the updates with an active input bound and
+    with an active joint bound (and any), and the medians of the gains' and the QP refresh's
+    times [ms]. NaN where a figure does not exist (the built-in solvers have no QP)."""
+    stats = trial.qp_stats
+    solved = stats[stats[:, 0] > 0] if len(stats) else np.zeros((0, 7))
+
+    def largest(column: int) -> float:
+        values = solved[:, column]
+        values = values[np.isfinite(values)]
+        return float(values.max()) if len(values) else float("nan")
+
+    def median(values) -> float:
+        return float(np.median(values)) if len(values) else float("nan")
+
+    return {
+        "updates": int(len(stats)), "solved": int(len(solved)),
+        "iterations_median": median(solved[:, 1]),
+        "primal_residual_max": largest(2), "duality_gap_max": largest(3),
+        "bound_violation_max": largest(4),
+        "input_active_updates": int((solved[:, 5] > 0).sum()),
+        "joint_active_updates": int((solved[:, 6] > 0).sum()),
+        "active_updates": int(((solved[:, 5] + solved[:, 6]) > 0).sum()),
+        "gains_ms_median": median(trial.gains_ms),
+        "transcription_ms_median": median(trial.transcription_ms),
+    }
+
+
 def run_task(task: TrialTask) -> dict:
     """Run one trial and return its record (never raises).
 
@@ -219,6 +250,7 @@ def run_task(task: TrialTask) -> dict:
         "qp_failures": int(trial.qp_failures), "scored_window": trial.scored_window,
         "mpc_step_ms_median": step_median, "mpc_step_ms_p95": step_p95, "qp_ms_median": qp_median,
         **trial.extra_metrics,
+        "qp": qp_summary(trial),
         "sim_time_s": trial.sim_time_s, "wall_time_s": trial.wall_time_s,
         "blas_threads": int(blas_threads), "compiled": use_compiled(),
         "series": {
@@ -231,6 +263,7 @@ def run_task(task: TrialTask) -> dict:
             "heading_frame": trial.heading_frame.tolist(),
             "update_ms": np.round(trial.update_ms, 4).tolist(),
             "qp_ms": np.round(trial.qp_ms, 4).tolist(),
+            "qp_solved": [int(v) for v in trial.qp_stats[:, 0]] if len(trial.qp_stats) else [],
         },
         "motion": (encode_motion(config.recording.motion_hz, trial.motion_times, trial.motion_states)
                    if len(trial.motion_times) else None),

@@ -47,8 +47,13 @@ class ClosedLoopResult:
             ``until_s`` before the last record).
         x0: True state at time 0 (nq,).
         recorder: The recorded samples.
-        timings_ms: (updates, 4) wall time [ms] of each MPC update: the whole update, its
-            linearisation, its solve and the QP part of the solve.
+        timings_ms: (updates, 6) wall time [ms] of each MPC update: the whole update, its
+            linearisation, its solve, the LQ solve itself (a QP backend: its call alone), the
+            policy's gains and the QP's refresh (:class:`~wbmpc.control.Plan`).
+        qp_stats: (updates, 7) per update (:data:`QP_STATS`): solved (1/0), the QP backend's
+            iterations (-1: not reported), primal residual, duality gap, bound violation of
+            the plan, active input bounds, active joint bounds (nan / 0 for solvers without a
+            QP).
         qp_failures: Updates whose solve failed (the previous plan was kept).
         sim_time_s: Simulated duration [s]; wall_time_s: wall-clock duration of the loop [s].
     """
@@ -60,6 +65,12 @@ class ClosedLoopResult:
     qp_failures: int
     sim_time_s: float
     wall_time_s: float
+    qp_stats: np.ndarray | None = None
+
+
+#: Columns of :attr:`ClosedLoopResult.qp_stats`.
+QP_STATS = ("solved", "qp_iterations", "primal_residual", "duality_gap", "bound_violation",
+            "active_inputs", "active_joints")
 
 
 def run_closed_loop(controller: ModelPredictiveController, plant: Plant, reference: Trajectory,
@@ -91,7 +102,8 @@ def run_closed_loop(controller: ModelPredictiveController, plant: Plant, referen
     x0 = plant.true_state().copy()
     plan = controller.reset(0.0, plant.measured_state())
     policy = controller.affine_policy(plan)
-    updates: list[tuple[float, float, float, float]] = []
+    updates: list[tuple[float, ...]] = []
+    qp_stats: list[tuple[float, ...]] = []
     pending: list[tuple[int, object]] = []  # (tick it applies at, plan) with apply_after_compute
     status = "ok"
     for tick in range(n_ticks + 1):
@@ -109,7 +121,11 @@ def run_closed_loop(controller: ModelPredictiveController, plant: Plant, referen
             tic = time.perf_counter()
             new_plan = controller.update(t, x_measured)
             elapsed = time.perf_counter() - tic
-            updates.append((elapsed, new_plan.linearize_s, new_plan.solve_s, new_plan.qp_s))
+            updates.append((elapsed, new_plan.linearize_s, new_plan.solve_s, new_plan.qp_s,
+                            new_plan.gains_s, new_plan.transcription_s))
+            qp_stats.append((float(new_plan.ok), new_plan.qp_iterations, new_plan.primal_residual,
+                             new_plan.duality_gap, new_plan.bound_violation, new_plan.active_inputs,
+                             new_plan.active_joints))
             if apply_after_compute:
                 pending.append((tick + int(math.ceil(elapsed * 1e6 / step_us)), controller.plan))
             else:
@@ -130,7 +146,8 @@ def run_closed_loop(controller: ModelPredictiveController, plant: Plant, referen
         status = "truncated" if t_end < reference.t_end else "diverged"
     if status == "ok" and monitor.collided:
         status = "collision"
-    timings = np.array(updates) * 1e3 if updates else np.zeros((0, 4))
+    timings = np.array(updates) * 1e3 if updates else np.zeros((0, 6))
     return ClosedLoopResult(status=status, x0=x0, recorder=recorder, timings_ms=timings,
+                            qp_stats=np.array(qp_stats, dtype=float).reshape(-1, len(QP_STATS)),
                             qp_failures=controller.failures, sim_time_s=n_ticks * step_us * 1e-6,
                             wall_time_s=time.perf_counter() - wall0)

@@ -31,8 +31,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..control.lq_problem import LQProblem
+from ..jit import kernel
 
-__all__ = ["active_bounds", "active_set_gains"]
+__all__ = ["active_bounds", "active_set_gains", "active_set_gains_kernel"]
 
 #: A bound is active when the solution lies within this of it [input / tangent units]; the QP
 #: backends solve to 1e-9 (first-order ones to about their tolerance).
@@ -56,7 +57,7 @@ def active_bounds(lq: LQProblem, dX: np.ndarray, dU: np.ndarray, n_bounded_joint
 
 
 def active_set_gains(lq: LQProblem, P: np.ndarray, K: np.ndarray, active_inputs: np.ndarray,
-                     active_joints: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
+                     active_joints: np.ndarray, rcond: float = 1e-10, compiled: bool = True) -> np.ndarray:
     """Gains (N, nu, nx) of the LQ with the active bounds as equalities (module docstring).
 
     Args:
@@ -65,12 +66,19 @@ def active_set_gains(lq: LQProblem, P: np.ndarray, K: np.ndarray, active_inputs:
             pass (used after the last stage with an active bound).
         active_inputs, active_joints: :func:`active_bounds`.
         rcond: Relative singular-value threshold of E's rank.
+        compiled: The numba kernel (:func:`active_set_gains_kernel`); False: numpy, its
+            reference (the two agree to rounding).
     """
     N, nu, nx = K.shape
     nb = active_joints.shape[1]
     stages = np.flatnonzero(active_inputs.any(axis=1) | active_joints.any(axis=1))
     gains = K.copy()
     if not len(stages):
+        return gains
+    if compiled:
+        active_set_gains_kernel(lq.A, lq.B, lq.Q, lq.R, lq.S, P[stages[-1] + 1],
+                                np.ascontiguousarray(active_inputs), np.ascontiguousarray(active_joints),
+                                int(stages[-1]), rcond, gains)
         return gains
     value = P[stages[-1] + 1].copy()
     for k in range(stages[-1], -1, -1):
@@ -92,7 +100,70 @@ def active_set_gains(lq: LQProblem, P: np.ndarray, K: np.ndarray, active_inputs:
                 Kk = Kk - Z @ np.linalg.solve(Z.T @ Quu @ Z, Z.T @ (Qux + Quu @ Kk))
         else:
             Kk = -np.linalg.solve(Quu, Qux)
+        Kk = np.ascontiguousarray(Kk)
         gains[k] = Kk
-        value = Qxx + Qux.T @ Kk + Kk.T @ Qux + Kk.T @ Quu @ Kk
+        KT = np.ascontiguousarray(Kk.T)
+        cross = np.ascontiguousarray(Qux.T) @ Kk
+        value = Qxx + cross + cross.T + KT @ (Quu @ Kk)
         value = 0.5 * (value + value.T)
     return gains
+
+
+@kernel
+def active_set_gains_kernel(A, B, Q, R, S, P_next, active_inputs, active_joints, last, rcond, gains):
+    """:func:`active_set_gains` from stage ``last`` down to 0 into ``gains`` (N, nu, nx), with
+    ``P_next`` the value Hessian of stage last + 1 (one SVD of E per stage gives its rank, its
+    pseudo-inverse and its null space)."""
+    nx, nu = A.shape[1], B.shape[2]
+    nb = active_joints.shape[1]
+    value = P_next.copy()
+    for k in range(last, -1, -1):
+        Ak = np.ascontiguousarray(A[k])
+        Bk = np.ascontiguousarray(B[k])
+        PA = value @ Ak
+        PB = value @ Bk
+        BT = np.ascontiguousarray(Bk.T)
+        Quu = R[k] + BT @ PB
+        Qux = S[k] + BT @ PA
+        Qxx = Q[k] + np.ascontiguousarray(Ak.T) @ PA
+        m = 0
+        for i in range(nu):
+            m += active_inputs[k, i]
+        for j in range(nb):
+            m += active_joints[k, j]
+        if m == 0:
+            Kk = -np.linalg.solve(Quu, Qux)
+        else:
+            E = np.zeros((m, nu))
+            D = np.zeros((m, nx))
+            row = 0
+            for i in range(nu):
+                if active_inputs[k, i]:
+                    E[row, i] = 1.0
+                    row += 1
+            for j in range(nb):
+                if active_joints[k, j]:
+                    s = nx - nb + j
+                    E[row, :] = Bk[s, :]
+                    D[row, :] = Ak[s, :]
+                    row += 1
+            U, singular, Vt = np.linalg.svd(E)
+            rank = 0
+            for value_ in singular:
+                if value_ > rcond * singular[0]:
+                    rank += 1
+            # E^+ = V_r diag(1/s_r) U_r^T
+            Ur = np.ascontiguousarray(U[:, :rank]) / singular[:rank]
+            pinv = np.ascontiguousarray(Vt[:rank].T) @ np.ascontiguousarray(Ur.T)
+            Kk = -(pinv @ D)
+            if rank < nu:
+                Z = np.ascontiguousarray(Vt[rank:].T)
+                ZT = np.ascontiguousarray(Z.T)
+                reduced = ZT @ Quu @ Z
+                Kk = Kk - Z @ np.linalg.solve(reduced, ZT @ (Qux + Quu @ Kk))
+        Kk = np.ascontiguousarray(Kk)
+        gains[k] = Kk
+        KT = np.ascontiguousarray(Kk.T)
+        cross = np.ascontiguousarray(Qux.T) @ Kk
+        value = Qxx + cross + cross.T + KT @ (Quu @ Kk)
+        value = 0.5 * (value + value.T)

@@ -55,14 +55,16 @@ class QPDiagnostics:
         duality_gap: qpsolvers' duality gap at its primal-dual pair (nan without duals).
         bound_violation: How far the plan's steps lie outside the hard bounds (>= 0) [input /
             tangent units].
-        active_bounds: Hard bounds active at the solution.
+        active_inputs, active_joints: Input bounds and joint position bounds active at the
+            solution.
     """
 
     iterations: int = -1
     primal_residual: float = float("nan")
     duality_gap: float = float("nan")
     bound_violation: float = 0.0
-    active_bounds: int = 0
+    active_inputs: int = 0
+    active_joints: int = 0
 
 
 class QPSQPSolver(SQPSolver):
@@ -118,14 +120,16 @@ class QPSQPSolver(SQPSolver):
         n_active = int(inputs.sum() + joints.sum())
         gains = self.riccati.K
         if n_active:
-            gains = active_set_gains(lq, self.riccati.P, self.riccati.K, inputs, joints)
+            gains = active_set_gains(lq, self.riccati.P, self.riccati.K, inputs, joints,
+                                     compiled=self.riccati.compiled)
         self.lq_times.gains_s = time.perf_counter() - done
         self.diagnostics = QPDiagnostics(
             iterations=-1 if result.iterations is None else int(result.iterations),
             primal_residual=primal_residual(qp, result.x),
             duality_gap=duality_gap(qp, result, self.transcription.form == "sparse"
                                     and self.backend.upper_triangular_cost),
-            bound_violation=self._bound_violation(lq, dX, dU), active_bounds=n_active)
+            bound_violation=self._bound_violation(lq, dX, dU), active_inputs=int(inputs.sum()),
+            active_joints=int(joints.sum()))
         return LQSolution(dX, dU, gains, self.riccati.kff)
 
     def _bound_violation(self, lq, dX: np.ndarray, dU: np.ndarray) -> float:

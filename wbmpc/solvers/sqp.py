@@ -133,7 +133,7 @@ class SQPSolver(OCPSolver):
             return {}
         return {"qp_iterations": d.iterations, "primal_residual": d.primal_residual,
                 "duality_gap": d.duality_gap, "bound_violation": d.bound_violation,
-                "active_bounds": d.active_bounds}
+                "active_inputs": d.active_inputs, "active_joints": d.active_joints}
 
     def _line_search(self, lq, sol, X, U):
         ocp, settings = self.ocp, self.settings
