@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -353,3 +354,74 @@ def test_active_set_gains_are_the_qp_solutions_sensitivity(mabi, backend):
     np.testing.assert_allclose(dX_dx[0], np.eye(ocp.nx), atol=1e-6)
     # the unconstrained gains predict a different response
     assert np.abs(np.einsum("kij,kjl->kil", unconstrained, dX_dx[:-1]) - dU_dx).max() > 1e-2
+
+
+# ----------------------------------------------------------------------- QP backend plugins
+EXAMPLE_PLUGIN = Path(__file__).resolve().parents[1] / "examples" / "wbmpc-osqp-native"
+
+#: A quick lateral stroke (0.2 m/s) under OCS2-like hard limits (0.05 m/s base, 0.3 rad/s
+#: joints): the input bounds bind.
+HARD_STROKE = {
+    **STROKE, "solvers": ["piqp-multistage"],
+    "limits": {"input": "hard", "joint_position": "hard", "base_linear_velocity": 0.05,
+               "arm_joint_velocity": 0.3},
+    "trajectories": [{"name": "quick", "approach_time": 1.0, "settle_time": 0.3, "tail_time": 0.2,
+                      "line": {"start": [0.0, 0.15, 0.0], "end": [0.0, -0.15, 0.0],
+                               "speed": 0.2, "ramp_time": 0.5}}],
+}
+
+
+def test_the_example_qp_plugin_installs_lists_and_runs_in_compare(tmp_path):
+    """examples/wbmpc-osqp-native, installed as a user would (pip, into a target, without
+    build isolation), registers a QP backend through the `wbmpc.qp_backends` entry point:
+    `wbmpc solvers` lists it as a usable qp-plugin with hard limits, and `wbmpc compare` runs
+    it on a hard-limit stroke next to a built-in backend, with the same closed loop (both
+    solve the QPs to 1e-9), its QP iterations and residuals reported."""
+    import os
+    import pandas as pd
+    import yaml
+    target = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
+                    "--no-build-isolation", "--target", str(target), str(EXAMPLE_PLUGIN)],
+                   check=True, capture_output=True)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(target), os.environ.get("PYTHONPATH", "")]))
+    listed = subprocess.run([sys.executable, "-m", "wbmpc.cli", "solvers", "--format", "json"],
+                            env=env, capture_output=True, text=True, check=True)
+    entry = {e["name"]: e for e in json.loads(listed.stdout)}["osqp-native"]
+    assert entry["kind"] == "qp-plugin" and entry["usable"] and entry["inequalities"], entry
+    cfg = tmp_path / "stroke.yaml"
+    cfg.write_text(yaml.safe_dump(HARD_STROKE))
+    run = subprocess.run([sys.executable, "-m", "wbmpc.cli", "compare", str(cfg), "--solvers",
+                          "osqp-native,piqp-multistage", "--sim", "kinematic", "--out",
+                          str(tmp_path / "out")], env=env, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    table = pd.read_csv(tmp_path / "out" / "solvers.csv").set_index("solver")
+    assert list(table.index) == ["osqp-native", "piqp-multistage"]
+    assert (table["success_rate"] == 1.0).all() and (table["failures"] == 0).all()
+    assert (table["qp_iterations_median"] >= 1).all()
+    assert (table["primal_residual_max"] < 1e-6).all() and (table["bound_violation_max"] < 1e-6).all()
+    assert (table["active_share"] > 0).all()  # the limits bind
+    assert abs(table["worst_mu_pos_m"].diff().iloc[-1]) < 1e-5
+    assert (tmp_path / "out" / "plots" / "performance_profile.png").stat().st_size > 5000
+
+
+def test_hard_limit_trials_keep_their_bounds_and_report_the_qp(tmp_path):
+    """The hard-limit stroke in the kinematic plant with two kinds of backend (interior
+    point, HPIPM): inputs within their bounds (the policy clips), joints within 1e-4 rad of
+    theirs, and per backend the figures that tell backends apart."""
+    import pandas as pd
+    import yaml
+    cfg = tmp_path / "stroke.yaml"
+    cfg.write_text(yaml.safe_dump(HARD_STROKE))
+    result = CliRunner().invoke(main, ["compare", str(cfg), "--solvers", "piqp-multistage,hpipm",
+                                       "--sim", "kinematic", "--out", str(tmp_path), "--no-plots"])
+    assert result.exit_code == 0, result.output
+    trials = pd.read_csv(tmp_path / "table1.csv")
+    assert (trials["max_joint_limit_violation_rad"] <= 1e-4).all()
+    table = pd.read_csv(tmp_path / "solvers.csv").set_index("solver")
+    assert (table["input_active_share"] > 0).all()
+    assert (table["qp_ms_sgm"] > 0).all() and (table["qp_ms_sgm"] <= table["mpc_step_ms_median"]).all()
+    assert (table["duality_gap_max"] < 1e-5).all()
+    records = [json.loads(line) for line in (tmp_path / "trials.jsonl").read_text().splitlines()]
+    for record in records:
+        assert record["qp"]["solved"] == record["qp"]["updates"] > 100
