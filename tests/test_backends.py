@@ -425,3 +425,27 @@ def test_hard_limit_trials_keep_their_bounds_and_report_the_qp(tmp_path):
     records = [json.loads(line) for line in (tmp_path / "trials.jsonl").read_text().splitlines()]
     for record in records:
         assert record["qp"]["solved"] == record["qp"]["updates"] > 100
+
+
+def test_shifted_geometric_mean_and_performance_profile_on_known_times():
+    """The qpbenchmark measures on hand-made records: the shifted geometric mean of (1, 2, 4)
+    ms is 2 ms without shift and exp(mean(log(t + s))) - s with one; the profile of a solver
+    twice as slow as the other on every update reaches 1 at tau = 2, and a solver failing
+    half its updates never rises above 0.5."""
+    from wbmpc.evaluation.evaluate import performance_profile, shifted_geometric_mean
+    assert shifted_geometric_mean([1.0, 2.0, 4.0], shift=0.0) == pytest.approx(2.0)
+    expected = np.exp(np.mean(np.log(np.array([1.0, 2.0, 4.0]) + 0.1))) - 0.1
+    assert shifted_geometric_mean([1.0, 2.0, 4.0, np.nan]) == pytest.approx(expected)
+    times = np.linspace(1.0, 2.0, 10)
+
+    def record(solver, factor, solved):
+        return {"solver": solver, "config": "c", "trajectory": "t", "seed": 0, "sim": "kinematic",
+                "series": {"qp_ms": (factor * times).tolist(), "qp_solved": solved}}
+
+    records = [record("fast", 1.0, [1] * 10), record("slow", 2.0, [1] * 10),
+               record("flaky", 1.5, [1, 0] * 5)]
+    tau, profile = performance_profile(records, ["fast", "slow", "flaky"])
+    at = {t: int(np.argmin(np.abs(tau - t))) for t in (1.0, 1.9, 2.0, 100.0)}
+    assert profile["fast"][at[1.0]] == 1.0
+    assert profile["slow"][at[1.9]] == 0.0 and profile["slow"][np.searchsorted(tau, 2.0)] == 1.0
+    assert np.nanmax(profile["flaky"]) == 0.5

@@ -399,8 +399,11 @@ def bench(config, solver_arg, steps_list, updates, sim, fmt, out_file):
     node, in a Python loop) measured just before and after it. JSON output: one object per
     (solver, N) with keys N, solver, sim, updates, horizon_s, config_hash, machine, compiled,
     update_ms_median, update_ms_p95, linearize_ms_median/p95, solve_ms_median/p95,
-    qp_ms_median/p95, floor_ms, update_over_floor and compile_s (compiling or loading the
-    kernels before the first N). A config with obstacles (and their cost) is timed once more
+    qp_ms_median/p95 (the LQ solve; for a QP backend its call alone), gains_ms_median/p95 and
+    transcription_ms_median/p95 (a QP backend's gains and QP refresh), floor_ms,
+    update_over_floor and compile_s (compiling or loading the kernels before the first N); for
+    a QP backend also active_share (timed updates with an active hard bound) and
+    qp_iterations_median. A config with obstacles (and their cost) is timed once more
     without the obstacle term: update_ms_median_without_obstacles, obstacle_ms (what the
     obstacles add per update) and obstacles. With --out FILE a run that is cut keeps what it
     measured; run the same command again to measure only the rest. WBMPC_COMPILED=0 times the
@@ -433,15 +436,21 @@ def bench(config, solver_arg, steps_list, updates, sim, fmt, out_file):
     click.echo(f"machine: {machine_description()}")
     click.echo(f"{updates} updates per N, horizon {cfg.mpc.horizon} s, {sim} plant; times in ms")
     with_obstacles = any("obstacle_ms" in r for r in results)
-    click.echo(f"{'solver':>14} {'N':>4} {'update':>8} {'p95':>8} {'linearize':>10} {'solve':>8} "
-               f"{'qp':>8} {'floor':>8} {'/floor':>7}" + (" obstacles" if with_obstacles else ""))
+    with_qp = any("active_share" in r for r in results)
+    click.echo(f"{'solver':>15} {'N':>4} {'update':>8} {'p95':>8} {'linearize':>10} {'solve':>8} "
+               f"{'qp':>8} {'floor':>8} {'/floor':>7}"
+               + (f" {'gains':>7} {'refresh':>7} {'active':>6} {'iters':>5}" if with_qp else "")
+               + (" obstacles" if with_obstacles else ""))
     for r in results:
         obstacles = (f" {r['obstacle_ms']:>+9.3f} ({r['obstacles']} obstacles)"
                      if "obstacle_ms" in r else "")
-        click.echo(f"{r['solver']:>14} {r['N']:>4} {r['update_ms_median']:>8.3f} {r['update_ms_p95']:>8.3f} "
+        qp = (f" {r['gains_ms_median']:>7.3f} {r['transcription_ms_median']:>7.3f} "
+              f"{r['active_share']:>6.0%} {r['qp_iterations_median']:>5.0f}"
+              if "active_share" in r else (" " * 29 if with_qp else ""))
+        click.echo(f"{r['solver']:>15} {r['N']:>4} {r['update_ms_median']:>8.3f} {r['update_ms_p95']:>8.3f} "
                    f"{r['linearize_ms_median']:>10.3f} {r['solve_ms_median']:>8.3f} {r['qp_ms_median']:>8.3f} "
                    f"{r.get('floor_ms', float('nan')):>8.3f} {r.get('update_over_floor', float('nan')):>7.2f}"
-                   f"{obstacles}")
+                   f"{qp}{obstacles}")
     compile_s = {r["solver"]: r.get("compile_s") for r in results if r.get("compile_s") is not None}
     if compile_s:
         click.echo("kernels compiled or loaded from cache before timing: "

@@ -57,8 +57,10 @@ def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str
 
     ``sim``: the plant (default: the config's ``simulation.engine``). Keys: N, solver, sim,
     updates, horizon_s, config_hash, machine, compiled, update_ms_*, linearize_ms_*,
-    solve_ms_*, qp_ms_* (``_median`` and ``_p95`` of each, in ms over ``updates`` MPC updates
-    after ``warmup``), ``floor_ms`` (the median of :func:`pinocchio_floor_ms`, 30 repeats just
+    solve_ms_*, qp_ms_* (the LQ solve; a QP backend's call alone), gains_ms_* and
+    transcription_ms_* (a QP backend's gains and QP refresh) (``_median`` and ``_p95`` of each,
+    in ms over ``updates`` MPC updates after ``warmup``); for a QP backend ``active_share`` (the
+    share of the timed updates with an active hard bound) and ``qp_iterations_median``; ``floor_ms`` (the median of :func:`pinocchio_floor_ms`, 30 repeats just
     before and 30 just after the timed trial), ``update_over_floor`` and ``compile_s`` (the
     kernels' compilation or cache load before the first N, :func:`~wbmpc.evaluation.compilation.warm_up`).
     A config with obstacles and their cost adds ``update_ms_median_without_obstacles`` (the same
@@ -81,7 +83,8 @@ def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str
         floor = float(np.median(np.concatenate([floor_before, pinocchio_floor_ms(robot, int(N))])))
         timed = {name: values[warmup:warmup + updates] for name, values in
                  (("update", trial.update_ms), ("linearize", trial.linearize_ms),
-                  ("solve", trial.solve_ms), ("qp", trial.qp_ms))}
+                  ("solve", trial.solve_ms), ("qp", trial.qp_ms), ("gains", trial.gains_ms),
+                  ("transcription", trial.transcription_ms))}
         result = {"N": int(N), "solver": solver, "sim": sim, "updates": int(len(timed["update"])),
                   "horizon_s": float(config.mpc.horizon), "config_hash": hash_, "machine": machine,
                   "compiled": use_compiled()}
@@ -89,6 +92,10 @@ def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str
             result[f"{name}_ms_median"], result[f"{name}_ms_p95"] = median_p95(values)
         result.update(floor_ms=floor, update_over_floor=result["update_ms_median"] / floor,
                       compile_s=compile_s)
+        stats = trial.qp_stats[warmup:warmup + updates]
+        if len(stats) and np.isfinite(stats[:, 2]).any():  # a QP backend: how often bounds bound
+            result["active_share"] = float(((stats[:, 5] + stats[:, 6]) > 0).mean())
+            result["qp_iterations_median"] = float(np.median(stats[:, 1]))
         if cfg.environment is not None and cfg.environment.cost:
             # the same trial without the obstacle term (the obstacles stay in the plant), timed
             # right after: what the obstacles cost per update
