@@ -89,21 +89,25 @@ def _hard_config():
     return _config(limits={"input": "hard", "joint_position": "hard"})
 
 
-def test_hard_limits_are_active_and_all_inequality_backends_agree(mabi):
+def _hard_lq(mabi):
+    """An OCP with hard limits and an LQ subproblem where they bind: the start far from the
+    reference (fast motions wanted: input bounds bind) with the arm displaced so that the
+    unconstrained step leaves the joint range."""
     cfg = _hard_config()
     x0 = mabi.initial_configuration()
     ocp = build_ocp(cfg, mabi, build_reference(cfg.trajectories[0], mabi, x0))
     ocp.set_time(0.7)
-    # start far from the reference (fast motions wanted: input bounds bind) with the arm
-    # displaced so that the unconstrained step leaves the joint range
     xs = x0.copy()
     xs[0] -= 0.8
     xs[1] += 0.3
     xs[7:] += 0.4
     xs[8] = -0.03
     U = np.zeros((ocp.horizon_steps, ocp.nu))
-    X = ocp.rollout(xs, U)
-    lq = ocp.linearize(X, U, xs)
+    return ocp, ocp.linearize(ocp.rollout(xs, U), U, xs)
+
+
+def test_hard_limits_are_active_and_all_inequality_backends_agree(mabi):
+    ocp, lq = _hard_lq(mabi)
     hb = ocp.hard_bounds
     unconstrained = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu).solve(lq.copy())
     assert (np.abs(unconstrained.dU) > hb.input_upper).sum() >= 3
@@ -319,20 +323,10 @@ def test_active_set_gains_are_the_qp_solutions_sensitivity(mabi, backend):
     tangent direction of dx_0 satisfy d dU_k = K_k d dX_k at every stage (the active set does
     not change under the 1e-6 perturbation), and they differ from the unconstrained Riccati
     gains where bounds are active. Without active bounds the gains are Riccati's (above)."""
-    cfg = _hard_config()
-    x0 = mabi.initial_configuration()
-    ocp = build_ocp(cfg, mabi, build_reference(cfg.trajectories[0], mabi, x0))
-    ocp.set_time(0.7)
-    xs = x0.copy()
-    xs[0] -= 0.8
-    xs[1] += 0.3
-    xs[7:] += 0.4
-    xs[8] = -0.03
-    U = np.zeros((ocp.horizon_steps, ocp.nu))
-    lq = ocp.linearize(ocp.rollout(xs, U), U, xs)
+    ocp, lq = _hard_lq(mabi)
     solver = make_solver(backend, ocp, SolverSettings(qp=QPSettings(eps_abs=1e-11)))
     solution = solver._solve_lq(lq.copy())
-    K, dX = solution.K.copy(), solution.dX.copy()
+    K = solution.K.copy()
     assert solver.diagnostics.active_inputs + solver.diagnostics.active_joints >= 4
     unconstrained = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu).solve(lq.copy()).K.copy()
     assert np.abs(K - unconstrained).max() > 1e-2  # the active set changes the feedback

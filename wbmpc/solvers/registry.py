@@ -135,63 +135,60 @@ def _native_entries() -> list[SolverEntry]:
     return out
 
 
-def _qp_plugin_entries(taken: set[str]) -> list[SolverEntry]:
-    """QP backends from the entry-point group :data:`QP_ENTRY_POINT_GROUP`, each run as the
-    subproblem solver of the SQP (:class:`~wbmpc.solvers.qp_sqp.QPSQPSolver`)."""
+def _entry_point_entries(group: str, kind: str, base: type, taken: set[str],
+                         check: Callable[[type, str], None], entry: Callable) -> list[SolverEntry]:
+    """The plugins of entry-point group ``group``: each must load to a subclass of ``base``
+    (and pass ``check(cls, value)``); ``entry(name, cls)`` makes its usable entry. A broken
+    plugin is listed as not usable with the error; one whose name is taken is ignored with a
+    warning. The names found join ``taken``."""
     out = []
-    for ep in importlib.metadata.entry_points(group=QP_ENTRY_POINT_GROUP):
+    for ep in importlib.metadata.entry_points(group=group):
         if ep.name in taken:
-            warnings.warn(f"QP backend plugin {ep.value!r} ignored: the name {ep.name!r} is taken",
-                          stacklevel=2)
+            warnings.warn(f"{kind} {ep.value!r} ignored: the name {ep.name!r} is taken", stacklevel=3)
             continue
         try:
             cls = ep.load()
-            if not (isinstance(cls, type) and issubclass(cls, QPBackend)):
-                raise TypeError(f"{ep.value} is not a QPBackend subclass")
-            if cls.form not in ("sparse", "condensed"):
-                raise TypeError(f"{ep.value}.form is {cls.form!r}; valid forms: sparse, condensed")
+            if not (isinstance(cls, type) and issubclass(cls, base)):
+                raise TypeError(f"{ep.value} is not a {base.__name__} subclass")
+            check(cls, ep.value)
         except Exception as err:  # noqa: BLE001 - a broken plugin is listed, not fatal
-            out.append(SolverEntry(ep.name, "qp-plugin", f"QP backend plugin {ep.value}", False,
+            out.append(SolverEntry(ep.name, "qp-plugin" if base is QPBackend else "plugin",
+                                   f"{kind} {ep.value}", False,
                                    f"plugin failed to load: {type(err).__name__}: {err}", False))
             continue
-
-        def factory(ocp, settings, _cls=cls, _name=ep.name):
-            backend = _cls(settings.qp)
-            backend.name = _name
-            return QPSQPSolver(ocp, settings, backend)
-
-        out.append(SolverEntry(ep.name, "qp-plugin",
-                               f"SQP + {cls.description or ep.value} (QP backend plugin)", True, "",
-                               True, cls.form, factory))
+        out.append(entry(ep.name, cls))
     taken.update(e.name for e in out)
     return out
 
 
-def _plugin_entries(taken: set[str]) -> list[SolverEntry]:
-    out = []
-    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
-        if ep.name in taken:
-            warnings.warn(f"solver plugin {ep.value!r} ignored: the name {ep.name!r} is taken",
-                          stacklevel=2)
-            continue
-        try:
-            cls = ep.load()
-            if not (isinstance(cls, type) and issubclass(cls, OCPSolver)):
-                raise TypeError(f"{ep.value} is not an OCPSolver subclass")
-        except Exception as err:  # noqa: BLE001 - a broken plugin is listed, not fatal
-            out.append(SolverEntry(ep.name, "plugin", f"plugin {ep.value}", False,
-                                   f"plugin failed to load: {type(err).__name__}: {err}", False))
-            continue
+def _check_qp_form(cls: type, value: str) -> None:
+    if cls.form not in ("sparse", "condensed"):
+        raise TypeError(f"{value}.form is {cls.form!r}; valid forms: sparse, condensed")
 
-        def factory(ocp, settings, _cls=cls, _name=ep.name):
-            solver = _cls(ocp, settings)
-            solver.name = _name
-            return solver
 
-        out.append(SolverEntry(ep.name, "plugin", cls.description or f"plugin {ep.value}", True,
-                               "", bool(cls.supports_inequalities), "", factory))
-    taken.update(e.name for e in out)
-    return out
+def _qp_plugin_entry(name: str, cls: type) -> SolverEntry:
+    """A QP backend plugin, run as the subproblem solver of the SQP
+    (:class:`~wbmpc.solvers.qp_sqp.QPSQPSolver`)."""
+
+    def factory(ocp, settings):
+        backend = cls(settings.qp)
+        backend.name = name
+        return QPSQPSolver(ocp, settings, backend)
+
+    return SolverEntry(name, "qp-plugin", f"SQP + {cls.description or cls.__name__} (QP backend plugin)",
+                       True, "", True, cls.form, factory)
+
+
+def _solver_plugin_entry(name: str, cls: type) -> SolverEntry:
+    """A whole-solver plugin, constructed as ``cls(ocp, settings)``."""
+
+    def factory(ocp, settings):
+        solver = cls(ocp, settings)
+        solver.name = name
+        return solver
+
+    return SolverEntry(name, "plugin", cls.description or f"plugin {cls.__name__}", True, "",
+                       bool(cls.supports_inequalities), "", factory)
 
 
 @functools.lru_cache(maxsize=1)
@@ -206,8 +203,10 @@ def _registry() -> dict[str, SolverEntry]:
     native = {e.name for e in entries}
     entries += [e for e in _qpsolvers_entries() if e.name not in native]  # hpipm: CasADi's
     taken = {e.name for e in entries}
-    entries += _qp_plugin_entries(taken)
-    entries += _plugin_entries(taken)
+    entries += _entry_point_entries(QP_ENTRY_POINT_GROUP, "QP backend plugin", QPBackend, taken,
+                                    _check_qp_form, _qp_plugin_entry)
+    entries += _entry_point_entries(ENTRY_POINT_GROUP, "solver plugin", OCPSolver, taken,
+                                    lambda cls, value: None, _solver_plugin_entry)
     return {e.name: e for e in entries}
 
 
