@@ -443,3 +443,74 @@ def test_shifted_geometric_mean_and_performance_profile_on_known_times():
     assert profile["fast"][at[1.0]] == 1.0
     assert profile["slow"][at[1.9]] == 0.0 and profile["slow"][np.searchsorted(tau, 2.0)] == 1.0
     assert np.nanmax(profile["flaky"]) == 0.5
+
+
+def _usable(name):
+    return any(e.name == name and e.usable for e in registered_solvers())
+
+
+@pytest.mark.skipif(not _usable("hpipm"), reason="needs casadi's libhpipm (wbmpc[hpipm])")
+def test_hpipm_c_api_multipliers_solve_the_sparse_qps_kkt_system(mabi):
+    """HPIPM on the stage-wise LQ, its multipliers mapped to the sparse form: stationarity
+    ``P z + q + A^T y + z_box = 0`` and complementarity hold on the sparse QP built from the
+    same LQ, and the stage-wise residual and duality gap equal the sparse form's."""
+    from wbmpc.solvers.qp.backends import duality_gap, primal_residual
+
+    ocp, lq = _hard_lq(mabi)
+    solver = make_solver("hpipm", ocp, SolverSettings())
+    assert solver.transcription.form == "stagewise"
+    solution = solver._solve_lq(lq)
+    result = solver.last_result
+    sparse = SparseTranscription(ocp.horizon_steps, ocp.nx, ocp.nu, True, 6, bounds_as_box=True)
+    qp = sparse.update(lq)
+    stationarity = qp.P @ result.x + qp.q + qp.A.T @ result.y + result.z_box
+    assert np.abs(stationarity).max() < 1e-7
+    assert np.abs(qp.A @ result.x - qp.b).max() < 1e-10
+    lower, upper = result.x - qp.lb, qp.ub - result.x
+    assert np.all(result.z_box[lower > 1e-5] >= -1e-7) and np.all(result.z_box[upper > 1e-5] <= 1e-7)
+    assert np.abs(result.z_box).max() > 1e-3  # some bound binds, with a real multiplier
+    diag = solver.diagnostics
+    assert diag.active_inputs >= 3 and diag.active_joints >= 1
+    assert diag.primal_residual == pytest.approx(primal_residual(qp, result.x), abs=1e-12)
+    assert diag.duality_gap == pytest.approx(duality_gap(qp, result), abs=1e-9)
+    assert diag.duality_gap < 1e-6
+    # the same solution as HPIPM through CasADi (same engine, different interface)
+    other = make_solver("hpipm-casadi", ocp, SolverSettings())._solve_lq(lq)
+    np.testing.assert_allclose(solution.dU, other.dU, atol=1e-6)
+
+
+@pytest.mark.skipif(not _usable("hpipm"), reason="needs casadi's libhpipm (wbmpc[hpipm])")
+def test_hpipm_c_api_errors_name_the_library_and_the_argument(mabi, monkeypatch, tmp_path):
+    from wbmpc.solvers.qp.hpipm_c import HpipmUnavailable
+
+    ocp, lq = _hard_lq(mabi)
+    bad = make_solver("hpipm", ocp, SolverSettings(qp=QPSettings(options={"no_such_arg": 1})))
+    with pytest.raises(Exception, match="no solver argument 'no_such_arg'"):
+        bad._solve_lq(lq)
+    missing = tmp_path / "libhpipm.so"
+    monkeypatch.setenv("WBMPC_HPIPM_LIB", str(missing))
+    with pytest.raises(HpipmUnavailable, match=str(missing)) as info:
+        make_solver("hpipm", ocp, SolverSettings())
+    assert isinstance(info.value, SolverUnavailableError)
+
+
+def test_stagewise_validation_names_the_field():
+    from wbmpc.control.lq_problem import LQProblem
+    from wbmpc.errors import NoSolutionError
+    from wbmpc.solvers.qp.transcription import validate_lq
+
+    N, nx, nu = 3, 2, 1
+    good = dict(A=np.zeros((N, nx, nx)), B=np.zeros((N, nx, nu)), c=np.zeros((N, nx)),
+                Q=np.zeros((N + 1, nx, nx)), q=np.zeros((N + 1, nx)), R=np.ones((N, nu, nu)),
+                r=np.zeros((N, nu)), S=np.zeros((N, nu, nx)), dx0=np.zeros(nx),
+                du_lower=-np.ones((N, nu)), du_upper=np.ones((N, nu)))
+    validate_lq(LQProblem(**good))
+    A = good["A"].copy()
+    A[1, 0, 1] = np.nan
+    upper = good["du_upper"].copy()
+    upper[2, 0] = -2.0
+    for message, data in {"LQ field A is not finite": dict(good, A=A),
+                          r"du_lower > du_upper at stage 2, entry 0": dict(good, du_upper=upper)}.items():
+        with pytest.raises(NoSolutionError, match=message) as info:
+            validate_lq(LQProblem(**data))
+        assert info.value.status == "qp_invalid"

@@ -4,7 +4,8 @@ Same iteration as :class:`~wbmpc.solvers.sqp.SQPSolver` (linearise, solve, retra
 merit line search); only the subproblem solve differs:
 
 1. refresh the QP transcription in place from the LQ data (sparse or condensed form) and
-   validate it (shapes, finiteness, bound order) before the backend sees it;
+   validate it (shapes, finiteness, bound order) before the backend sees it; a stage-wise
+   backend (HPIPM) takes the validated LQ itself;
 2. solve it with the backend; a failed, raising, over-time or non-finite solve raises
    :class:`~wbmpc.errors.NoSolutionError` with the backend's status, so the MPC keeps its
    previous plan and counts the failure;
@@ -29,7 +30,8 @@ from ..errors import NoSolutionError
 from .active_set import active_bounds, active_set_gains
 from .ocp_solver import SolverSettings
 from .qp.backends import QPBackend, QPResult, duality_gap, primal_residual
-from .qp.transcription import CondensedTranscription, SparseTranscription, validate_qp
+from .qp.transcription import (CondensedTranscription, SparseTranscription,
+                               StagewiseTranscription, validate_qp)
 from .riccati import LQSolution
 from .sqp import SQPSolver
 
@@ -96,8 +98,11 @@ class QPSQPSolver(SQPSolver):
                 bounds_as_box=backend.bounds_as_box)
         elif backend.form == "condensed":
             self.transcription = CondensedTranscription(N, nx, nu, hb.has_inputs, n_joints)
+        elif backend.form == "stagewise":
+            self.transcription = StagewiseTranscription(N, nx, nu, hb.has_inputs, n_joints)
         else:
-            raise ValueError(f"unknown QP form {backend.form!r}; valid forms: sparse, condensed")
+            raise ValueError(f"unknown QP form {backend.form!r}; valid forms: sparse, condensed, "
+                             "stagewise")
         self.last_result: QPResult | None = None
         self.lq_times = LQTimes()
         self.diagnostics = QPDiagnostics()
@@ -105,7 +110,9 @@ class QPSQPSolver(SQPSolver):
     def _solve_lq(self, lq) -> LQSolution:
         tic = time.perf_counter()
         qp = self.transcription.update(lq)
-        validate_qp(qp)
+        stagewise = self.transcription.form == "stagewise"
+        if not stagewise:
+            validate_qp(qp)
         toc = time.perf_counter()
         result = self.backend.solve(qp)
         done = time.perf_counter()
@@ -123,11 +130,16 @@ class QPSQPSolver(SQPSolver):
             gains = active_set_gains(lq, self.riccati.P, self.riccati.K, inputs, joints,
                                      compiled=self.riccati.compiled)
         self.lq_times.gains_s = time.perf_counter() - done
+        if stagewise:
+            residual = self.transcription.primal_residual(result.x)
+            gap = self.transcription.duality_gap(result.x, result.y, result.z_box)
+        else:
+            residual = primal_residual(qp, result.x)
+            gap = duality_gap(qp, result, self.transcription.form == "sparse"
+                              and self.backend.upper_triangular_cost)
         self.diagnostics = QPDiagnostics(
             iterations=-1 if result.iterations is None else int(result.iterations),
-            primal_residual=primal_residual(qp, result.x),
-            duality_gap=duality_gap(qp, result, self.transcription.form == "sparse"
-                                    and self.backend.upper_triangular_cost),
+            primal_residual=residual, duality_gap=gap,
             bound_violation=self._bound_violation(lq, dX, dU), active_inputs=int(inputs.sum()),
             active_joints=int(joints.sum()))
         return LQSolution(dX, dU, gains, self.riccati.kff)

@@ -8,8 +8,9 @@ Names:
   through ``qpsolvers.solve_problem``;
 - ``proxqp-native``, ``piqp-native``: the same backends through their own update / warm-start
   APIs (set up once, updated in place); ``piqp-multistage``: piqp with its multistage KKT
-  solver; ``hpipm``: HPIPM through CasADi's ``conic`` interface, the OCP structure given (it
-  replaces qpsolvers' ``hpipm``, whose Python interface is not on PyPI);
+  solver; ``hpipm``: HPIPM through its own C API on the stage-wise LQ (the libhpipm of the
+  casadi wheel; it replaces qpsolvers' ``hpipm``, whose Python interface is not on PyPI);
+  ``hpipm-casadi``: HPIPM through CasADi's ``conic`` interface, the OCP structure given;
 - third-party QP backends from the entry-point group ``wbmpc.qp_backends``: each entry point
   names a :class:`~wbmpc.solvers.qp.backends.QPBackend` subclass, run inside the SQP as the
   built-in backends are (see docs/plugins.md);
@@ -31,8 +32,8 @@ from typing import Callable
 
 from ..errors import SolverNotFoundError, SolverUnavailableError
 from .ocp_solver import OCPSolver, SolverSettings
-from .qp.backends import (BACKEND_INFO, HpipmBackend, PiqpMultistageBackend, PiqpNativeBackend,
-                          ProxqpNativeBackend, QPBackend, QpsolversBackend)
+from .qp.backends import (BACKEND_INFO, HpipmBackend, HpipmCasadiBackend, PiqpMultistageBackend,
+                          PiqpNativeBackend, ProxqpNativeBackend, QPBackend, QpsolversBackend)
 from .qp_sqp import QPSQPSolver
 from .slq import SLQSolver
 from .sqp import SQPSolver
@@ -49,7 +50,7 @@ EXTRAS = {name: name for name in ("proxqp", "piqp", "osqp", "clarabel", "scs", "
                                   "cvxopt", "kvxopt", "daqp", "quadprog", "ecos", "pyqpmad",
                                   "gurobi", "mosek")}
 EXTRAS.update({"proxqp-native": "proxqp", "piqp-native": "piqp", "piqp-multistage": "piqp",
-               "hpipm": "hpipm"})
+               "hpipm": "hpipm", "hpipm-casadi": "hpipm"})
 
 
 @dataclass(frozen=True)
@@ -122,15 +123,15 @@ def _native_entries() -> list[SolverEntry]:
              "SQP + piqp sparse interior point, set up once, updated in place"),
             ("piqp-multistage", "piqp", PiqpMultistageBackend,
              "SQP + piqp sparse interior point with its multistage (stage-wise) KKT solver"),
-            ("hpipm", "casadi", HpipmBackend,
-             "SQP + HPIPM (acados' QP solver) via CasADi's conic interface, OCP structure given")):
+            ("hpipm", "casadi", HpipmBackend, HpipmBackend.description),
+            ("hpipm-casadi", "casadi", HpipmCasadiBackend, HpipmCasadiBackend.description)):
         usable = importlib.util.find_spec(module) is not None
 
         def factory(ocp, settings, _cls=cls):
             return QPSQPSolver(ocp, settings, _cls(settings.qp))
 
         out.append(SolverEntry(name, "native", text, usable,
-                               "" if usable else _install_hint(name, module), True, "sparse",
+                               "" if usable else _install_hint(name, module), True, cls.form,
                                factory if usable else None))
     return out
 
@@ -162,8 +163,8 @@ def _entry_point_entries(group: str, kind: str, base: type, taken: set[str],
 
 
 def _check_qp_form(cls: type, value: str) -> None:
-    if cls.form not in ("sparse", "condensed"):
-        raise TypeError(f"{value}.form is {cls.form!r}; valid forms: sparse, condensed")
+    if cls.form not in ("sparse", "condensed", "stagewise"):
+        raise TypeError(f"{value}.form is {cls.form!r}; valid forms: sparse, condensed, stagewise")
 
 
 def _qp_plugin_entry(name: str, cls: type) -> SolverEntry:

@@ -22,6 +22,13 @@ the states are eliminated through ``dX = Gamma dU + e`` (``e_0 = dx_0``, ``e_{k+
 
 with ``Qb, Rb, Sb`` the block-diagonal stage matrices. Joint bounds become dense rows of
 ``Gamma``; input bounds stay simple bounds.
+
+**Stage-wise** (:class:`StagewiseTranscription`): no transcription at all -- the backend takes
+the :class:`~wbmpc.control.LQProblem` itself (stage matrices ``A_k, B_k, c_k, Q_k, S_k, R_k,
+q_k, r_k`` and the bounds), as OCP-structured solvers such as HPIPM do. Its solution and
+multipliers are reported in the sparse form's variables and conventions, so diagnostics
+(:meth:`StagewiseTranscription.primal_residual`, :meth:`StagewiseTranscription.duality_gap`)
+mean the same for every form.
 """
 
 from __future__ import annotations
@@ -34,7 +41,8 @@ import scipy.sparse as spa
 from ...control.lq_problem import LQProblem
 from ...errors import NoSolutionError
 
-__all__ = ["QPData", "SparseTranscription", "CondensedTranscription", "validate_qp"]
+__all__ = ["QPData", "SparseTranscription", "CondensedTranscription", "StagewiseTranscription",
+           "validate_qp", "validate_lq"]
 
 
 @dataclass
@@ -309,3 +317,108 @@ class CondensedTranscription:
     def unpack(self, dU_flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         dX = np.einsum("kij,j->ki", self.Gamma, dU_flat) + self.e
         return dX, dU_flat.reshape(self.N, self.nu).copy()
+
+
+def validate_lq(lq: LQProblem) -> None:
+    """:func:`validate_qp` for the stage-wise form: every array of the LQ finite (bounds may be
+    infinite but not NaN) and every lower bound below its upper bound.
+
+    Raises:
+        NoSolutionError: status ``qp_invalid``, naming the offending part.
+    """
+    for name in ("A", "B", "c", "Q", "q", "R", "r", "S", "dx0"):
+        # a NaN or infinity anywhere makes the sum non-finite (a cheap first test; the full one
+        # only then, so that a finite sum overflowing does not count as bad data)
+        values = getattr(lq, name)
+        if not np.isfinite(values.sum()) and not np.all(np.isfinite(values)):
+            raise NoSolutionError(f"invalid QP: LQ field {name} is not finite", "qp_invalid")
+    for lower, upper in (("du_lower", "du_upper"), ("dq_lower", "dq_upper")):
+        lo, up = getattr(lq, lower), getattr(lq, upper)
+        if lo is None:
+            continue
+        if np.isnan(lo.sum() - up.sum()) and (np.any(np.isnan(lo)) or np.any(np.isnan(up))):
+            raise NoSolutionError(f"invalid QP: {lower} or {upper} contains NaN", "qp_invalid")
+        if np.any(lo > up):
+            k, i = np.unravel_index(int(np.argmax(lo > up)), lo.shape)
+            raise NoSolutionError(f"invalid QP: {lower} > {upper} at stage {k}, entry {i} "
+                                  f"({lo[k, i]:.6g} > {up[k, i]:.6g})", "qp_invalid")
+
+
+def _bound_terms(lower: np.ndarray, upper: np.ndarray, z_box: np.ndarray) -> float:
+    """``lb^T z_box^- + ub^T z_box^+`` over the finite bounds."""
+    lower = np.where(np.isfinite(lower), lower, 0.0)
+    upper = np.where(np.isfinite(upper), upper, 0.0)
+    return float(np.sum(lower * np.minimum(z_box, 0.0)) + np.sum(upper * np.maximum(z_box, 0.0)))
+
+
+class StagewiseTranscription:
+    """The LQ as it is, for backends that take the stage structure (see the module docstring).
+
+    Solutions ``z`` are in the sparse form's order ``(dx_0, du_0, ..., dx_N)``, multipliers in
+    its convention (qpsolvers': ``P z + q + A^T y + z_box = 0``, ``y`` of the rows
+    ``dx_0 = x0 (-) X_0`` and ``dx_{k+1} - A_k dx_k - B_k du_k = c_k``, ``z_box`` of the hard
+    bounds, negative at a lower one).
+    """
+
+    form = "stagewise"
+
+    def __init__(self, N: int, nx: int, nu: int, hard_inputs: bool = False,
+                 n_bounded_joints: int = 0):
+        self.N, self.nx, self.nu = N, nx, nu
+        self.n = N * (nx + nu) + nx
+        self.hard_inputs = hard_inputs
+        self.n_bounded_joints = n_bounded_joints
+        self.lq: LQProblem | None = None
+
+    def update(self, lq: LQProblem) -> LQProblem:
+        """Validate ``lq`` (:func:`validate_lq`) and return it: nothing is copied."""
+        validate_lq(lq)
+        self.lq = lq
+        return lq
+
+    def unpack(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Steps dX (N+1, nx) and dU (N, nu) of a solution z (sparse order)."""
+        ns = self.nx + self.nu
+        body = z[:self.N * ns].reshape(self.N, ns)
+        dX = np.vstack((body[:, :self.nx], z[self.N * ns:][None, :]))
+        return dX, body[:, self.nx:].copy()
+
+    def primal_residual(self, z: np.ndarray) -> float:
+        """``max |A z - b|_inf`` and the bound excess of z, the sparse form's
+        :func:`~wbmpc.solvers.qp.backends.primal_residual`, from the stage data."""
+        lq, (dX, dU) = self.lq, self.unpack(z)
+        defects = dX[1:] - np.einsum("kij,kj->ki", lq.A, dX[:-1]) \
+            - np.einsum("kij,kj->ki", lq.B, dU) - lq.c
+        parts = [float(np.abs(dX[0] - lq.dx0).max()), float(np.abs(defects).max(initial=0.0))]
+        if self.hard_inputs:
+            parts += [float((lq.du_lower - dU).max()), float((dU - lq.du_upper).max())]
+        nb = self.n_bounded_joints
+        if nb:
+            dq = dX[1:, self.nx - nb:]
+            parts += [float((lq.dq_lower[1:] - dq).max()), float((dq - lq.dq_upper[1:]).max())]
+        return max(0.0, *parts)
+
+    def duality_gap(self, z: np.ndarray, y: np.ndarray | None, z_box: np.ndarray | None) -> float:
+        """The sparse form's :func:`~wbmpc.solvers.qp.backends.duality_gap`
+        ``|z^T P z + q^T z + b^T y + lb^T z_box^- + ub^T z_box^+|`` from the stage data
+        (``nan`` without multipliers)."""
+        if y is None or ((self.hard_inputs or self.n_bounded_joints) and z_box is None):
+            return float("nan")
+        lq, (dX, dU) = self.lq, self.unpack(z)
+        N, nx, nu = self.N, self.nx, self.nu
+        x, u = dX[:N], dU
+        zPz = float(np.einsum("ki,kij,kj->", x, lq.Q[:N], x) + np.einsum("ki,kij,kj->", u, lq.R, u)
+                    + 2.0 * np.einsum("ki,kij,kj->", u, lq.S, x) + dX[N] @ lq.Q[N] @ dX[N])
+        gap = zPz + float(np.einsum("ki,ki->", dX, lq.q) + np.einsum("ki,ki->", u, lq.r))
+        gap += float(lq.dx0 @ y[:nx] + lq.c.ravel() @ y[nx:])
+        if z_box is not None:
+            ns = nx + nu
+            body = z_box[:N * ns].reshape(N, ns)
+            if self.hard_inputs:
+                zu = body[:, nx:]
+                gap += _bound_terms(lq.du_lower, lq.du_upper, zu)
+            nb = self.n_bounded_joints
+            if nb:
+                zq = np.vstack((body[1:, nx - nb:nx], z_box[N * ns + nx - nb:][None, :]))
+                gap += _bound_terms(lq.dq_lower[1:], lq.dq_upper[1:], zq)
+        return abs(gap)

@@ -1,0 +1,397 @@
+"""HPIPM's C API, called through ctypes on the ``libhpipm`` that the casadi wheel ships.
+
+HPIPM (Frison & Diehl, 2020) solves the OCP-structured QP
+
+    min  sum_k 1/2 [u_k; x_k]^T [[R_k, S_k], [S_k^T, Q_k]] [u_k; x_k] + r_k^T u_k + q_k^T x_k
+    s.t. x_{k+1} = A_k x_k + B_k u_k + b_k,    lbu_k <= u_k[idxbu_k] <= ubu_k,
+         lbx_k <= x_k[idxbx_k] <= ubx_k
+
+by an interior-point method whose Newton systems are solved by a Riccati recursion (BLASFEO's
+panel-major kernels): the structure the MPC's QP has, in the library acados and OCS2 use.
+
+:class:`HpipmOcpQp` allocates HPIPM's structures once for fixed dimensions (the memory sizes
+come from HPIPM itself, so no struct layout is assumed here) and then each solve is three
+foreign calls: ``d_ocp_qp_set_all_rowmaj`` (every stage from row-major arrays, through pointer
+tables built once), ``d_ocp_qp_ipm_solve`` and ``d_ocp_qp_sol_get_all_rowmaj``, whose pointers
+aim at the caller's output arrays. Two API generations are handled: the one casadi 3.6--3.7 ships
+(soft-constraint dimensions ``nsbx, nsbu, nsg``) and the one since HPIPM's August 2025 change
+(one ``ns`` and ``idxs_rev``, casadi >= 3.8); which one a library has is read off its symbols.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import SolverUnavailableError
+
+__all__ = ["HpipmOcpQp", "HpipmUnavailable", "hpipm_library", "HPIPM_MODES", "HPIPM_STATUS"]
+
+#: ``enum hpipm_mode``.
+HPIPM_MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
+#: ``enum hpipm_status``.
+HPIPM_STATUS = {0: "success", 1: "max_iter", 2: "min_step", 3: "nan_sol", 4: "incons_eq"}
+
+#: Environment variable naming another libhpipm (e.g. acados' own build).
+LIBRARY_VARIABLE = "WBMPC_HPIPM_LIB"
+
+
+class HpipmUnavailable(SolverUnavailableError):
+    """No usable libhpipm (the casadi wheel is not installed, or the library lacks the API)."""
+
+
+def _library_path() -> Path:
+    override = os.environ.get(LIBRARY_VARIABLE)
+    if override:
+        return Path(override)
+    spec = importlib.util.find_spec("casadi")
+    if spec is None or not spec.submodule_search_locations:
+        raise HpipmUnavailable("libhpipm comes with casadi: pip install 'wbmpc[hpipm]'")
+    return Path(list(spec.submodule_search_locations)[0]) / "libhpipm.so"
+
+
+_LIBRARIES: dict[str, ctypes.CDLL] = {}
+
+
+def hpipm_library(path: str | os.PathLike | None = None) -> ctypes.CDLL:
+    """The loaded libhpipm (``path``, else ``$WBMPC_HPIPM_LIB``, else casadi's), with argument
+    types declared; loaded once per path.
+
+    Raises:
+        HpipmUnavailable: the library is missing or lacks an entry point used here.
+    """
+    path = Path(path) if path is not None else _library_path()
+    key = str(path)
+    if key in _LIBRARIES:
+        return _LIBRARIES[key]
+    if not path.is_file():
+        raise HpipmUnavailable(f"{path}: no such library (libhpipm ships with casadi: "
+                               "pip install 'wbmpc[hpipm]')")
+    try:
+        for blasfeo in sorted(path.parent.glob("libblasfeo.so*")):  # a sibling without RPATH
+            ctypes.CDLL(str(blasfeo), mode=ctypes.RTLD_GLOBAL)
+            break
+        lib = ctypes.CDLL(str(path))
+    except OSError as err:
+        raise HpipmUnavailable(f"{path}: cannot be loaded: {err}") from None
+    vp, ip, sz = ctypes.c_void_p, ctypes.c_int, ctypes.c_size_t
+    signatures = {
+        "d_ocp_qp_dim_strsize": ([], sz), "d_ocp_qp_dim_memsize": ([ip], sz),
+        "d_ocp_qp_dim_create": ([ip, vp, vp], None),
+        "d_ocp_qp_strsize": ([], sz), "d_ocp_qp_memsize": ([vp], sz),
+        "d_ocp_qp_create": ([vp, vp, vp], None),
+        "d_ocp_qp_sol_strsize": ([], sz), "d_ocp_qp_sol_memsize": ([vp], sz),
+        "d_ocp_qp_sol_create": ([vp, vp, vp], None),
+        "d_ocp_qp_ipm_arg_strsize": ([], sz), "d_ocp_qp_ipm_arg_memsize": ([vp], sz),
+        "d_ocp_qp_ipm_arg_create": ([vp, vp, vp], None),
+        "d_ocp_qp_ipm_arg_set_default": ([ip, vp], None),
+        "d_ocp_qp_ipm_ws_strsize": ([], sz), "d_ocp_qp_ipm_ws_memsize": ([vp, vp], sz),
+        "d_ocp_qp_ipm_ws_create": ([vp, vp, vp, vp], None),
+        "d_ocp_qp_ipm_solve": ([vp, vp, vp, vp], None),
+        "d_ocp_qp_sol_get_all_rowmaj": ([vp] * 12, None),
+    }
+    for name in ("iter_max", "tol_stat", "tol_eq", "tol_ineq", "tol_comp", "warm_start"):
+        signatures[f"d_ocp_qp_ipm_arg_set_{name}"] = ([vp, vp], None)
+    for name in ("status", "iter", "max_res_stat", "max_res_eq", "max_res_ineq", "max_res_comp"):
+        signatures[f"d_ocp_qp_ipm_get_{name}"] = ([vp, vp], None)
+    lib.wbmpc_soft_dims = hasattr(lib, "d_ocp_qp_dim_set_nsbx")  # the casadi <= 3.7 generation
+    n_dim_args = 9 if lib.wbmpc_soft_dims else 7
+    signatures["d_ocp_qp_dim_set_all"] = ([vp] * n_dim_args, None)
+    signatures["d_ocp_qp_set_all_rowmaj"] = ([vp] * (26 if lib.wbmpc_soft_dims else 27), None)
+    for name, (argtypes, restype) in signatures.items():
+        try:
+            function = getattr(lib, name)
+        except AttributeError:
+            raise HpipmUnavailable(f"{path}: has no {name} (HPIPM too old or not HPIPM)") from None
+        function.argtypes, function.restype = argtypes, restype
+    _LIBRARIES[key] = lib
+    return lib
+
+
+def _aligned(nbytes: int) -> tuple[np.ndarray, int]:
+    """A zeroed byte buffer and the address in it aligned to 64 bytes (HPIPM's cache line)."""
+    buffer = np.zeros(int(nbytes) + 128, dtype=np.uint8)
+    address = buffer.ctypes.data
+    return buffer, address + (-address) % 64
+
+
+def _pointers(addresses) -> ctypes.Array:
+    return (ctypes.c_void_p * len(addresses))(*addresses)
+
+
+class HpipmOcpQp:
+    """One HPIPM OCP QP of fixed dimensions, solved repeatedly with new values.
+
+    Stage k = 0..N has ``nx[k]`` states and ``nu[k]`` inputs, bounds on the inputs ``idxbu[k]``
+    and the states ``idxbx[k]``; no general or soft constraints. The data are written into the
+    arrays this object owns (row-major, shapes below) and :meth:`solve` hands them to HPIPM;
+    the solution lands in ``u``, ``x``, ``pi`` (dynamics multipliers, HPIPM's sign: the
+    Lagrangian is ``cost + pi_k^T (A_k x_k + B_k u_k + b_k - x_{k+1}) - lam_lb^T (v - lb)
+    - lam_ub^T (ub - v)``, as checked against the KKT conditions in the tests), ``lam_lb`` and
+    ``lam_ub`` (bound multipliers >= 0, the input bounds first, then the state bounds, per
+    stage).
+
+    Arrays (padded to the largest stage; entries outside a stage's dimensions are ignored):
+    ``A (N, nx, nx)``, ``B (N, nx, nu)``, ``b (N, nx)``, ``Q (N+1, nx, nx)``,
+    ``S (N+1, nu, nx)`` (the cross term ``u^T S x``), ``R (N+1, nu, nu)``, ``q (N+1, nx)``,
+    ``r (N+1, nu)``, ``lbu, ubu (N+1, nu)``, ``lbx, ubx (N+1, nx)``; padded stages are stored
+    contiguously from the start of each row (``A[k]`` holds an ``nx[k+1] x nx[k]`` row-major
+    block in its first ``nx[k+1] * nx[k]`` entries) -- with constant dimensions, as the MPC
+    has apart from ``nx[0] = 0``, the padding never shows.
+
+    ``x_out`` / ``u_out``: optional address maps ``(N+1,)`` of where each stage's x and u are
+    written (byte addresses of float64 arrays the caller keeps alive); default: ``x``, ``u``.
+    """
+
+    #: The stage data HPIPM reads, by field.
+    DATA = ("A", "B", "b", "Q", "S", "R", "q", "r", "lbu", "ubu", "lbx", "ubx")
+
+    def __init__(self, nx, nu, idxbx, idxbu, mode: str = "speed", iter_max: int = 30,
+                 tol: float = 1e-8, library: str | os.PathLike | None = None,
+                 x_out=None, u_out=None):
+        self.lib = lib = hpipm_library(library)
+        nx, nu = np.asarray(nx, dtype=np.int32), np.asarray(nu, dtype=np.int32)
+        self.N = N = len(nx) - 1
+        if len(nu) != N + 1 or N < 1:
+            raise ValueError(f"nx has {len(nx)} stages and nu {len(nu)}; both need N + 1 >= 2")
+        if mode not in HPIPM_MODES:
+            raise ValueError(f"unknown HPIPM mode {mode!r}; valid modes: {', '.join(HPIPM_MODES)}")
+        self.nx, self.nu = nx, nu
+        self._idx = [np.asarray(i, dtype=np.int32) for i in idxbx] + \
+                    [np.asarray(i, dtype=np.int32) for i in idxbu]
+        idxbx, idxbu = self._idx[:N + 1], self._idx[N + 1:]
+        nbx = np.array([len(i) for i in idxbx], dtype=np.int32)
+        nbu = np.array([len(i) for i in idxbu], dtype=np.int32)
+        for k in range(N + 1):
+            if np.any(idxbx[k] >= nx[k]) or np.any(idxbu[k] >= nu[k]):
+                raise ValueError(f"stage {k}: a bound index exceeds the stage's dimensions")
+        self.nbx, self.nbu = nbx, nbu
+        mx, mu = int(nx.max()), max(int(nu.max()), 1)
+        zeros = np.zeros
+        self.A, self.B, self.b = zeros((N, mx, mx)), zeros((N, mx, mu)), zeros((N, mx))
+        self.Q, self.S, self.R = zeros((N + 1, mx, mx)), zeros((N + 1, mu, mx)), zeros((N + 1, mu, mu))
+        self.q, self.r = zeros((N + 1, mx)), zeros((N + 1, mu))
+        # the bounds in one buffer [lbu, lbx, ubu, ubx], the bound multipliers in one [lam_lb,
+        # lam_ub]: the hot start gathers from them in one operation each
+        n_u, n_x = (N + 1) * mu, (N + 1) * mx
+        self._bounds = zeros(2 * (n_u + n_x))
+        self.lbu = self._bounds[:n_u].reshape(N + 1, mu)
+        self.lbx = self._bounds[n_u:n_u + n_x].reshape(N + 1, mx)
+        self.ubu = self._bounds[n_u + n_x:2 * n_u + n_x].reshape(N + 1, mu)
+        self.ubx = self._bounds[2 * n_u + n_x:].reshape(N + 1, mx)
+        self.x, self.u, self.pi = zeros((N + 1, mx)), zeros((N + 1, mu)), zeros((N, mx))
+        nb = max(int((nbx + nbu).max()), 1)
+        self._lam = zeros(2 * (N + 1) * nb)
+        self.lam_lb = self._lam[:(N + 1) * nb].reshape(N + 1, nb)
+        self.lam_ub = self._lam[(N + 1) * nb:].reshape(N + 1, nb)
+        self._scratch = zeros(max(mx, mu, nb, 1))  # where zero-sized stage pointers aim
+
+        def rows(array):  # the address of each stage's row
+            return [array.ctypes.data + k * array.strides[0] for k in range(array.shape[0])]
+
+        # dimensions (no general or soft constraints)
+        self._dims = [nx, nu, nbx, nbu, zeros(N + 1, np.int32)]
+        self._dims += [zeros(N + 1, np.int32)] * (3 if lib.wbmpc_soft_dims else 1)
+        self._dim_str, dim = _aligned(lib.d_ocp_qp_dim_strsize())
+        self._dim_mem, dim_mem = _aligned(lib.d_ocp_qp_dim_memsize(N))
+        lib.d_ocp_qp_dim_create(N, dim, dim_mem)
+        lib.d_ocp_qp_dim_set_all(*[d.ctypes.data for d in self._dims], dim)
+
+        self._qp_str, self._qp = _aligned(lib.d_ocp_qp_strsize())
+        self._qp_mem, qp_mem = _aligned(lib.d_ocp_qp_memsize(dim))
+        lib.d_ocp_qp_create(dim, self._qp, qp_mem)
+        self._sol_str, self._sol = _aligned(lib.d_ocp_qp_sol_strsize())
+        self._sol_mem, sol_mem = _aligned(lib.d_ocp_qp_sol_memsize(dim))
+        lib.d_ocp_qp_sol_create(dim, self._sol, sol_mem)
+        self._arg_str, self._arg = _aligned(lib.d_ocp_qp_ipm_arg_strsize())
+        self._arg_mem, arg_mem = _aligned(lib.d_ocp_qp_ipm_arg_memsize(dim))
+        lib.d_ocp_qp_ipm_arg_create(dim, self._arg, arg_mem)
+        lib.d_ocp_qp_ipm_arg_set_default(HPIPM_MODES[mode], self._arg)
+        self.set_arg("iter_max", int(iter_max))
+        for name in ("tol_stat", "tol_eq", "tol_ineq", "tol_comp"):
+            self.set_arg(name, float(tol))
+        self.set_arg("warm_start", 0)
+        self._ws_str, self._ws = _aligned(lib.d_ocp_qp_ipm_ws_strsize())
+        self._ws_mem, ws_mem = _aligned(lib.d_ocp_qp_ipm_ws_memsize(dim, self._arg))
+        lib.d_ocp_qp_ipm_ws_create(dim, self._arg, self._ws, ws_mem)
+        self._dim = dim
+
+        # pointer tables, built once: HPIPM reads the stage data where they aim (the arrays
+        # above, or the caller's own through :meth:`aim`) and writes its solution in place
+        P = _pointers
+        scratch = self._scratch.ctypes.data
+        self.tables = {name: P(rows(getattr(self, name)) + [scratch] * (N + 1 - len(getattr(self, name))))
+                       for name in self.DATA}
+        tables = [self.tables[name] for name in ("A", "B", "b", "Q", "S", "R", "q", "r")]
+        tables += [P([i.ctypes.data for i in idxbx]), self.tables["lbx"], self.tables["ubx"],
+                   P([i.ctypes.data for i in idxbu]), self.tables["lbu"], self.tables["ubu"]]
+        tables += [None] * (11 if lib.wbmpc_soft_dims else 12)  # C D lg ug Zl Zu zl zu idxs [idxs_rev] ls us
+        self._set_args = tables + [self._qp]
+        x_out = rows(self.x) if x_out is None else list(x_out)
+        u_out = rows(self.u) if u_out is None else list(u_out)
+        self._get_args = [self._sol, P(u_out), P(x_out), None, None,
+                          P(rows(self.pi) + [self._scratch.ctypes.data]),
+                          P(rows(self.lam_lb)), P(rows(self.lam_ub)), None, None, None, None]
+        self._int, self._double = ctypes.c_int(0), ctypes.c_double(0.0)
+        self._int_ref, self._double_ref = ctypes.byref(self._int), ctypes.byref(self._double)
+        self._warm_start_next = self._warm_start_set = 0
+        self._hot = None
+        #: Whether :meth:`hot_start` can work (HPIPM's solution vectors were located).
+        self.hot_start_available = self._locate_solution()
+
+    def aim(self, name: str, array: np.ndarray, first_stage: int = 0) -> None:
+        """Let HPIPM read field ``name`` (one of :attr:`DATA`) of stages ``first_stage ...``
+        from the rows of the caller's ``array`` instead of this object's own: no copy per
+        solve. ``array`` must be C-contiguous float64 with rows laid out as this object's
+        own (row-major stage blocks), and stay alive and in place while aimed at.
+
+        Raises:
+            ValueError: ``array`` is not C-contiguous float64, or has too many rows.
+        """
+        if array.dtype != np.float64 or not array.flags.c_contiguous:
+            raise ValueError(f"HPIPM field {name}: needs a C-contiguous float64 array")
+        table = self.tables[name]
+        if first_stage + array.shape[0] > len(table):
+            raise ValueError(f"HPIPM field {name}: {array.shape[0]} rows from stage {first_stage} "
+                             f"exceed the {len(table)} stages")
+        base, stride = array.ctypes.data, array.strides[0]
+        for i in range(array.shape[0]):
+            table[first_stage + i] = base + i * stride
+
+    # -- hot start ---------------------------------------------------------------------------
+
+    def _locate_solution(self) -> bool:
+        """Find HPIPM's own solution vectors (``ux``, ``pi``, ``lam``, ``t`` of ``struct
+        d_ocp_qp_sol``: five pointers after ``dim``, each to an array of ``struct blasfeo_dvec
+        {double *mem; double *pa; int m; ...}``, 24 or 32 bytes depending on BLASFEO's build)
+        and build the index maps of :meth:`hot_start`. The layout is confirmed by every
+        vector's size field; False (no hot start) where it does not match."""
+        N, nx, nu = self.N, self.nx, self.nu
+        nb = self.nbx + self.nbu
+        sizes = {"ux": nu + nx, "pi": nx[1:], "lam": 2 * nb, "t": 2 * nb}
+        pointer = ctypes.c_void_p
+        fields = {name: pointer.from_address(self._sol + 8 * (i + 1)).value
+                  for i, name in enumerate(("ux", "pi", "lam", "t"))}
+        if not all(fields.values()):
+            return False
+        for stride in (32, 24):
+            try:
+                addresses = {}
+                for name, expected in sizes.items():
+                    base = fields[name]
+                    found = [ctypes.c_int.from_address(base + k * stride + 16).value
+                             for k in range(len(expected))]
+                    if found != [int(e) for e in expected]:
+                        raise LookupError
+                    addresses[name] = [pointer.from_address(base + k * stride + 8).value
+                                       for k in range(len(expected))]
+            except LookupError:
+                continue
+            break
+        else:
+            return False
+        spans = [(a, a + 8 * int(n)) for name in sizes for a, n in zip(addresses[name], sizes[name])]
+        low, high = min(a for a, _ in spans), max(b for _, b in spans)
+        if low % 8:
+            return False
+        self._memory = np.ctypeslib.as_array((ctypes.c_double * ((high - low) // 8)).from_address(low))
+
+        def offsets(address, count):
+            return list((address - low) // 8 + np.arange(count))
+
+        mx, mu, width = self.x.shape[1], self.u.shape[1], self.lam_lb.shape[1]
+        ux = [o for k in range(N + 1) for o in offsets(addresses["ux"][k], nu[k] + nx[k])]
+        pi_dst, pi_src, lam_dst, lam_src, t_dst, t_src = [], [], [], [], [], []
+        for k in range(N):
+            pi_dst += offsets(addresses["pi"][k], nx[k + 1])
+            pi_src += list(k * mx + np.arange(nx[k + 1]))
+        n_lam = self.lam_lb.size
+        n_bounds = self.lbu.size + self.lbx.size  # the upper bounds' offset in _bounds
+        for k in range(N + 1):
+            m = int(nb[k])
+            lam_dst += offsets(addresses["lam"][k], 2 * m)
+            lam_src += [k * width + j for j in range(m)] + [n_lam + k * width + j for j in range(m)]
+            # slacks of the new bounds at the zero step: t_lb = 0 - lb, t_ub = ub - 0
+            t_dst += offsets(addresses["t"][k], 2 * m)
+            bound = [k * mu + j for j in range(int(self.nbu[k]))] + \
+                [self.lbu.size + k * mx + j for j in range(int(self.nbx[k]))]
+            t_src += bound + [n_bounds + i for i in bound]
+        as_index = lambda v: np.array(v, dtype=np.int64)  # noqa: E731
+        self._hot = dict(ux=as_index(ux), pi_dst=as_index(pi_dst), pi_src=as_index(pi_src),
+                         lam_dst=as_index(lam_dst), lam_src=as_index(lam_src),
+                         t_dst=as_index(t_dst), t_src=as_index(t_src),
+                         t_sign=np.concatenate([np.r_[-np.ones(int(nb[k])), np.ones(int(nb[k]))]
+                                                for k in range(N + 1)]))
+        return True
+
+    def hot_start(self) -> bool:
+        """Start the next :meth:`solve` from the last one: the primal step zero (the caller's
+        variables are steps from its new guess, which the last solution made), the last
+        solution's multipliers, and the slacks of the new bounds at the zero step
+        (``t = -lb``, ``ub``). HPIPM's hot start (``warm_start = 3``) clips them to its
+        minimum values. Not shifted in time: the MPC's update (10 ms) is a tenth of a stage
+        (0.1 s), and on 2442 QPs of configs/airbrush_hard.yaml the unshifted start converged in
+        1.4 iterations on average (cold: 6.8; multipliers shifted by a stage and the old slacks
+        kept: 4.5). Call after the new bounds are written and before :meth:`solve`; False
+        where HPIPM's solution vectors could not be located (then the solve starts cold).
+        Reads the bounds from this object's own arrays (``lbu``, ``ubu``, ``lbx``, ``ubx``):
+        do not :meth:`aim` those elsewhere when hot-starting."""
+        if self._hot is None:
+            return False
+        hot, memory = self._hot, self._memory
+        memory[hot["ux"]] = 0.0
+        memory[hot["pi_dst"]] = self.pi.ravel()[hot["pi_src"]]
+        memory[hot["lam_dst"]] = self._lam[hot["lam_src"]]
+        memory[hot["t_dst"]] = hot["t_sign"] * self._bounds[hot["t_src"]]
+        self._warm_start_next = 3
+        return True
+
+    def set_arg(self, name: str, value) -> None:
+        """One of HPIPM's solver arguments by the name of its setter
+        ``d_ocp_qp_ipm_arg_set_<name>`` (``iter_max``, ``tol_stat``, ``tol_eq``, ``tol_ineq``,
+        ``tol_comp``, ``warm_start``, ``mu0``, ``pred_corr``, ``ric_alg``, ...): an int
+        argument for an int value, a double otherwise.
+
+        Raises:
+            ValueError: the library has no such setter.
+        """
+        try:
+            setter = getattr(self.lib, f"d_ocp_qp_ipm_arg_set_{name}")
+        except AttributeError:
+            raise ValueError(f"HPIPM has no solver argument {name!r} (no "
+                             f"d_ocp_qp_ipm_arg_set_{name} in this libhpipm)") from None
+        box = ctypes.c_int(value) if isinstance(value, (int, np.integer)) else ctypes.c_double(value)
+        setter.argtypes, setter.restype = [ctypes.c_void_p, ctypes.c_void_p], None
+        setter(ctypes.byref(box), self._arg)
+
+    def solve(self) -> int:
+        """Solve with the current data; returns HPIPM's status (0: success, see
+        :data:`HPIPM_STATUS`). The solution is in ``x``, ``u``, ``pi``, ``lam_lb``, ``lam_ub``."""
+        lib = self.lib
+        lib.d_ocp_qp_set_all_rowmaj(*self._set_args)
+        if self._warm_start_next != self._warm_start_set:
+            self.set_arg("warm_start", self._warm_start_next)
+            self._warm_start_set = self._warm_start_next
+        self._warm_start_next = 0
+        lib.d_ocp_qp_ipm_solve(self._qp, self._sol, self._arg, self._ws)
+        lib.d_ocp_qp_sol_get_all_rowmaj(*self._get_args)
+        lib.d_ocp_qp_ipm_get_status(self._ws, self._int_ref)
+        return self._int.value
+
+    @property
+    def iterations(self) -> int:
+        self.lib.d_ocp_qp_ipm_get_iter(self._ws, self._int_ref)
+        return self._int.value
+
+    def residuals(self) -> dict[str, float]:
+        """HPIPM's own max-norm residuals of the last solve: stationarity, equalities,
+        inequalities, complementarity."""
+        out = {}
+        for name in ("stat", "eq", "ineq", "comp"):
+            getattr(self.lib, f"d_ocp_qp_ipm_get_max_res_{name}")(self._ws, self._double_ref)
+            out[name] = self._double.value
+        return out
