@@ -514,3 +514,23 @@ def test_stagewise_validation_names_the_field():
         with pytest.raises(NoSolutionError, match=message) as info:
             validate_lq(LQProblem(**data))
         assert info.value.status == "qp_invalid"
+
+
+@pytest.mark.skipif(not _usable("hpipm"), reason="needs casadi's libhpipm (wbmpc[hpipm])")
+def test_hpipm_hot_start_keeps_the_closed_loop_and_saves_iterations():
+    """The hard-limit stroke with HPIPM hot-started from the last QP's multipliers and with
+    every QP started cold: the same closed loop (both solve to 1e-9), every QP solved, and
+    the hot start needs fewer iterations per QP (on average: where no bound binds, one cold
+    iteration already does)."""
+    config = ExperimentConfig.model_validate(HARD_STROKE)
+    results = {}
+    for hot in (True, False):
+        cfg = config.model_copy(update={"mpc": config.mpc.model_copy(update={
+            "qp": config.mpc.qp.model_copy(update={"options": {"hot_start": hot}})})})
+        results[hot] = run_trial(cfg, cfg.trajectories[0], "hpipm", sim="kinematic")
+    hot, cold = results[True], results[False]
+    for result in (hot, cold):
+        assert result.status == "ok" and result.qp_failures == 0
+    np.testing.assert_allclose(hot.position_errors, cold.position_errors, atol=1e-6)
+    iterations = {key: r.qp_stats[:, 1].mean() for key, r in results.items()}
+    assert iterations[True] < 0.8 * iterations[False], iterations

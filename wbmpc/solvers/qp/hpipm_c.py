@@ -242,6 +242,10 @@ class HpipmOcpQp:
         self._hot = None
         #: Whether :meth:`hot_start` can work (HPIPM's solution vectors were located).
         self.hot_start_available = self._locate_solution()
+        #: HPIPM's ``warm_start`` for a hot start: 3 (keep the start as given, clipped to
+        #: ``lam0_min`` / ``t0_min``) since HPIPM's February 2025 versions (casadi >= 3.8),
+        #: else 2 (primal and dual start, multipliers and slacks clipped to 0.1).
+        self.hot_start_level = 3 if hasattr(lib, "d_ocp_qp_ipm_arg_set_lam0_min") else 2
 
     def aim(self, name: str, array: np.ndarray, first_stage: int = 0) -> None:
         """Let HPIPM read field ``name`` (one of :attr:`DATA`) of stages ``first_stage ...``
@@ -333,7 +337,7 @@ class HpipmOcpQp:
         variables are steps from its new guess, which the last solution made), the last
         solution's multipliers, and the slacks of the new bounds at the zero step
         (``t = -lb``, ``ub``). HPIPM's hot start (``warm_start = 3``) clips them to its
-        minimum values. Not shifted in time: the MPC's update (10 ms) is a tenth of a stage
+        minimum values (older HPIPM: ``warm_start = 2``, see :attr:`hot_start_level`). Not shifted in time: the MPC's update (10 ms) is a tenth of a stage
         (0.1 s), and on 2442 QPs of configs/airbrush_hard.yaml the unshifted start converged in
         1.4 iterations on average (cold: 6.8; multipliers shifted by a stage and the old slacks
         kept: 4.5). Call after the new bounds are written and before :meth:`solve`; False
@@ -347,7 +351,7 @@ class HpipmOcpQp:
         memory[hot["pi_dst"]] = self.pi.ravel()[hot["pi_src"]]
         memory[hot["lam_dst"]] = self._lam[hot["lam_src"]]
         memory[hot["t_dst"]] = hot["t_sign"] * self._bounds[hot["t_src"]]
-        self._warm_start_next = 3
+        self._warm_start_next = self.hot_start_level
         return True
 
     def set_arg(self, name: str, value) -> None:
