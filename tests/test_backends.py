@@ -316,7 +316,7 @@ def test_compare_writes_one_row_per_solver(tmp_path):
 
 
 # ----------------------------------------------------------------------------- active-set gains
-@pytest.mark.parametrize("backend", ["clarabel", "piqp-native"])
+@pytest.mark.parametrize("backend", ["clarabel", "piqp-native", "hpipm"])
 def test_active_set_gains_are_the_qp_solutions_sensitivity(mabi, backend):
     """With hard bounds active, the policy's gains are the derivative of the QP's solution
     with respect to the initial state: central finite differences of the QP solution in each
@@ -348,6 +348,30 @@ def test_active_set_gains_are_the_qp_solutions_sensitivity(mabi, backend):
     np.testing.assert_allclose(dX_dx[0], np.eye(ocp.nx), atol=1e-6)
     # the unconstrained gains predict a different response
     assert np.abs(np.einsum("kij,kjl->kil", unconstrained, dX_dx[:-1]) - dU_dx).max() > 1e-2
+
+
+def test_compiled_active_set_gains_equal_the_reference(mabi):
+    """The compiled active-set gains (separable rows: per-column pseudo-inverse and a
+    principal submatrix of Quu; otherwise SVD) against the numpy reference (SVD at every
+    stage) on the hard-limit LQ at clarabel's active set, and on the same LQ with the joint
+    rows of B made dense, which takes the kernel's SVD path."""
+    from wbmpc.solvers.active_set import active_bounds, active_set_gains
+
+    ocp, lq = _hard_lq(mabi)
+    solution = make_solver("clarabel", ocp, SolverSettings())._solve_lq(lq.copy())
+    inputs, joints = active_bounds(lq, solution.dX, solution.dU, 6)
+    assert inputs.sum() >= 3 and joints.sum() >= 1
+    joints[4, :2] = True  # two joints held together with an input bound at one stage
+    inputs[4, 6] = True
+    for label, problem in (("separable", lq), ("dense rows", lq.copy())):
+        if label == "dense rows":
+            problem.B[:, -6:, :] += 0.01 * np.arange(1, 9)  # every joint row drives every input
+        riccati = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu)
+        riccati.backward(problem)
+        fast = active_set_gains(problem, riccati.P, riccati.K, inputs, joints, compiled=True)
+        reference = active_set_gains(problem, riccati.P, riccati.K, inputs, joints, compiled=False)
+        np.testing.assert_allclose(fast, reference, atol=1e-9 * np.abs(reference).max(), err_msg=label)
+        assert np.abs(fast - riccati.K).max() > 1e-2, label
 
 
 # ----------------------------------------------------------------------- QP backend plugins
@@ -402,11 +426,16 @@ def test_the_example_qp_plugin_installs_lists_and_runs_in_compare(tmp_path):
 def test_hard_limit_trials_keep_their_bounds_and_report_the_qp(tmp_path):
     """The hard-limit stroke in the kinematic plant with two kinds of backend (interior
     point, HPIPM): inputs within their bounds (the policy clips), joints within 1e-4 rad of
-    theirs, and per backend the figures that tell backends apart."""
+    theirs, and per backend the figures that tell backends apart. The config's own
+    `solvers:` names one that cannot take hard limits: --solvers replaces it, so compare does
+    not refuse the config for it (evaluate would)."""
     import pandas as pd
     import yaml
     cfg = tmp_path / "stroke.yaml"
-    cfg.write_text(yaml.safe_dump(HARD_STROKE))
+    cfg.write_text(yaml.safe_dump({**HARD_STROKE, "solvers": ["riccati"]}))
+    refused = CliRunner().invoke(main, ["evaluate", str(cfg), "--sim", "kinematic",
+                                        "--out", str(tmp_path / "refused")])
+    assert refused.exit_code == 2 and "cannot enforce hard limits" in refused.output
     result = CliRunner().invoke(main, ["compare", str(cfg), "--solvers", "piqp-multistage,hpipm",
                                        "--sim", "kinematic", "--out", str(tmp_path), "--no-plots"])
     assert result.exit_code == 0, result.output
@@ -474,6 +503,22 @@ def test_hpipm_c_api_multipliers_solve_the_sparse_qps_kkt_system(mabi):
     assert diag.primal_residual == pytest.approx(primal_residual(qp, result.x), abs=1e-12)
     assert diag.duality_gap == pytest.approx(duality_gap(qp, result), abs=1e-9)
     assert diag.duality_gap < 1e-6
+    # the compiled checks and diagnostics against their numpy reference
+    from wbmpc.solvers.qp.transcription import StagewiseTranscription
+    reference = StagewiseTranscription(ocp.horizon_steps, ocp.nx, ocp.nu, True, 6, compiled=False)
+    reference.update(lq)
+    assert solver.transcription.compiled
+    assert diag.primal_residual == pytest.approx(reference.primal_residual(result.x), rel=1e-9, abs=1e-15)
+    # (the gap is a sum of O(100) terms cancelling to ~1e-12: equal to the sums' rounding)
+    assert diag.duality_gap == pytest.approx(reference.duality_gap(result.x, result.y, result.z_box),
+                                             abs=1e-10)
+    # the compiled active set and bound violation against the reference
+    from wbmpc.solvers.active_set import active_bounds
+    inputs, joints = active_bounds(lq, solution.dX, solution.dU, 6)
+    assert (diag.active_inputs, diag.active_joints) == (inputs.sum(), joints.sum())
+    np.testing.assert_array_equal(solver._active_inputs, inputs)
+    np.testing.assert_array_equal(solver._active_joints, joints)
+    assert diag.bound_violation == solver._bound_violation(lq, solution.dX, solution.dU)
     # the same solution as HPIPM through CasADi (same engine, different interface)
     other = make_solver("hpipm-casadi", ocp, SolverSettings())._solve_lq(lq)
     np.testing.assert_allclose(solution.dU, other.dU, atol=1e-6)
@@ -511,9 +556,11 @@ def test_stagewise_validation_names_the_field():
     upper[2, 0] = -2.0
     for message, data in {"LQ field A is not finite": dict(good, A=A),
                           r"du_lower > du_upper at stage 2, entry 0": dict(good, du_upper=upper)}.items():
-        with pytest.raises(NoSolutionError, match=message) as info:
-            validate_lq(LQProblem(**data))
-        assert info.value.status == "qp_invalid"
+        for compiled in (False, True):
+            with pytest.raises(NoSolutionError, match=message) as info:
+                validate_lq(LQProblem(**data), compiled=compiled)
+            assert info.value.status == "qp_invalid"
+    validate_lq(LQProblem(**dict(good, du_upper=np.full((N, nu), np.inf))), compiled=True)
 
 
 @pytest.mark.skipif(not _usable("hpipm"), reason="needs casadi's libhpipm (wbmpc[hpipm])")

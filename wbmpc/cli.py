@@ -51,13 +51,14 @@ def _fail_input(messages: list[str] | str) -> None:
 
 def _load_all(paths, solvers=None, check_models=True, sim=None):
     """Load and validate every config (``sim``: the --sim override of the plant); exit 2
-    listing every problem of every file."""
+    listing every problem of every file. ``solvers``: the solvers that will run (None: the
+    configs' own ``solvers:``; empty: none checked here)."""
     loaded, problems = [], []
     for path in paths:
         try:
             cf = load_config_file(path)
             if check_models:
-                validate_config_file(cf, list(solvers) if solvers else None, sim=sim)
+                validate_config_file(cf, None if solvers is None else list(solvers), sim=sim)
             loaded.append(cf)
         except ConfigError as err:
             problems += [f"{loc}: {msg}" if loc else msg for loc, msg in err.issues]
@@ -265,7 +266,7 @@ def evaluate(configs, solvers, sim, out_dir, workers, resume, executor, schedule
     finished trials are kept, --resume completes the run).
     """
     prov = provenance()  # before any output is written (the output folder may be tracked by git)
-    loaded = _load_all(_default_paths(configs), solvers, sim=sim)
+    loaded = _load_all(_default_paths(configs), solvers or None, sim=sim)
     base = _read_baseline(baseline)
     if gui and "mujoco" in {sim or cf.config.simulation.engine for cf in loaded}:
         _fail_input("--gui opens PyBullet's window; the MuJoCo plant has none (run without "
@@ -498,7 +499,9 @@ def compare(configs, solver_list, sim, out_dir, workers, resume, executor, sched
     codes as for evaluate (3 also when a named solver is not usable here).
     """
     prov = provenance()
-    loaded = _load_all(_default_paths(configs), sim=sim)
+    # the configs' own `solvers:` are not what runs here: --solvers replaces them (and an
+    # unusable name there becomes a row of its own, see run_compare)
+    loaded = _load_all(_default_paths(configs), solvers=(), sim=sim)
     pairs = [(str(cf.path), cf.config) for cf in loaded]
     names = _solver_names(solver_list, any(c.limits.any_hard for _, c in pairs))
     try:

@@ -32,8 +32,9 @@ import numpy as np
 
 from ..control.lq_problem import LQProblem
 from ..jit import kernel
+from .riccati import _cholesky_solve
 
-__all__ = ["active_bounds", "active_set_gains", "active_set_gains_kernel"]
+__all__ = ["active_bounds", "active_bounds_kernel", "active_set_gains", "active_set_gains_kernel"]
 
 #: A bound is active when the solution lies within this of it [input / tangent units]; the QP
 #: backends solve to 1e-9 (first-order ones to about their tolerance).
@@ -54,6 +55,32 @@ def active_bounds(lq: LQProblem, dX: np.ndarray, dU: np.ndarray, n_bounded_joint
         dq = dX[1:, dX.shape[1] - n_bounded_joints:]
         joints = (np.abs(dq - lq.dq_upper[1:]) <= tolerance) | (np.abs(dq - lq.dq_lower[1:]) <= tolerance)
     return inputs, joints
+
+
+@kernel
+def active_bounds_kernel(dX, dU, du_lower, du_upper, dq_lower, dq_upper, tolerance,
+                         inputs, joints):
+    """:func:`active_bounds` into ``inputs`` (N, nu) and ``joints`` (N, nb) in one pass, and the
+    largest excess of the steps over their bounds (>= 0, ``QPSQPSolver``'s bound violation).
+    Empty bound arrays: no such bounds."""
+    N, nu = dU.shape
+    nx = dX.shape[1]
+    nb = joints.shape[1]
+    excess = 0.0
+    has_inputs = du_lower.shape[0] > 0
+    for k in range(N):
+        for i in range(nu):
+            active = False
+            if has_inputs:
+                u, lo, up = dU[k, i], du_lower[k, i], du_upper[k, i]
+                active = abs(u - up) <= tolerance or abs(u - lo) <= tolerance
+                excess = max(excess, u - up, lo - u)
+            inputs[k, i] = active
+        for j in range(nb):
+            q, lo, up = dX[k + 1, nx - nb + j], dq_lower[k + 1, j], dq_upper[k + 1, j]
+            joints[k, j] = abs(q - up) <= tolerance or abs(q - lo) <= tolerance
+            excess = max(excess, q - up, lo - q)
+    return excess
 
 
 def active_set_gains(lq: LQProblem, P: np.ndarray, K: np.ndarray, active_inputs: np.ndarray,
@@ -112,27 +139,125 @@ def active_set_gains(lq: LQProblem, P: np.ndarray, K: np.ndarray, active_inputs:
 @kernel
 def active_set_gains_kernel(A, B, Q, R, S, P_next, active_inputs, active_joints, last, rcond, gains):
     """:func:`active_set_gains` from stage ``last`` down to 0 into ``gains`` (N, nu, nx), with
-    ``P_next`` the value Hessian of stage last + 1 (one SVD of E per stage gives its rank, its
-    pseudo-inverse and its null space)."""
+    ``P_next`` the value Hessian of stage last + 1.
+
+    Products by loops into work arrays allocated once (as in the Riccati kernel). Where every
+    active row has one nonzero -- an input bound ``e_i``, or a joint bound whose row of B_k
+    drives a single input, as the whole-body models' ``B = [[B_b, 0], [0, diag]]`` do -- E is
+    separable by columns: its pseudo-inverse is per column (``K_0[i] = -sum_r a_r D_r /
+    sum_r a_r^2`` over the rows ``a_r e_i``), its null space the unit vectors of the other
+    inputs, and the reduced system a principal submatrix of Quu (Cholesky). Otherwise one SVD
+    of E gives its rank, pseudo-inverse and null space. Columns whose singular value is below
+    ``rcond`` times the largest count as free in both paths.
+    """
     nx, nu = A.shape[1], B.shape[2]
     nb = active_joints.shape[1]
     value = P_next.copy()
+    PA = np.empty((nx, nx))
+    PB = np.empty((nx, nu))
+    Quu = np.empty((nu, nu))
+    Qux = np.empty((nu, nx))
+    Qxx = np.empty((nx, nx))
+    Kk = np.empty((nu, nx))
+    W = np.empty((nu, nx))
+    L = np.empty((nu, nu))
+    weight = np.empty(nu)  # sum of a_r^2 per input column
+    column = np.empty(nb, dtype=np.int64)
+    free = np.empty(nu, dtype=np.int64)
     for k in range(last, -1, -1):
-        Ak = np.ascontiguousarray(A[k])
-        Bk = np.ascontiguousarray(B[k])
-        PA = value @ Ak
-        PB = value @ Bk
-        BT = np.ascontiguousarray(Bk.T)
-        Quu = R[k] + BT @ PB
-        Qux = S[k] + BT @ PA
-        Qxx = Q[k] + np.ascontiguousarray(Ak.T) @ PA
+        Ak, Bk = A[k], B[k]
+        for i in range(nx):
+            for j in range(nx):
+                PA[i, j] = 0.0
+            for j in range(nu):
+                PB[i, j] = 0.0
+            for l in range(nx):
+                a = value[i, l]
+                for j in range(nx):
+                    PA[i, j] += a * Ak[l, j]
+                for j in range(nu):
+                    PB[i, j] += a * Bk[l, j]
+        for i in range(nu):
+            for j in range(nu):
+                Quu[i, j] = R[k, i, j]
+            for j in range(nx):
+                Qux[i, j] = S[k, i, j]
+        for i in range(nx):
+            for j in range(nx):
+                Qxx[i, j] = Q[k, i, j]
+        for l in range(nx):
+            for i in range(nu):
+                b = Bk[l, i]
+                for j in range(nu):
+                    Quu[i, j] += b * PB[l, j]
+                for j in range(nx):
+                    Qux[i, j] += b * PA[l, j]
+            for i in range(nx):
+                a = Ak[l, i]
+                for j in range(nx):
+                    Qxx[i, j] += a * PA[l, j]
+        # the active rows: separable when each has one nonzero entry
         m = 0
+        separable = True
         for i in range(nu):
             m += active_inputs[k, i]
         for j in range(nb):
-            m += active_joints[k, j]
-        if m == 0:
-            Kk = -np.linalg.solve(Quu, Qux)
+            column[j] = -1
+            if active_joints[k, j]:
+                m += 1
+                s = nx - nb + j
+                count = 0
+                for i in range(nu):
+                    if Bk[s, i] != 0.0:
+                        count += 1
+                        column[j] = i
+                if count != 1:
+                    separable = False
+        if m == 0 or separable:
+            for i in range(nu):
+                weight[i] = 1.0 if active_inputs[k, i] else 0.0
+                for j in range(nx):
+                    Kk[i, j] = 0.0
+            for j in range(nb):
+                if active_joints[k, j]:
+                    s = nx - nb + j
+                    i = column[j]
+                    a = Bk[s, i]
+                    weight[i] += a * a
+                    for l in range(nx):
+                        Kk[i, l] -= a * Ak[s, l]
+            largest = 0.0
+            for i in range(nu):
+                largest = max(largest, weight[i])
+            n_free = 0
+            for i in range(nu):
+                if weight[i] > 0.0 and weight[i] > rcond * rcond * largest:
+                    for l in range(nx):
+                        Kk[i, l] /= weight[i]  # K_0 = -E^+ D, column by column
+                else:
+                    for l in range(nx):
+                        Kk[i, l] = 0.0
+                    free[n_free] = i
+                    n_free += 1
+            if n_free:
+                # K[F] = -(Quu[F, F])^-1 (Qux + Quu K_0)[F]
+                M = np.empty((n_free, n_free))
+                rhs = np.empty((n_free, nx))
+                out = np.empty((n_free, nx))
+                for a_ in range(n_free):
+                    i = free[a_]
+                    for b_ in range(n_free):
+                        M[a_, b_] = Quu[i, free[b_]]
+                    for l in range(nx):
+                        acc = Qux[i, l]
+                        for j in range(nu):
+                            acc += Quu[i, j] * Kk[j, l]
+                        rhs[a_, l] = acc
+                if not _cholesky_solve(M, 0.0, L, rhs, out):
+                    out = np.linalg.solve(M, rhs)
+                for a_ in range(n_free):
+                    for l in range(nx):
+                        Kk[free[a_], l] = -out[a_, l]
         else:
             E = np.zeros((m, nu))
             D = np.zeros((m, nx))
@@ -144,8 +269,10 @@ def active_set_gains_kernel(A, B, Q, R, S, P_next, active_inputs, active_joints,
             for j in range(nb):
                 if active_joints[k, j]:
                     s = nx - nb + j
-                    E[row, :] = Bk[s, :]
-                    D[row, :] = Ak[s, :]
+                    for i in range(nu):
+                        E[row, i] = Bk[s, i]
+                    for l in range(nx):
+                        D[row, l] = Ak[s, l]
                     row += 1
             U, singular, Vt = np.linalg.svd(E)
             rank = 0
@@ -155,15 +282,30 @@ def active_set_gains_kernel(A, B, Q, R, S, P_next, active_inputs, active_joints,
             # E^+ = V_r diag(1/s_r) U_r^T
             Ur = np.ascontiguousarray(U[:, :rank]) / singular[:rank]
             pinv = np.ascontiguousarray(Vt[:rank].T) @ np.ascontiguousarray(Ur.T)
-            Kk = -(pinv @ D)
+            K0 = -(pinv @ D)
             if rank < nu:
                 Z = np.ascontiguousarray(Vt[rank:].T)
                 ZT = np.ascontiguousarray(Z.T)
                 reduced = ZT @ Quu @ Z
-                Kk = Kk - Z @ np.linalg.solve(reduced, ZT @ (Qux + Quu @ Kk))
-        Kk = np.ascontiguousarray(Kk)
-        gains[k] = Kk
-        KT = np.ascontiguousarray(Kk.T)
-        cross = np.ascontiguousarray(Qux.T) @ Kk
-        value = Qxx + cross + cross.T + KT @ (Quu @ Kk)
-        value = 0.5 * (value + value.T)
+                K0 = K0 - Z @ np.linalg.solve(reduced, ZT @ (Qux + Quu @ K0))
+            for i in range(nu):
+                for l in range(nx):
+                    Kk[i, l] = K0[i, l]
+        for i in range(nu):
+            for l in range(nx):
+                gains[k, i, l] = Kk[i, l]
+        # P_k = sym(Qxx + Qux^T K + K^T Qux + K^T Quu K), with W = Quu K
+        for i in range(nu):
+            for l in range(nx):
+                acc = 0.0
+                for j in range(nu):
+                    acc += Quu[i, j] * Kk[j, l]
+                W[i, l] = acc
+        for l in range(nu):
+            for i in range(nx):
+                a, b = Qux[l, i], Kk[l, i]
+                for j in range(nx):
+                    Qxx[i, j] += a * Kk[l, j] + b * Qux[l, j] + b * W[l, j]
+        for i in range(nx):
+            for j in range(nx):
+                value[i, j] = 0.5 * (Qxx[i, j] + Qxx[j, i])

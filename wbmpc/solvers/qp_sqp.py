@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import NoSolutionError
-from .active_set import active_bounds, active_set_gains
+from .active_set import ACTIVE_TOLERANCE, active_bounds, active_bounds_kernel, active_set_gains
 from .ocp_solver import SolverSettings
 from .qp.backends import QPBackend, QPResult, duality_gap, primal_residual
 from .qp.transcription import (CondensedTranscription, SparseTranscription,
@@ -36,6 +36,8 @@ from .riccati import LQSolution
 from .sqp import SQPSolver
 
 __all__ = ["QPSQPSolver", "LQTimes", "QPDiagnostics"]
+
+_EMPTY = np.zeros((0, 0))
 
 
 @dataclass
@@ -99,11 +101,14 @@ class QPSQPSolver(SQPSolver):
         elif backend.form == "condensed":
             self.transcription = CondensedTranscription(N, nx, nu, hb.has_inputs, n_joints)
         elif backend.form == "stagewise":
-            self.transcription = StagewiseTranscription(N, nx, nu, hb.has_inputs, n_joints)
+            self.transcription = StagewiseTranscription(N, nx, nu, hb.has_inputs, n_joints,
+                                                        compiled=self.riccati.compiled)
         else:
             raise ValueError(f"unknown QP form {backend.form!r}; valid forms: sparse, condensed, "
                              "stagewise")
         self.last_result: QPResult | None = None
+        self._active_inputs = np.zeros((N, nu), dtype=bool)
+        self._active_joints = np.zeros((N, n_joints), dtype=bool)
         self.lq_times = LQTimes()
         self.diagnostics = QPDiagnostics()
 
@@ -123,7 +128,16 @@ class QPSQPSolver(SQPSolver):
             raise NoSolutionError(f"{self.name}: {result.status}: {result.message}", result.status)
         dX, dU = self.transcription.unpack(result.x)
         self.riccati.backward(lq)
-        inputs, joints = active_bounds(lq, dX, dU, self.n_bounded_joints)
+        if self.riccati.compiled:
+            inputs, joints = self._active_inputs, self._active_joints
+            violation = active_bounds_kernel(
+                dX, dU, _EMPTY if lq.du_lower is None else lq.du_lower,
+                _EMPTY if lq.du_lower is None else lq.du_upper,
+                lq.dq_lower if self.n_bounded_joints else _EMPTY,
+                lq.dq_upper if self.n_bounded_joints else _EMPTY, ACTIVE_TOLERANCE, inputs, joints)
+        else:
+            inputs, joints = active_bounds(lq, dX, dU, self.n_bounded_joints)
+            violation = self._bound_violation(lq, dX, dU)
         n_active = int(inputs.sum() + joints.sum())
         gains = self.riccati.K
         if n_active:
@@ -140,7 +154,7 @@ class QPSQPSolver(SQPSolver):
         self.diagnostics = QPDiagnostics(
             iterations=-1 if result.iterations is None else int(result.iterations),
             primal_residual=residual, duality_gap=gap,
-            bound_violation=self._bound_violation(lq, dX, dU), active_inputs=int(inputs.sum()),
+            bound_violation=violation, active_inputs=int(inputs.sum()),
             active_joints=int(joints.sum()))
         return LQSolution(dX, dU, gains, self.riccati.kff)
 

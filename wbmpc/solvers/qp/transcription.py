@@ -319,13 +319,29 @@ class CondensedTranscription:
         return dX, dU_flat.reshape(self.N, self.nu).copy()
 
 
-def validate_lq(lq: LQProblem) -> None:
+_EMPTY = np.zeros((0, 0))
+_EMPTY_VECTOR = np.zeros(0)
+
+
+def validate_lq(lq: LQProblem, compiled: bool = False) -> None:
     """:func:`validate_qp` for the stage-wise form: every array of the LQ finite (bounds may be
-    infinite but not NaN) and every lower bound below its upper bound.
+    infinite but not NaN) and every lower bound below its upper bound. ``compiled``: first one
+    compiled pass over each array (:mod:`~wbmpc.solvers.qp.stagewise_kernels`), the numpy
+    checks below only to name a problem it found.
 
     Raises:
         NoSolutionError: status ``qp_invalid``, naming the offending part.
     """
+    if compiled:
+        from .stagewise_kernels import all_finite_kernel, first_misordered_kernel
+
+        clean = all(all_finite_kernel(getattr(lq, name).ravel())
+                    for name in ("A", "B", "c", "Q", "q", "R", "r", "S", "dx0"))
+        for lower, upper in ((lq.du_lower, lq.du_upper), (lq.dq_lower, lq.dq_upper)):
+            if clean and lower is not None:
+                clean = first_misordered_kernel(lower.ravel(), upper.ravel()) < 0
+        if clean:
+            return
     for name in ("A", "B", "c", "Q", "q", "R", "r", "S", "dx0"):
         # a NaN or infinity anywhere makes the sum non-finite (a cheap first test; the full one
         # only then, so that a finite sum overflowing does not count as bad data)
@@ -363,18 +379,26 @@ class StagewiseTranscription:
     form = "stagewise"
 
     def __init__(self, N: int, nx: int, nu: int, hard_inputs: bool = False,
-                 n_bounded_joints: int = 0):
+                 n_bounded_joints: int = 0, compiled: bool = False):
         self.N, self.nx, self.nu = N, nx, nu
         self.n = N * (nx + nu) + nx
         self.hard_inputs = hard_inputs
         self.n_bounded_joints = n_bounded_joints
+        #: Checks and diagnostics through the compiled kernels (numpy: the reference).
+        self.compiled = compiled
         self.lq: LQProblem | None = None
 
     def update(self, lq: LQProblem) -> LQProblem:
         """Validate ``lq`` (:func:`validate_lq`) and return it: nothing is copied."""
-        validate_lq(lq)
+        validate_lq(lq, compiled=self.compiled)
         self.lq = lq
         return lq
+
+    def _bounds(self):
+        lq = self.lq
+        inputs = (lq.du_lower, lq.du_upper) if self.hard_inputs else (_EMPTY, _EMPTY)
+        joints = (lq.dq_lower, lq.dq_upper) if self.n_bounded_joints else (_EMPTY, _EMPTY)
+        return inputs + joints
 
     def unpack(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Steps dX (N+1, nx) and dU (N, nu) of a solution z (sparse order)."""
@@ -387,6 +411,10 @@ class StagewiseTranscription:
         """``max |A z - b|_inf`` and the bound excess of z, the sparse form's
         :func:`~wbmpc.solvers.qp.backends.primal_residual`, from the stage data."""
         lq, (dX, dU) = self.lq, self.unpack(z)
+        if self.compiled:
+            from .stagewise_kernels import stagewise_residual_kernel
+
+            return stagewise_residual_kernel(lq.A, lq.B, lq.c, lq.dx0, dX, dU, *self._bounds())
         defects = dX[1:] - np.einsum("kij,kj->ki", lq.A, dX[:-1]) \
             - np.einsum("kij,kj->ki", lq.B, dU) - lq.c
         parts = [float(np.abs(dX[0] - lq.dx0).max()), float(np.abs(defects).max(initial=0.0))]
@@ -405,6 +433,11 @@ class StagewiseTranscription:
         if y is None or ((self.hard_inputs or self.n_bounded_joints) and z_box is None):
             return float("nan")
         lq, (dX, dU) = self.lq, self.unpack(z)
+        if self.compiled:
+            from .stagewise_kernels import stagewise_gap_kernel
+
+            return stagewise_gap_kernel(lq.Q, lq.q, lq.R, lq.r, lq.S, lq.c, lq.dx0, dX, dU, y,
+                                        _EMPTY_VECTOR if z_box is None else z_box, *self._bounds())
         N, nx, nu = self.N, self.nx, self.nu
         x, u = dX[:N], dU
         zPz = float(np.einsum("ki,kij,kj->", x, lq.Q[:N], x) + np.einsum("ki,kij,kj->", u, lq.R, u)
