@@ -529,9 +529,12 @@ def test_hpipm_c_api_errors_name_the_library_and_the_argument(mabi, monkeypatch,
     from wbmpc.solvers.qp.hpipm_c import HpipmUnavailable
 
     ocp, lq = _hard_lq(mabi)
-    bad = make_solver("hpipm", ocp, SolverSettings(qp=QPSettings(options={"no_such_arg": 1})))
-    with pytest.raises(Exception, match="no solver argument 'no_such_arg'"):
-        bad._solve_lq(lq)
+    with pytest.raises(ValueError, match="no solver argument 'no_such_arg'"):
+        make_solver("hpipm", ocp, SolverSettings(qp=QPSettings(options={"no_such_arg": 1})))
+    with pytest.raises(ValueError, match="unknown mode 'fast'.*speed_abs, speed, balance, robust"):
+        make_solver("hpipm", ocp, SolverSettings(qp=QPSettings(options={"mode": "fast"})))
+    tuned = make_solver("hpipm", ocp, SolverSettings(qp=QPSettings(options={"pred_corr": 1, "mode": "robust"})))
+    assert tuned._solve_lq(lq).dU.shape == (ocp.horizon_steps, ocp.nu)
     missing = tmp_path / "libhpipm.so"
     monkeypatch.setenv("WBMPC_HPIPM_LIB", str(missing))
     with pytest.raises(HpipmUnavailable, match=str(missing)) as info:
@@ -581,3 +584,18 @@ def test_hpipm_hot_start_keeps_the_closed_loop_and_saves_iterations():
     np.testing.assert_allclose(hot.position_errors, cold.position_errors, atol=1e-6)
     iterations = {key: r.qp_stats[:, 1].mean() for key, r in results.items()}
     assert iterations[True] < 0.8 * iterations[False], iterations
+
+
+@pytest.mark.skipif(not _usable("hpipm"), reason="needs casadi's libhpipm (wbmpc[hpipm])")
+def test_a_trial_that_errors_says_why_on_the_console(tmp_path):
+    """A bad backend option fails the trial before its first MPC update; `wbmpc evaluate`
+    exits 3 and names the reason next to the trial, not only in trials.jsonl."""
+    import yaml
+    bad = {**HARD_STROKE, "solvers": ["hpipm"], "mpc": {**HARD_STROKE.get("mpc", {}),
+                                                        "qp": {"options": {"mode": "fast"}}}}
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(yaml.safe_dump(bad))
+    result = CliRunner().invoke(main, ["evaluate", str(cfg), "--sim", "kinematic", "--out",
+                                       str(tmp_path / "out"), "--no-plots"])
+    assert result.exit_code == 3, result.output
+    assert "trial error:" in result.output and "unknown mode 'fast'" in result.output

@@ -303,9 +303,13 @@ def _finish(result, configs, out_dir, diff=None):
         sys.exit(EXIT_SIGNAL.get(result.interrupted, 130))
     bad = failed_rows(table, configs)
     if len(bad):
+        # why, in the error's first line (the whole traceback is in trials.jsonl)
+        reasons = {(r.get("config"), r.get("trajectory"), r.get("solver"), r.get("seed")):
+                   str(r["error"]).strip().splitlines()[0] for r in result.records if r.get("error")}
         for _, row in bad.iterrows():
+            reason = reasons.get((row["config"], row["trajectory"], row["solver"], row["seed"]))
             click.echo(f"trial {row['status']}: {row['config']}/{row['trajectory']}/{row['solver']}"
-                       f"/seed {row['seed']}", err=True)
+                       f"/seed {row['seed']}" + (f": {reason}" if reason else ""), err=True)
         sys.exit(EXIT_TRIALS)
     if result.gate_failures or (diff is not None and diff.failed):
         for message in result.gate_failures:

@@ -476,12 +476,25 @@ class HpipmBackend(QPBackend):
         self.hot_start = bool(options.pop("hot_start", self.hot_start))
 
     def configure(self, N: int, nx: int, nu: int) -> None:
-        """Called by the SQP solver before the first solve: loads libhpipm now, so that a
-        missing or unusable library is an error before any trial runs
-        (:class:`~wbmpc.solvers.qp.hpipm_c.HpipmUnavailable`, naming the library)."""
-        from .hpipm_c import hpipm_library
+        """Called by the SQP solver before the first solve: loads libhpipm and checks the
+        options now, so that a missing or unusable library
+        (:class:`~wbmpc.solvers.qp.hpipm_c.HpipmUnavailable`, naming the library) or an unknown
+        option (ValueError, naming it) is an error before the first MPC update."""
+        from .hpipm_c import HPIPM_MODES, hpipm_library
 
-        hpipm_library()
+        lib = hpipm_library()
+        options = backend_settings("hpipm", self.settings)
+        options.pop("hot_start", None)
+        mode = options.pop("mode", self.mode)
+        if mode not in HPIPM_MODES:
+            raise ValueError(f"hpipm: unknown mode {mode!r} in mpc.qp.options; valid modes: "
+                             f"{', '.join(HPIPM_MODES)}")
+        unknown = [name for name in options if not hasattr(lib, f"d_ocp_qp_ipm_arg_set_{name}")]
+        if unknown:
+            raise ValueError(f"hpipm: no solver argument {', '.join(map(repr, unknown))} in "
+                             "mpc.qp.options (HPIPM's d_ocp_qp_ipm_arg_set_<name>: iter_max, "
+                             "tol_stat, tol_eq, tol_ineq, tol_comp, mu0, pred_corr, ric_alg, ...; "
+                             "and mode, hot_start)")
 
     def _setup(self, lq) -> None:
         from .hpipm_c import HpipmOcpQp
