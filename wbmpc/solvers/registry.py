@@ -65,7 +65,8 @@ class SolverEntry:
         usable: Whether it can run here.
         reason: Why not, and what fixes it (empty when usable).
         inequalities: Whether it enforces hard limits.
-        form: QP form given to the backend (``sparse``/``condensed``), or ``""``.
+        form: QP form given to the backend (``sparse``, ``condensed`` or ``stagewise``), or
+            ``""``.
         factory: ``factory(ocp, settings) -> OCPSolver`` (None when not usable).
     """
 

@@ -234,14 +234,16 @@ class QPBackend:
 
     - ``name``: its registry name;
     - ``form``: ``sparse`` (multiple shooting, variables ``[dx_0 du_0 dx_1 ... dx_N]``, the
-      dynamics as equalities) or ``condensed`` (dense, inputs only); see
-      :mod:`~wbmpc.solvers.qp.transcription`;
+      dynamics as equalities), ``condensed`` (dense, inputs only) or ``stagewise`` (the
+      :class:`~wbmpc.control.LQProblem` itself, for OCP-structured solvers; results in the
+      sparse form's variables); see :mod:`~wbmpc.solvers.qp.transcription`;
     - ``upper_triangular_cost``: the sparse form's P holds its upper triangle only;
     - ``bounds_as_box``: hard bounds as ``lb <= x <= ub`` (infinite entries for the free
       variables) instead of ``G x <= h`` rows;
-    - :meth:`solve` takes the (validated) :class:`~wbmpc.solvers.qp.transcription.QPData`,
-      refreshed in place each MPC update (same sparsity pattern every time), and returns a
-      :class:`QPResult`. It never raises for a failed solve: the result's status says so.
+    - :meth:`solve` takes the (validated) :class:`~wbmpc.solvers.qp.transcription.QPData`
+      (form ``stagewise``: the validated LQ), refreshed in place each MPC update (same
+      sparsity pattern every time), and returns a :class:`QPResult`. It never raises for a
+      failed solve: the result's status says so.
 
     Constructed as ``cls(settings)`` with the run's :class:`QPSettings`. A third-party backend
     is registered through the entry-point group ``wbmpc.qp_backends`` (see docs/plugins.md).
