@@ -32,7 +32,7 @@ import numpy as np
 
 from ..control.lq_problem import LQProblem
 from ..jit import kernel
-from .riccati import _cholesky_solve
+from .riccati import _cholesky_solve, stage_hessians
 
 __all__ = ["active_bounds", "active_bounds_kernel", "active_set_gains", "active_set_gains_kernel"]
 
@@ -141,7 +141,8 @@ def active_set_gains_kernel(A, B, Q, R, S, P_next, active_inputs, active_joints,
     """:func:`active_set_gains` from stage ``last`` down to 0 into ``gains`` (N, nu, nx), with
     ``P_next`` the value Hessian of stage last + 1.
 
-    Products by loops into work arrays allocated once (as in the Riccati kernel). Where every
+    The stage's Quu, Qux, Qxx by the Riccati kernel's :func:`~wbmpc.solvers.riccati.stage_hessians`
+    into work arrays allocated once. Where every
     active row has one nonzero -- an input bound ``e_i``, or a joint bound whose row of B_k
     drives a single input, as the whole-body models' ``B = [[B_b, 0], [0, diag]]`` do -- E is
     separable by columns: its pseudo-inverse is per column (``K_0[i] = -sum_r a_r D_r /
@@ -166,36 +167,7 @@ def active_set_gains_kernel(A, B, Q, R, S, P_next, active_inputs, active_joints,
     free = np.empty(nu, dtype=np.int64)
     for k in range(last, -1, -1):
         Ak, Bk = A[k], B[k]
-        for i in range(nx):
-            for j in range(nx):
-                PA[i, j] = 0.0
-            for j in range(nu):
-                PB[i, j] = 0.0
-            for l in range(nx):
-                a = value[i, l]
-                for j in range(nx):
-                    PA[i, j] += a * Ak[l, j]
-                for j in range(nu):
-                    PB[i, j] += a * Bk[l, j]
-        for i in range(nu):
-            for j in range(nu):
-                Quu[i, j] = R[k, i, j]
-            for j in range(nx):
-                Qux[i, j] = S[k, i, j]
-        for i in range(nx):
-            for j in range(nx):
-                Qxx[i, j] = Q[k, i, j]
-        for l in range(nx):
-            for i in range(nu):
-                b = Bk[l, i]
-                for j in range(nu):
-                    Quu[i, j] += b * PB[l, j]
-                for j in range(nx):
-                    Qux[i, j] += b * PA[l, j]
-            for i in range(nx):
-                a = Ak[l, i]
-                for j in range(nx):
-                    Qxx[i, j] += a * PA[l, j]
+        stage_hessians(value, Ak, Bk, R[k], S[k], Q[k], PA, PB, Quu, Qux, Qxx)
         # the active rows: separable when each has one nonzero entry
         m = 0
         separable = True

@@ -92,6 +92,40 @@ def _cholesky_solve(M, mu, L, rhs, out):
     return True
 
 
+@helper
+def stage_hessians(Pn, Ak, Bk, Rk, Sk, Qk, PA, PB, Quu, Qux, Qxx):
+    """One stage's ``PA = P' A``, ``PB = P' B``, ``Quu = R + B^T P' B``,
+    ``Qux = S + (P' B)^T A``, ``Qxx = Q + A^T P' A`` into the work arrays, for a value Hessian
+    ``Pn`` of the next stage (the Riccati pass and the active-set gains)."""
+    nx, nu = Ak.shape[0], Bk.shape[1]
+    for i in range(nx):
+        for j in range(nx):
+            PA[i, j] = 0.0
+        for j in range(nu):
+            PB[i, j] = 0.0
+        for l in range(nx):
+            a = Pn[i, l]
+            for j in range(nx):
+                PA[i, j] += a * Ak[l, j]
+            for j in range(nu):
+                PB[i, j] += a * Bk[l, j]
+    _copy2(Quu, Rk)
+    _copy2(Qux, Sk)
+    _copy2(Qxx, Qk)
+    for l in range(nx):
+        for i in range(nu):
+            b = Bk[l, i]
+            for j in range(nu):
+                Quu[i, j] += b * PB[l, j]
+            b = PB[l, i]
+            for j in range(nx):
+                Qux[i, j] += b * Ak[l, j]
+        for i in range(nx):
+            a = Ak[l, i]
+            for j in range(nx):
+                Qxx[i, j] += a * PA[l, j]
+
+
 @kernel
 def riccati_backward_kernel(A, B, c, Q, q, R, r, S, P, p, K, kff, regularization,
                             max_regularization):
@@ -120,37 +154,16 @@ def riccati_backward_kernel(A, B, c, Q, q, R, r, S, P, p, K, kff, regularization
             for l in range(nx):
                 acc_s += Pn[i, l] * c[k, l]
             s[i] = acc_s
-            for j in range(nx):
-                PA[i, j] = 0.0
-            for j in range(nu):
-                PB[i, j] = 0.0
-            for l in range(nx):
-                a = Pn[i, l]
-                for j in range(nx):
-                    PA[i, j] += a * Ak[l, j]
-                for j in range(nu):
-                    PB[i, j] += a * Bk[l, j]
-        _copy2(Quu, R[k])
-        _copy2(Qux, S[k])
-        _copy2(Qxx, Q[k])
+        stage_hessians(Pn, Ak, Bk, R[k], S[k], Q[k], PA, PB, Quu, Qux, Qxx)
         for i in range(nu):
             rhs[i, nx] = r[k, i]
         for i in range(nx):
             p[k, i] = q[k, i]
         for l in range(nx):
             for i in range(nu):
-                b = Bk[l, i]
-                for j in range(nu):
-                    Quu[i, j] += b * PB[l, j]
-                rhs[i, nx] += b * s[l]
-                b = PB[l, i]
-                for j in range(nx):
-                    Qux[i, j] += b * Ak[l, j]
+                rhs[i, nx] += Bk[l, i] * s[l]
             for i in range(nx):
-                a = Ak[l, i]
-                for j in range(nx):
-                    Qxx[i, j] += a * PA[l, j]
-                p[k, i] += a * s[l]
+                p[k, i] += Ak[l, i] * s[l]
         if not _gains(Quu, Qux, rhs, sol, L, K[k], kff[k], regularization, max_regularization):
             return False
         _value_function(Qxx, Qux, K[k], kff[k], P[k], p[k])
