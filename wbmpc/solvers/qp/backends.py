@@ -596,7 +596,7 @@ class HpipmBackend(QPBackend):
             message = "" if status == 0 else f"HPIPM status {HPIPM_STATUS.get(status, status)}"
             return self._finish(x, status == 0, tic, message, iterations=iterations, y=y, z_box=z_box)
         except Exception as err:  # noqa: BLE001 - adapter boundary
-            self._hpipm = None
+            self._hpipm, self._solved = None, False  # set up again, started cold
             return QPResult(None, "qp_error", time.perf_counter() - tic, f"{type(err).__name__}: {err}")
 
 
