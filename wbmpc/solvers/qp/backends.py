@@ -474,8 +474,13 @@ class HpipmBackend(QPBackend):
         super().__init__(settings)
         self._hpipm = None
         self._solved = False
-        options = dict(settings.options)
+        # the settings read once: wbmpc's own options, then HPIPM's solver arguments
+        # (d_ocp_qp_ipm_arg_set_<name>: the tolerances, and any other the config names)
+        options = backend_settings("hpipm", settings)
         self.hot_start = bool(options.pop("hot_start", self.hot_start))
+        self.mode = options.pop("mode", self.mode)
+        self._iter_max = int(options.pop("iter_max", self.default_iter_max))
+        self._arguments = options
 
     def configure(self, N: int, nx: int, nu: int) -> None:
         """Called by the SQP solver before the first solve: loads libhpipm and checks the
@@ -485,13 +490,11 @@ class HpipmBackend(QPBackend):
         from .hpipm_c import HPIPM_MODES, hpipm_library
 
         lib = hpipm_library()
-        options = backend_settings("hpipm", self.settings)
-        options.pop("hot_start", None)
-        mode = options.pop("mode", self.mode)
-        if mode not in HPIPM_MODES:
-            raise ValueError(f"hpipm: unknown mode {mode!r} in mpc.qp.options; valid modes: "
+        if self.mode not in HPIPM_MODES:
+            raise ValueError(f"hpipm: unknown mode {self.mode!r} in mpc.qp.options; valid modes: "
                              f"{', '.join(HPIPM_MODES)}")
-        unknown = [name for name in options if not hasattr(lib, f"d_ocp_qp_ipm_arg_set_{name}")]
+        unknown = [name for name in self._arguments
+                   if not hasattr(lib, f"d_ocp_qp_ipm_arg_set_{name}")]
         if unknown:
             raise ValueError(f"hpipm: no solver argument {', '.join(map(repr, unknown))} in "
                              "mpc.qp.options (HPIPM's d_ocp_qp_ipm_arg_set_<name>: iter_max, "
@@ -512,13 +515,9 @@ class HpipmBackend(QPBackend):
         u_out = [base + (k * ns + nx) * item for k in range(N)] + [base]
         idxbu = [np.arange(nu) if self._inputs else np.zeros(0, int)] * N + [np.zeros(0, int)]
         idxbx = [np.zeros(0, int)] + [np.arange(nx - nb, nx)] * N
-        options = backend_settings("hpipm", self.settings)
-        options.pop("hot_start", None)
-        self._hpipm = HpipmOcpQp([0] + [nx] * N, [nu] * N + [0], idxbx, idxbu,
-                                 mode=options.pop("mode", self.mode),
-                                 iter_max=int(options.pop("iter_max", self.default_iter_max)),
-                                 tol=1e-8, x_out=x_out, u_out=u_out)
-        for name, value in options.items():  # tolerances, then any other HPIPM argument
+        self._hpipm = HpipmOcpQp([0] + [nx] * N, [nu] * N + [0], idxbx, idxbu, mode=self.mode,
+                                 iter_max=self._iter_max, x_out=x_out, u_out=u_out)
+        for name, value in self._arguments.items():  # tolerances, then any other HPIPM argument
             self._hpipm.set_arg(name, value)
         # where the bound multipliers go in the sparse form's z_box: stage k's input bounds
         # come first in HPIPM's lam (k < N), then its joint bounds (k >= 1)

@@ -96,7 +96,7 @@ def hpipm_library(path: str | os.PathLike | None = None) -> ctypes.CDLL:
     }
     for name in ("iter_max", "tol_stat", "tol_eq", "tol_ineq", "tol_comp", "warm_start"):
         signatures[f"d_ocp_qp_ipm_arg_set_{name}"] = ([vp, vp], None)
-    for name in ("status", "iter", "max_res_stat", "max_res_eq", "max_res_ineq", "max_res_comp"):
+    for name in ("status", "iter"):
         signatures[f"d_ocp_qp_ipm_get_{name}"] = ([vp, vp], None)
     lib.wbmpc_soft_dims = hasattr(lib, "d_ocp_qp_dim_set_nsbx")  # the casadi <= 3.7 generation
     n_dim_args = 9 if lib.wbmpc_soft_dims else 7
@@ -218,7 +218,6 @@ class HpipmOcpQp:
         self._ws_str, self._ws = _aligned(lib.d_ocp_qp_ipm_ws_strsize())
         self._ws_mem, ws_mem = _aligned(lib.d_ocp_qp_ipm_ws_memsize(dim, self._arg))
         lib.d_ocp_qp_ipm_ws_create(dim, self._arg, self._ws, ws_mem)
-        self._dim = dim
 
         # pointer tables, built once: HPIPM reads the stage data where they aim (the arrays
         # above, or the caller's own through :meth:`aim`) and writes its solution in place
@@ -236,12 +235,11 @@ class HpipmOcpQp:
         self._get_args = [self._sol, P(u_out), P(x_out), None, None,
                           P(rows(self.pi) + [self._scratch.ctypes.data]),
                           P(rows(self.lam_lb)), P(rows(self.lam_ub)), None, None, None, None]
-        self._int, self._double = ctypes.c_int(0), ctypes.c_double(0.0)
-        self._int_ref, self._double_ref = ctypes.byref(self._int), ctypes.byref(self._double)
+        self._int = ctypes.c_int(0)
+        self._int_ref = ctypes.byref(self._int)
         self._warm_start_next = self._warm_start_set = 0
         self._hot = None
-        #: Whether :meth:`hot_start` can work (HPIPM's solution vectors were located).
-        self.hot_start_available = self._locate_solution()
+        self._locate_solution()
         #: HPIPM's ``warm_start`` for a hot start: 3 (keep the start as given, clipped to
         #: ``lam0_min`` / ``t0_min``) since HPIPM's February 2025 versions (casadi >= 3.8),
         #: else 2 (primal and dual start, multipliers and slacks clipped to 0.1).
@@ -332,6 +330,11 @@ class HpipmOcpQp:
                                                 for k in range(N + 1)]))
         return True
 
+    @property
+    def hot_start_available(self) -> bool:
+        """Whether :meth:`hot_start` can work (HPIPM's solution vectors were located)."""
+        return self._hot is not None
+
     def hot_start(self) -> bool:
         """Start the next :meth:`solve` from the last one: the primal step zero (the caller's
         variables are steps from its new guess, which the last solution made), the last
@@ -390,12 +393,3 @@ class HpipmOcpQp:
     def iterations(self) -> int:
         self.lib.d_ocp_qp_ipm_get_iter(self._ws, self._int_ref)
         return self._int.value
-
-    def residuals(self) -> dict[str, float]:
-        """HPIPM's own max-norm residuals of the last solve: stationarity, equalities,
-        inequalities, complementarity."""
-        out = {}
-        for name in ("stat", "eq", "ineq", "comp"):
-            getattr(self.lib, f"d_ocp_qp_ipm_get_max_res_{name}")(self._ws, self._double_ref)
-            out[name] = self._double.value
-        return out
