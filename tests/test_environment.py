@@ -250,7 +250,8 @@ def test_chain_placements_compiled_and_numpy_equal_pinocchio(robot_name):
 @pytest.mark.parametrize("robot_name", ["mabi_mobile", "panda_diffdrive"])
 def test_the_closest_pair_by_branch_and_bound_is_the_exact_minimum(robot_name):
     """closest() queries pairs in the order of their lower bounds and stops early; it returns
-    the minimum of every pair's exact distance, penetrating pairs included."""
+    the minimum of every pair's exact distance, penetrating pairs included (with or without
+    the witness points)."""
     robot = load_robot(robot_name)
     rng = np.random.default_rng(9)
     q0 = robot.initial_configuration()
@@ -264,6 +265,9 @@ def test_the_closest_pair_by_branch_and_bound_is_the_exact_minimum(robot_name):
         assert closest.distance == every[a, b]
         assert (closest.robot_object, closest.obstacle) == (distances.robot_objects[a],
                                                             distances.obstacles[b].name)
+        # the trial monitor's query, without the witness points: the same pair and distance
+        bare = distances.closest(q, witness_points=False)
+        assert bare[:3] == closest[:3] and bare.point_on_robot is None
         penetrating += closest.distance < 0
     assert 0 < penetrating < 30
 

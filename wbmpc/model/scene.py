@@ -491,7 +491,7 @@ class SceneDistances:
         self._object_t = np.array([geom.geometryObjects[i].placement.translation for i in self._objects])
         self._joint_R = np.zeros((len(self._joints_used), 3, 3))
         self._joint_t = np.zeros((len(self._joints_used), 3))
-        self._centres = np.zeros((len(self._objects), 3))
+        self._centres = None
         self.obstacles = list(scene.obstacles)
         self._shapes = [o.shape() for o in self.obstacles]
         self._tf = [coal.Transform3s(o.placement.rotation, o.placement.translation) for o in self.obstacles]
@@ -542,12 +542,20 @@ class SceneDistances:
                 M = self.data.oMi[int(joint)]
                 self._joint_R[slot] = M.rotation
                 self._joint_t[slot] = M.translation
-        R = self._joint_R[self._joint_slot]
-        self._centres = np.einsum("nij,nj->ni", R, self._centre_in_joint) + self._joint_t[self._joint_slot]
+        self._centres = None  # the objects' centres, computed when a query needs them (_centre)
         if not self.compiled or self._has_fields:  # the compiled bounds need no sphere centres
             R = self._joint_R[self._sphere_slot]
             self._sphere_centres = (np.einsum("nij,nj->ni", R, self._sphere_in_joint)
                                     + self._joint_t[self._sphere_slot])
+
+    def _centre(self, a: int) -> np.ndarray:
+        """World centre [m] of robot object a's bounding sphere at the last :meth:`_placements`
+        (all objects' at once, on first use after the placements changed)."""
+        if self._centres is None:
+            R = self._joint_R[self._joint_slot]
+            self._centres = (np.einsum("nij,nj->ni", R, self._centre_in_joint)
+                             + self._joint_t[self._joint_slot])
+        return self._centres[a]
 
     def _object_transform(self, a: int):
         """World placement of robot object a (rotation, translation) from its joint's."""
@@ -607,16 +615,22 @@ class SceneDistances:
             i = int(np.argmin(d))
             return float(d[i]), points[i], points[i] - d[i] * normal[i], normal[i]
         R, t = self._object_transform(a)
-        return self._query(a, b, R, t, self._centres[a])
+        return self._query(a, b, R, t)
 
-    def _query(self, a: int, b: int, R: np.ndarray, t: np.ndarray, centre: np.ndarray):
+    def _exact_distance(self, a: int, b: int) -> float:
+        """The distance of :meth:`_exact` alone (a shape obstacle b)."""
+        R, t = self._object_transform(a)
+        d = self._coal_distance(a, b, R, t)
+        return float(d) if d > -1e3 else -float(self._radius[a])
+
+    def _query(self, a: int, b: int, R: np.ndarray, t: np.ndarray):
         """``(distance, point on the robot, point on the obstacle, normal robot -> obstacle)`` of
         robot object a at world placement (R, t) and obstacle b. Where coal's EPA fails on a
         deep penetration (it returns -DBL_MAX) the pair is "deep": minus the object's bounding
         radius, at its centre, pushed away from the obstacle's centre."""
         d = self._coal_distance(a, b, R, t)
         if not d > -1e3:
-            return self._deep(a, b, centre)
+            return self._deep(a, b, self._centre(a))
         result = self._result
         return float(d), np.array(result.getNearestPoint1()), np.array(result.getNearestPoint2()), \
             np.array(result.normal)
@@ -646,7 +660,8 @@ class SceneDistances:
             out[a, b] = self._exact(a, b)[0]
         return out
 
-    def closest(self, q: np.ndarray, within: float = np.inf) -> PairDistance | None:
+    def closest(self, q: np.ndarray, within: float = np.inf,
+                witness_points: bool = True) -> PairDistance | None:
         """The closest pair at q among the pairs whose lower bound is at most ``within`` [m]
         and below the cutoff (None when there is none).
 
@@ -655,7 +670,8 @@ class SceneDistances:
         found, so that usually one or two of the pairs are queried; the result is the exact
         minimum over all pairs. A caller tracking a running minimum m passes ``within=m``: a
         pair whose bound exceeds m cannot lower it, and most configurations then need no exact
-        query at all."""
+        query at all. ``witness_points=False``: the result's points are None (what a caller
+        that only needs the distance saves: their copies out of coal's result)."""
         self._placements(np.asarray(q, float))
         bounds = self._lower_bounds()
         best = None
@@ -664,7 +680,10 @@ class SceneDistances:
             bound = bounds[a, b]
             if bound >= self.cutoff or bound > within or (best is not None and bound >= best.distance):
                 break
-            d, p1, p2, _ = self._exact(a, b)
+            if witness_points or self.obstacles[b].kind == "field":
+                d, p1, p2, _ = self._exact(a, b)
+            else:
+                d, p1, p2 = self._exact_distance(a, b), None, None
             if best is None or d < best.distance:
                 best = PairDistance(self.robot_objects[a], self.obstacles[b].name, d, p1, p2)
         return best

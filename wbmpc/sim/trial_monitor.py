@@ -61,7 +61,8 @@ class TrialMonitor:
             self.collision_steps += closest.overall <= 0.0
         if self.scene is not None:
             # only pairs that could lower the running minimum or be in contact are computed
-            closest = self.scene.closest(q, within=max(self.min_env_clearance, 0.0))
+            closest = self.scene.closest(q, within=max(self.min_env_clearance, 0.0),
+                                         witness_points=False)
             if closest is not None:
                 if closest.distance < self.min_env_clearance:
                     self.min_env_clearance = closest.distance
