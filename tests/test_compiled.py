@@ -11,6 +11,7 @@ import pinocchio as pin
 import pytest
 
 from wbmpc.control import OptimalControlProblem
+from wbmpc.costs import CostSum, EndEffectorTracking, StateCost
 from wbmpc.errors import NoSolutionError
 from wbmpc.evaluation import ExperimentConfig
 from wbmpc.evaluation.builders import build_costs, build_reference
@@ -252,3 +253,56 @@ def test_the_registry_builds_compiled_solvers_from_a_compiled_model(robot):
     for name in ("riccati", "slq", "piqp-native"):
         solver = make_solver(name, ocp)
         assert solver.riccati.compiled
+
+
+class _ArmQuadratic(StateCost):
+    """A user's own state term (not one the fused program knows): w |q_arm|^2."""
+
+    name = "arm_quadratic"
+
+    def evaluate(self, Q, kin, times, grad=None, hess=None):
+        n = Q.shape[1] - 7
+        arm = Q[:len(times), 7:]
+        if grad is not None:
+            grad[:, -n:] += 2.0 * self.weight * arm
+            hess[:, -n:, -n:] += 2.0 * self.weight * np.eye(n)
+        return self.weight * np.einsum("ki,ki->k", arm, arm)
+
+
+@pytest.mark.parametrize("layout", ["built-in", "own term first", "own term last", "two trackings"])
+def test_the_fused_cost_evaluation_is_the_term_by_term_one_bit_for_bit(robot, layout):
+    """The compiled linearisation evaluates the built-in terms in one kernel call
+    (wbmpc.costs.fused): the same q, Q, r, R, values as adding the terms one by one, with the
+    terms it does not know kept in their place in the order of the sum."""
+    cfg = _config(robot)
+    x0 = robot.initial_configuration()
+    reference = build_reference(cfg.trajectories[0], robot, x0)
+    built = build_costs(cfg, robot, reference)
+    terms = {name: built[name] for name in built}
+    own = _ArmQuadratic(0.3)
+    if layout == "own term first":
+        terms = {"own": own, **terms}
+    elif layout == "own term last":
+        terms["own"] = own
+    elif layout == "two trackings":
+        terms["second_tracking"] = EndEffectorTracking(2.0, build_reference(cfg.trajectories[1], robot, x0))
+    costs = CostSum(terms)
+    rng = np.random.default_rng(11)
+    N = 20
+    X = np.array([random_configuration(robot, rng) for _ in range(N + 1)])
+    U = rng.normal(size=(N, robot.nu)) * 0.3
+    times = np.linspace(0.0, 2.0, N + 1) + rng.uniform(0, reference.t_end)
+    kin = NodeKinematics(robot, N + 1, compiled=True).compute(X, jacobians=True)
+    q, Q = np.zeros((N + 1, robot.nv)), np.zeros((N + 1, robot.nv, robot.nv))
+    r, R = np.zeros((N, robot.nu)), np.zeros((N, robot.nu, robot.nu))
+    node = costs.evaluate_state(X, kin, times, q, Q, compiled=True)
+    stage = costs.evaluate_input(U, r, R, compiled=True)
+    fused = costs.fused(robot.nq, robot.nv, N + 1)
+    fq, fQ, fr, fR = (np.full_like(a, np.nan) for a in (q, Q, r, R))  # the kernel zeroes them
+    f_node, f_stage = np.full(N + 1, np.nan), np.full(N, np.nan)
+    fused.evaluate(X, U, kin, times, fq, fQ, fr, fR, f_node, f_stage)
+    for a, b in ((q, fq), (Q, fQ), (r, fr), (R, fR), (node, f_node), (stage, f_stage)):
+        assert np.array_equal(a, b)
+    expected_fused = {"built-in": 5, "own term first": 2, "own term last": 5, "two trackings": 5}
+    assert len(fused.program) == expected_fused[layout]
+    assert len(fused.state_terms) + len(fused.other_state_terms) == len(costs.state_terms)

@@ -140,6 +140,7 @@ class OptimalControlProblem:
             n = len(hard_bounds.joint_lower)
             self.lq.dq_lower = np.zeros((N + 1, n))
             self.lq.dq_upper = np.zeros((N + 1, n))
+        self._node_values, self._stage_values = np.zeros(N + 1), np.zeros(N)
         self.t0 = 0.0
         self._offsets = np.arange(N + 1) * self.dt
         self.times = self._offsets.copy()
@@ -178,16 +179,20 @@ class OptimalControlProblem:
             lq.dx0[:] = pin.difference(self.model.model, X[0], x0)
 
         kin = self.kinematics.compute(X, jacobians=True)
-        lq.Q.fill(0.0)
-        lq.q.fill(0.0)
-        node = self.costs.evaluate_state(X, kin, self.times, lq.q, lq.Q, compiled=self.compiled)
         w = self._node_weights
-        lq.R.fill(0.0)
-        lq.r.fill(0.0)
-        stage = self.costs.evaluate_input(U, lq.r, lq.R, compiled=self.compiled)
         if self.compiled:
+            # every term in one compiled call where it can be (wbmpc.costs.fused)
+            node, stage = self._node_values, self._stage_values
+            self.costs.fused(X.shape[1], self.nx, len(w)).evaluate(
+                X, U, kin, self.times, lq.q, lq.Q, lq.r, lq.R, node, stage)
             lq.cost = _weigh_lq(w, dt, node, stage, lq.q, lq.Q, lq.r, lq.R)
         else:
+            lq.Q.fill(0.0)
+            lq.q.fill(0.0)
+            node = self.costs.evaluate_state(X, kin, self.times, lq.q, lq.Q)
+            lq.R.fill(0.0)
+            lq.r.fill(0.0)
+            stage = self.costs.evaluate_input(U, lq.r, lq.R)
             lq.q *= w[:, None]
             lq.Q *= w[:, None, None]
             lq.r *= dt

@@ -13,6 +13,7 @@ import numpy as np
 
 from ..model.node_kinematics import NodeKinematics
 from .cost import InputCost, StateCost
+from .fused import FusedCosts
 
 __all__ = ["CostSum"]
 
@@ -31,6 +32,7 @@ class CostSum:
         self._terms: dict[str, StateCost | InputCost] = {}
         self._state_terms: list[StateCost] = []
         self._input_terms: list[InputCost] = []
+        self._fused: dict = {}
         for name, term in (terms or {}).items():
             self.add(name, term)
 
@@ -43,6 +45,7 @@ class CostSum:
         self._terms[name] = term
         self._state_terms = [t for t in self._terms.values() if isinstance(t, StateCost)]
         self._input_terms = [t for t in self._terms.values() if isinstance(t, InputCost)]
+        self._fused.clear()
 
     def __getitem__(self, name: str) -> StateCost | InputCost:
         try:
@@ -93,3 +96,12 @@ class CostSum:
             evaluate = term.evaluate_compiled if compiled else term.evaluate
             values += evaluate(U, grad, hess)
         return values
+
+    def fused(self, nq: int, nv: int, n_nodes: int) -> FusedCosts:
+        """The compiled one-call evaluation of every term with its derivatives over
+        ``n_nodes`` nodes of a model with ``nq`` configuration and ``nv`` tangent dimensions
+        (:class:`~wbmpc.costs.fused.FusedCosts`, built once per shape)."""
+        key = (nq, nv, n_nodes)
+        if key not in self._fused:
+            self._fused[key] = FusedCosts(self._state_terms, self._input_terms, nq, nv, n_nodes)
+        return self._fused[key]

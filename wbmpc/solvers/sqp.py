@@ -28,6 +28,19 @@ __all__ = ["SQPSolver"]
 
 
 @kernel
+def _take_step(X, U, dX, dU, K, X_new, U_new, gains):
+    """The full step of a compiled iteration in one pass: ``X_new = X (+) dX`` (quaternions
+    renormalised), ``U_new = U + dU``, ``gains = K``; returns :func:`_step_summary` of it."""
+    retract_kernel(X, dX, 1.0, X_new)
+    for k in range(U.shape[0]):
+        for i in range(U.shape[1]):
+            U_new[k, i] = U[k, i] + dU[k, i]
+            for j in range(K.shape[2]):
+                gains[k, i, j] = K[k, i, j]
+    return _step_summary(dX, dU, X_new, U_new)
+
+
+@kernel
 def _step_summary(dX, dU, X, U):
     """``(max|dU|, max|dX|, all of X and U finite)`` in one pass."""
     du = 0.0
@@ -68,6 +81,23 @@ class SQPSolver(OCPSolver):
             out[k] = normalize_base_quaternion(pin.integrate(model, X[k], alpha * dX[k]))
         return out
 
+    def _full_step(self, X, U, sol, gains):
+        """``(X (+) dX, U + dU, step summary)``, the gains copied into ``gains``; compiled: one
+        kernel call (:func:`_take_step`)."""
+        if self.ocp.compiled:
+            X_new, U_new = np.empty_like(X), np.empty_like(U)
+            return X_new, U_new, _take_step(X, U, sol.dX, sol.dU, sol.K, X_new, U_new, gains)
+        gains[:] = sol.K
+        X_new, U_new = self._retract(X, sol.dX, 1.0), U + sol.dU
+        return X_new, U_new, self._step_summary(sol, X_new, U_new)
+
+    def _step_summary(self, sol, X_new, U_new):
+        """``(max|dU|, max|dX|, all of X_new and U_new finite)``."""
+        if self.ocp.compiled:
+            return _step_summary(sol.dX, sol.dU, X_new, U_new)
+        return (float(np.abs(sol.dU).max(initial=0.0)), float(np.abs(sol.dX).max(initial=0.0)),
+                bool(np.all(np.isfinite(U_new)) and np.all(np.isfinite(X_new))))
+
     def solve(self, x0, X, U):
         ocp, settings = self.ocp, self.settings
         X = np.array(X, dtype=float)
@@ -90,20 +120,14 @@ class SQPSolver(OCPSolver):
                 return self._plan(X, U, gains, err.status, iterations, times,
                                   cost=lq.cost, defect_norm=lq.defect_norm, **self._lq_diagnostics())
             self._add_lq_times(times, time.perf_counter() - toc)
-            gains[:] = sol.K
             cost, defect = lq.cost, lq.defect_norm
             alpha = 1.0
             if settings.line_search:
+                gains[:] = sol.K
                 alpha, X_new, U_new, cost, defect = self._line_search(lq, sol, X, U)
+                du, dx, finite = self._step_summary(sol, X_new, U_new)
             else:
-                X_new = self._retract(X, sol.dX, 1.0)
-                U_new = U + sol.dU
-            if ocp.compiled:
-                du, dx, finite = _step_summary(sol.dX, sol.dU, X_new, U_new)
-            else:
-                du = float(np.abs(sol.dU).max(initial=0.0))
-                dx = float(np.abs(sol.dX).max(initial=0.0))
-                finite = bool(np.all(np.isfinite(U_new)) and np.all(np.isfinite(X_new)))
+                X_new, U_new, (du, dx, finite) = self._full_step(X, U, sol, gains)
             step_norm, dx_norm = alpha * du, alpha * dx
             X, U = X_new, U_new
             times.solve_s += time.perf_counter() - toc
