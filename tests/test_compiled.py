@@ -303,6 +303,11 @@ def test_the_fused_cost_evaluation_is_the_term_by_term_one_bit_for_bit(robot, la
     fused.evaluate(X, U, kin, times, fq, fQ, fr, fR, f_node, f_stage)
     for a, b in ((q, fq), (Q, fQ), (r, fr), (R, fR), (node, f_node), (stage, f_stage)):
         assert np.array_equal(a, b)
+    # the values alone (the line searches' cost), from kinematics without Jacobians
+    kin = NodeKinematics(robot, N + 1, compiled=True).compute(X, jacobians=False)
+    fused.values(X, U, kin, times, f_node, f_stage)
+    assert np.array_equal(f_node, costs.evaluate_state(X, kin, times, compiled=True))
+    assert np.array_equal(f_stage, costs.evaluate_input(U, compiled=True))
     expected_fused = {"built-in": 5, "own term first": 2, "own term last": 5, "two trackings": 5}
     assert len(fused.program) == expected_fused[layout]
     assert len(fused.state_terms) + len(fused.other_state_terms) == len(costs.state_terms)

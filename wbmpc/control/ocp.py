@@ -141,6 +141,7 @@ class OptimalControlProblem:
             self.lq.dq_lower = np.zeros((N + 1, n))
             self.lq.dq_upper = np.zeros((N + 1, n))
         self._node_values, self._stage_values = np.zeros(N + 1), np.zeros(N)
+        self._node_trial_values, self._stage_trial_values = np.zeros(N + 1), np.zeros(N)
         self.t0 = 0.0
         self._offsets = np.arange(N + 1) * self.dt
         self.times = self._offsets.copy()
@@ -159,8 +160,12 @@ class OptimalControlProblem:
     def cost(self, X: np.ndarray, U: np.ndarray) -> float:
         """Nonlinear cost J of (X, U) on the current horizon."""
         kin = self._kin_trial.compute(X, jacobians=False)
-        node = self.costs.evaluate_state(X, kin, self.times, compiled=self.compiled)
-        stage = self.costs.evaluate_input(U, compiled=self.compiled)
+        if self.compiled:
+            node, stage = self._node_trial_values, self._stage_trial_values
+            self.costs.fused(X.shape[1], self.nx, len(node)).values(X, U, kin, self.times, node, stage)
+        else:
+            node = self.costs.evaluate_state(X, kin, self.times)
+            stage = self.costs.evaluate_input(U)
         return float(self._node_weights @ node + self.dt * stage.sum())
 
     def defects(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:

@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import kernel
+from .barrier import NO_ARRAY_1, NO_ARRAY_2
 from .base_collision import BaseCollision, _base_collision_kernel
 from .end_effector_tracking import EndEffectorTracking, _tracking_kernel
 from .input_regularization import InputRegularization, _quadratic_kernel
@@ -40,13 +41,15 @@ _FLOATS = 9  # widest float row (base collision)
 
 @kernel
 def fused_costs_kernel(X, U, ee_position, ee_rotation, J_local, J_position, base_position,
-                       base_rotation, p_ref, R_ref, program, floats, vectors, q, Q, r, R,
-                       node_values, stage_values, scratch):
-    """Zero the LQ cost arrays, then run ``program``: ``(T, 4)`` int rows ``(opcode, n, first,
-    offset)`` with their scalars in ``floats (T, 9)`` and vectors in ``vectors (T, 2, W)``.
-    State rows add into ``q (K, nx)``, ``Q (K, nx, nx)`` and ``node_values (K,)``; input rows
-    into ``r (N, nu)``, ``R (N, nu, nu)``, ``stage_values (N,)``. ``scratch (K,)``: one term's
-    values. Row layouts (n: vector length; first, offset: the columns of X resp. the tangent):
+                       base_rotation, p_ref, R_ref, program, floats, vectors, derivatives, q, Q,
+                       r, R, node_values, stage_values, scratch):
+    """Run ``program``: ``(T, 4)`` int rows ``(opcode, n, first, offset)`` with their scalars in
+    ``floats (T, 9)`` and vectors in ``vectors (T, 2, W)``. State rows add into
+    ``node_values (K,)`` and, with ``derivatives``, into ``q (K, nx)``, ``Q (K, nx, nx)``; input
+    rows into ``stage_values (N,)``, ``r (N, nu)``, ``R (N, nu, nu)``. All of them are zeroed
+    first (without ``derivatives`` q, Q, r, R are not used: empty arrays do). ``scratch (K,)``:
+    one term's values. Row layouts (n: vector length; first, offset: the columns of X resp. of
+    the tangent):
 
     - TRACKING: floats (weight, position_scale, orientation_scale); p_ref (K, 3), R_ref (K, 3, 3)
     - JOINT_BOX: floats (weight, delta, log delta); vectors (lower, upper); n, first, offset
@@ -54,37 +57,39 @@ def fused_costs_kernel(X, U, ee_position, ee_rotation, J_local, J_position, base
     - QUADRATIC: vectors[0] = weight * diagonal
     - INPUT_BOX: floats (weight, delta, log delta); vectors (lower, upper)
     """
-    K, N, nx, nu = q.shape[0], r.shape[0], q.shape[1], r.shape[1]
+    K, N = node_values.shape[0], stage_values.shape[0]
     for k in range(K):
         node_values[k] = 0.0
-        for i in range(nx):
-            q[k, i] = 0.0
-            for j in range(nx):
-                Q[k, i, j] = 0.0
     for k in range(N):
         stage_values[k] = 0.0
-        for i in range(nu):
-            r[k, i] = 0.0
-            for j in range(nu):
-                R[k, i, j] = 0.0
+    if derivatives:
+        for a in (q, r):
+            for k in range(a.shape[0]):
+                for i in range(a.shape[1]):
+                    a[k, i] = 0.0
+        for H in (Q, R):
+            for k in range(H.shape[0]):
+                for i in range(H.shape[1]):
+                    for j in range(H.shape[2]):
+                        H[k, i, j] = 0.0
     for t in range(program.shape[0]):
         op, n, first, offset = program[t, 0], program[t, 1], program[t, 2], program[t, 3]
         f = floats[t]
         if op == TRACKING:
             _tracking_kernel(K, ee_position, ee_rotation, J_local, J_position, p_ref, R_ref,
-                             f[0], f[1], f[2], True, q, Q, scratch)
+                             f[0], f[1], f[2], derivatives, q, Q, scratch)
         elif op == JOINT_BOX:
             _box_barrier_kernel(X, first, K, vectors[t, 0, :n], vectors[t, 1, :n], f[1], f[2],
-                                f[0], True, q, Q, offset, scratch)
+                                f[0], derivatives, q, Q, offset, scratch)
         elif op == BASE_COLLISION:
             _base_collision_kernel(K, n, ee_position, base_position, base_rotation, J_position,
-                                   f[1], f[2], f[3], f[4], f[5], f[6], f[7], f[8], f[0], True,
-                                   q, Q, scratch)
+                                   f[1], f[2], f[3], f[4], f[5], f[6], f[7], f[8], f[0],
+                                   derivatives, q, Q, scratch)
         elif op == QUADRATIC:
-            _quadratic_kernel(U, vectors[t, 0, :n], True, r, R, scratch)
+            _quadratic_kernel(U, vectors[t, 0, :n], derivatives, r, R, scratch)
         else:  # INPUT_BOX
             _box_barrier_kernel(U, 0, N, vectors[t, 0, :n], vectors[t, 1, :n], f[1], f[2], f[0],
-                                True, r, R, 0, scratch)
+                                derivatives, r, R, 0, scratch)
         if op <= BASE_COLLISION:
             for k in range(K):
                 node_values[k] += scratch[k]
@@ -159,13 +164,25 @@ class FusedCosts:
     def evaluate(self, X, U, kin, times, q, Q, r, R, node_values, stage_values) -> None:
         """Zero ``q, Q, r, R`` and fill them, and the per-node and per-stage values, with every
         term's contribution (the program's, then the other terms' one by one)."""
-        p_ref, R_ref = (self.tracking.reference.sample_compiled(times) if self.tracking is not None
-                        else self._no_reference)
-        fused_costs_kernel(X, U, kin.ee_position, kin.ee_rotation, kin.ee_jacobian_local,
-                           kin.ee_position_jacobian, kin.base_position, kin.base_rotation,
-                           p_ref, R_ref, self.program, self.floats, self.vectors, q, Q, r, R,
-                           node_values, stage_values, self._scratch)
+        self._run(X, U, kin, times, True, q, Q, r, R, node_values, stage_values)
         for term in self.other_state_terms:
             node_values += term.evaluate_compiled(X, kin, times, q, Q)
         for term in self.other_input_terms:
             stage_values += term.evaluate_compiled(U, r, R)
+
+    def values(self, X, U, kin, times, node_values, stage_values) -> None:
+        """The per-node and per-stage values alone (``kin`` without Jacobians will do)."""
+        self._run(X, U, kin, times, False, NO_ARRAY_1, NO_ARRAY_2, NO_ARRAY_1, NO_ARRAY_2,
+                  node_values, stage_values)
+        for term in self.other_state_terms:
+            node_values += term.evaluate_compiled(X, kin, times)
+        for term in self.other_input_terms:
+            stage_values += term.evaluate_compiled(U)
+
+    def _run(self, X, U, kin, times, derivatives, q, Q, r, R, node_values, stage_values):
+        p_ref, R_ref = (self.tracking.reference.sample_compiled(times) if self.tracking is not None
+                        else self._no_reference)
+        fused_costs_kernel(X, U, kin.ee_position, kin.ee_rotation, kin.ee_jacobian_local,
+                           kin.ee_position_jacobian, kin.base_position, kin.base_rotation,
+                           p_ref, R_ref, self.program, self.floats, self.vectors, derivatives,
+                           q, Q, r, R, node_values, stage_values, self._scratch)

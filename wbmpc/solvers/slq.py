@@ -8,6 +8,7 @@ alpha halves until the cost decreases (Armijo on the predicted decrease ``alpha 
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -37,6 +38,34 @@ def _rollout_policy_kernel(x0, X, U, K, kff, alpha, dt, world, X_new, U_new):
                 acc += K[k, i, j] * d[j]
             U_new[k, i] = acc
         step_kernel(X_new[k], U_new[k], dt, world, X_new[k + 1])
+
+
+@kernel
+def _predicted_slope(r, B, p, kff):
+    """``sum_k (r_k + B_k^T p_{k+1})^T k_k``: the cost's first-order change along the
+    feedforward (the loops of the reference's two einsums, summed in their order)."""
+    slope = 0.0
+    for k in range(r.shape[0]):
+        for j in range(r.shape[1]):
+            acc = 0.0
+            for i in range(B.shape[1]):
+                acc += B[k, i, j] * p[k + 1, i]
+            slope += (r[k, j] + acc) * kff[k, j]
+    return slope
+
+
+@kernel
+def _accepted_step(U_try, U, X_try):
+    """``(max |U_try - U|, all of X_try and U_try finite)`` in one pass."""
+    step = 0.0
+    finite = True
+    for k in range(U.shape[0]):
+        for i in range(U.shape[1]):
+            step = max(step, abs(U_try[k, i] - U[k, i]))
+            finite = finite and math.isfinite(U_try[k, i])
+    for v in X_try.ravel():
+        finite = finite and math.isfinite(v)
+    return step, finite
 
 
 class SLQSolver(OCPSolver):
@@ -89,8 +118,11 @@ class SLQSolver(OCPSolver):
             K, kff = self.riccati.K, self.riccati.kff
             gains[:] = K
             # predicted first-order decrease of the cost along the feedforward
-            qu = lq.r + np.einsum("kij,ki->kj", lq.B, self.riccati.p[1:])
-            slope = float(np.einsum("ki,ki->", qu, kff))
+            if ocp.compiled:
+                slope = _predicted_slope(lq.r, lq.B, self.riccati.p, kff)
+            else:
+                qu = lq.r + np.einsum("kij,ki->kj", lq.B, self.riccati.p[1:])
+                slope = float(np.einsum("ki,ki->", qu, kff))
             alpha, accepted = 1.0, False
             for _ in range(settings.max_line_search_steps):
                 X_try, U_try = self._rollout_policy(x0, X, U, K, kff, alpha)
@@ -99,13 +131,18 @@ class SLQSolver(OCPSolver):
                     accepted = True
                     break
                 alpha *= 0.5
-            if accepted:
-                step_norm = float(np.abs(U_try - U).max(initial=0.0))
+            if accepted and ocp.compiled:
+                step_norm, finite = _accepted_step(U_try, U, X_try)
                 X, U = X_try, U_try
             else:
-                cost, step_norm = lq.cost, 0.0
+                if accepted:
+                    step_norm = float(np.abs(U_try - U).max(initial=0.0))
+                    X, U = X_try, U_try
+                else:
+                    cost, step_norm = lq.cost, 0.0
+                finite = bool(np.all(np.isfinite(U)) and np.all(np.isfinite(X)))
             times.solve_s += time.perf_counter() - toc
-            if not (np.all(np.isfinite(U)) and np.all(np.isfinite(X))):
+            if not finite:
                 return self._plan(X, U, gains, "non_finite", iterations, times)
             if step_norm < settings.tolerance:
                 status = "solved"
