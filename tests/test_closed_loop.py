@@ -110,6 +110,8 @@ def test_bench_json_has_the_documented_keys(tmp_path):
     assert row["obstacles"] == 1 and 0 < row["update_ms_median_without_obstacles"]
     assert row["obstacle_ms"] == pytest.approx(row["update_ms_median"]
                                                - row["update_ms_median_without_obstacles"])
+    assert row["update_over_floor_without_obstacles"] == pytest.approx(
+        row["update_ms_median_without_obstacles"] / row["floor_ms"])
 
 
 def test_bench_out_keeps_measured_results_and_measures_only_the_rest(tmp_path):

@@ -409,8 +409,9 @@ def bench(config, solver_arg, steps_list, updates, sim, fmt, out_file):
     update_over_floor and compile_s (compiling or loading the kernels before the first N); for
     a QP backend also active_share (timed updates with an active hard bound) and
     qp_iterations_median. A config with obstacles (and their cost) is timed once more
-    without the obstacle term: update_ms_median_without_obstacles, obstacle_ms (what the
-    obstacles add per update) and obstacles. With --out FILE a run that is cut keeps what it
+    without the obstacle term: update_ms_median_without_obstacles,
+    update_over_floor_without_obstacles, obstacle_ms (what the obstacles add per update) and
+    obstacles. With --out FILE a run that is cut keeps what it
     measured; run the same command again to measure only the rest. WBMPC_COMPILED=0 times the
     reference implementation.
     """
@@ -445,9 +446,12 @@ def bench(config, solver_arg, steps_list, updates, sim, fmt, out_file):
     click.echo(f"{'solver':>15} {'N':>4} {'update':>8} {'p95':>8} {'linearize':>10} {'solve':>8} "
                f"{'qp':>8} {'floor':>8} {'/floor':>7}"
                + (f" {'gains':>7} {'refresh':>7} {'active':>6} {'iters':>5}" if with_qp else "")
-               + (" obstacles" if with_obstacles else ""))
+               + (f" {'bare':>7} {'/floor':>6} obstacles" if with_obstacles else ""))
     for r in results:
-        obstacles = (f" {r['obstacle_ms']:>+9.3f} ({r['obstacles']} obstacles)"
+        # "bare": the update without the obstacle term, and its ratio to the floor
+        obstacles = (f" {r['update_ms_median_without_obstacles']:>7.3f} "
+                     f"{r['update_over_floor_without_obstacles']:>6.2f} "
+                     f"{r['obstacle_ms']:>+9.3f} ({r['obstacles']} obstacles)"
                      if "obstacle_ms" in r else "")
         qp = (f" {r['gains_ms_median']:>7.3f} {r['transcription_ms_median']:>7.3f} "
               f"{r['active_share']:>6.0%} {r['qp_iterations_median']:>5.0f}"

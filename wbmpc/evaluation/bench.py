@@ -64,8 +64,8 @@ def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str
     before and 30 just after the timed trial), ``update_over_floor`` and ``compile_s`` (the
     kernels' compilation or cache load before the first N, :func:`~wbmpc.evaluation.compilation.warm_up`).
     A config with obstacles and their cost adds ``update_ms_median_without_obstacles`` (the same
-    trial without the obstacle term, timed right after), ``obstacle_ms`` (the difference) and
-    ``obstacles`` (how many).
+    trial without the obstacle term, timed right after), ``update_over_floor_without_obstacles``,
+    ``obstacle_ms`` (the difference) and ``obstacles`` (how many).
     """
     trajectory = config.trajectories[0]
     duration = (updates + warmup + 1) / config.mpc.rate_hz
@@ -104,6 +104,7 @@ def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str
                              robot=robot, sim=sim, until_s=duration)
             without, _ = median_p95(bare.update_ms[warmup:warmup + updates])
             result.update(update_ms_median_without_obstacles=without,
+                          update_over_floor_without_obstacles=without / floor,
                           obstacle_ms=result["update_ms_median"] - without,
                           obstacles=len(cfg.environment.obstacles))
         yield result
