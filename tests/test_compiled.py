@@ -311,3 +311,29 @@ def test_the_fused_cost_evaluation_is_the_term_by_term_one_bit_for_bit(robot, la
     expected_fused = {"built-in": 5, "own term first": 2, "own term last": 5, "two trackings": 5}
     assert len(fused.program) == expected_fused[layout]
     assert len(fused.state_terms) + len(fused.other_state_terms) == len(costs.state_terms)
+
+
+def test_the_one_call_linearisation_is_the_call_by_call_one_bit_for_bit(robot):
+    """A cost sum the fused program covers is linearised by one kernel call; with a term it does
+    not cover (here one of weight 0, which adds exact zeros) the OCP calls the kernels one by
+    one. Both give the same LQ subproblem to the last bit."""
+    cfg = _config(robot)
+    x0 = robot.initial_configuration()
+    reference = build_reference(cfg.trajectories[0], robot, x0)
+    rng = np.random.default_rng(5)
+    lqs = []
+    for extra in (False, True):
+        costs = build_costs(cfg, robot, reference)
+        if extra:
+            costs.add("own", _ArmQuadratic(0.0))
+        ocp = OptimalControlProblem(KinematicModel(robot, compiled=True), costs, 20, 0.1, 50.0)
+        assert bool(costs.fused(robot.nq, robot.nv, 21).other_state_terms) == extra
+        ocp.set_time(1.3)
+        rng = np.random.default_rng(5)
+        X = np.array([random_configuration(robot, rng) for _ in range(21)])
+        U = rng.normal(size=(20, robot.nu)) * 0.3
+        lqs.append(ocp.linearize(X, U, random_configuration(robot, rng)).copy())
+    one, by_call = lqs
+    for name in ("A", "B", "c", "Q", "q", "R", "r", "S", "dx0"):
+        assert np.array_equal(getattr(one, name), getattr(by_call, name)), name
+    assert one.cost == by_call.cost and one.defect_norm == by_call.defect_norm

@@ -31,10 +31,11 @@ import numpy as np
 import pinocchio as pin
 
 from ..costs import CostSum
+from ..costs.fused import fused_costs_kernel
 from ..jit import kernel
-from ..model.kinematic_model import KinematicModel
+from ..model.kinematic_model import KinematicModel, linearize_horizon_kernel
 from ..model.lie_kernels import config_difference
-from ..model.node_kinematics import NodeKinematics
+from ..model.node_kinematics import NodeKinematics, chain_kinematics_kernel
 from .lq_problem import LQProblem
 
 __all__ = ["HardBounds", "OptimalControlProblem"]
@@ -97,6 +98,30 @@ def _weigh_lq(node_weights, dt, node, stage, q, Q, r, R):
     return cost + dt * total
 
 
+@kernel
+def _linearize_kernel(X, U, x0, dt, world, derivatives, A, B, c, dx0, parents, placement_R,
+                      placement_p, subspace, kind, q_index, v_index, supports, frame_joint,
+                      frame_R, frame_p, ee_position, ee_rotation, base_position, base_rotation,
+                      J_local, J_position, p_ref, R_ref, program, floats, vectors, q, Q, r, R,
+                      node, stage, scratch, node_weights):
+    """The whole compiled linearisation in one call, for a cost sum that the fused program
+    covers entirely: eq. (1)'s Jacobians and defects, ``dx0``, the node kinematics, every cost
+    term with its derivatives, and the quadrature weights; returns ``(defect max-norm, cost)``.
+    The same kernels, in the same order per quantity, as the call-by-call path
+    (``derivatives`` is True: a flag, not a literal, so that each kernel keeps the one
+    compiled version Python's calls use)."""
+    defect_norm = linearize_horizon_kernel(X, U, dt, world, A, B, c)
+    config_difference(X[0], x0, dx0)
+    chain_kinematics_kernel(X, node.shape[0], derivatives, parents, placement_R, placement_p,
+                            subspace, kind, q_index, v_index, supports, frame_joint, frame_R,
+                            frame_p, ee_position, ee_rotation, base_position, base_rotation,
+                            J_local, J_position)
+    fused_costs_kernel(X, U, ee_position, ee_rotation, J_local, J_position, base_position,
+                       base_rotation, p_ref, R_ref, program, floats, vectors, derivatives, q, Q,
+                       r, R, node, stage, scratch)
+    return defect_norm, _weigh_lq(node_weights, dt, node, stage, q, Q, r, R)
+
+
 class OptimalControlProblem:
     """Kinematic whole-body OCP over a fixed horizon.
 
@@ -141,6 +166,7 @@ class OptimalControlProblem:
             self.lq.dq_lower = np.zeros((N + 1, n))
             self.lq.dq_upper = np.zeros((N + 1, n))
         self._node_values, self._stage_values = np.zeros(N + 1), np.zeros(N)
+        self._one_call_args = None  # the constant arguments of _linearize_kernel, on first use
         self._node_trial_values, self._stage_trial_values = np.zeros(N + 1), np.zeros(N)
         self.t0 = 0.0
         self._offsets = np.arange(N + 1) * self.dt
@@ -177,6 +203,12 @@ class OptimalControlProblem:
         """Refresh and return the LQ subproblem at (X, U) for initial state x0."""
         lq = self.lq
         dt = self.dt
+        if self.compiled:
+            fused = self.costs.fused(X.shape[1], self.nx, self.horizon_steps + 1)
+            if not (fused.other_state_terms or fused.other_input_terms):
+                self._linearize_in_one_call(X, U, x0, fused)
+                self._bounds(X, U)
+                return lq
         lq.defect_norm = self.model.linearize_horizon(X, U, dt, lq.A, lq.B, lq.c)
         if self.compiled:
             config_difference(X[0], x0, lq.dx0)
@@ -203,6 +235,30 @@ class OptimalControlProblem:
             lq.r *= dt
             lq.R *= dt
             lq.cost = float(w @ node + dt * stage.sum())
+        self._bounds(X, U)
+        return lq
+
+    def _linearize_in_one_call(self, X, U, x0, fused) -> None:
+        """:meth:`linearize` by :func:`_linearize_kernel` (a cost sum the fused program covers)."""
+        lq, kin = self.lq, self.kinematics
+        if self._one_call_args is None:
+            c = kin.chain
+            self._one_call_args = (
+                (self.dt, self.model.world, True, lq.A, lq.B, lq.c, lq.dx0, c.parents,
+                 c.placement_R, c.placement_p, c.subspace, c.kind, c.q_index, c.v_index,
+                 c.supports, c.frame_joint, c.frame_R, c.frame_p, kin.ee_position, kin.ee_rotation,
+                 kin.base_position, kin.base_rotation, kin.ee_jacobian_local,
+                 kin.ee_position_jacobian),
+                (lq.q, lq.Q, lq.r, lq.R, self._node_values, self._stage_values))
+        head, tail = self._one_call_args
+        p_ref, R_ref = fused.reference_samples(self.times)
+        lq.defect_norm, lq.cost = _linearize_kernel(X, U, x0, *head, p_ref, R_ref, fused.program,
+                                                    fused.floats, fused.vectors, *tail,
+                                                    fused.scratch, self._node_weights)
+
+    def _bounds(self, X: np.ndarray, U: np.ndarray) -> None:
+        """The hard bounds' box on the steps at (X, U)."""
+        lq = self.lq
         hb = self.hard_bounds
         if hb.has_inputs:
             np.subtract(hb.input_lower, U, out=lq.du_lower)
@@ -211,4 +267,3 @@ class OptimalControlProblem:
             n = lq.dq_lower.shape[1]
             np.subtract(hb.joint_lower, X[:, -n:], out=lq.dq_lower)
             np.subtract(hb.joint_upper, X[:, -n:], out=lq.dq_upper)
-        return lq

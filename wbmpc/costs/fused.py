@@ -88,8 +88,9 @@ def fused_costs_kernel(X, U, ee_position, ee_rotation, J_local, J_position, base
         elif op == QUADRATIC:
             _quadratic_kernel(U, vectors[t, 0, :n], derivatives, r, R, scratch)
         else:  # INPUT_BOX
-            _box_barrier_kernel(U, 0, N, vectors[t, 0, :n], vectors[t, 1, :n], f[1], f[2], f[0],
-                                derivatives, r, R, 0, scratch)
+            # first and offset are the row's (0), not literals: one specialisation of the kernel
+            _box_barrier_kernel(U, first, N, vectors[t, 0, :n], vectors[t, 1, :n], f[1], f[2],
+                                f[0], derivatives, r, R, offset, scratch)
         if op <= BASE_COLLISION:
             for k in range(K):
                 node_values[k] += scratch[k]
@@ -126,6 +127,8 @@ class FusedCosts:
     Attributes:
         state_terms, input_terms: The terms the program covers, in order.
         other_state_terms, other_input_terms: The terms after them (evaluated one by one).
+        program, floats, vectors: The program's table (see :func:`fused_costs_kernel`).
+        scratch: (n_nodes,) work array of the kernel.
     """
 
     def __init__(self, state_terms, input_terms, nq: int, nv: int, n_nodes: int):
@@ -158,7 +161,7 @@ class FusedCosts:
             self.floats[t, :len(floats)] = floats
             for i, v in enumerate(vectors):
                 self.vectors[t, i, :len(v)] = v
-        self._scratch = np.empty(max(n_nodes, 1))
+        self.scratch = np.empty(max(n_nodes, 1))
         self._no_reference = (np.zeros((n_nodes, 3)), np.zeros((n_nodes, 3, 3)))
 
     def evaluate(self, X, U, kin, times, q, Q, r, R, node_values, stage_values) -> None:
@@ -179,10 +182,16 @@ class FusedCosts:
         for term in self.other_input_terms:
             stage_values += term.evaluate_compiled(U)
 
+    def reference_samples(self, times):
+        """The tracking term's reference (positions (K, 3), rotations (K, 3, 3)) at ``times``,
+        zeros without one."""
+        if self.tracking is None:
+            return self._no_reference
+        return self.tracking.reference.sample_compiled(times)
+
     def _run(self, X, U, kin, times, derivatives, q, Q, r, R, node_values, stage_values):
-        p_ref, R_ref = (self.tracking.reference.sample_compiled(times) if self.tracking is not None
-                        else self._no_reference)
+        p_ref, R_ref = self.reference_samples(times)
         fused_costs_kernel(X, U, kin.ee_position, kin.ee_rotation, kin.ee_jacobian_local,
                            kin.ee_position_jacobian, kin.base_position, kin.base_rotation,
                            p_ref, R_ref, self.program, self.floats, self.vectors, derivatives,
-                           q, Q, r, R, node_values, stage_values, self._scratch)
+                           q, Q, r, R, node_values, stage_values, self.scratch)

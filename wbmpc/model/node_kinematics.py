@@ -165,9 +165,12 @@ def chain_placements_kernel(Q, parents, placement_R, placement_p, subspace, kind
 
 
 @kernel
-def _chain_kinematics(Q, n_nodes, jacobians, parents, placement_R, placement_p, subspace, kind,
-                      q_index, v_index, supports, frame_joint, frame_R, frame_p,
-                      ee_position, ee_rotation, base_position, base_rotation, J_local, J_position):
+def chain_kinematics_kernel(Q, n_nodes, jacobians, parents, placement_R, placement_p, subspace,
+                            kind, q_index, v_index, supports, frame_joint, frame_R, frame_p,
+                            ee_position, ee_rotation, base_position, base_rotation, J_local,
+                            J_position):
+    """:meth:`NodeKinematics.compute` over the first ``n_nodes`` rows of Q, into the output
+    arrays (the Jacobians only with ``jacobians``)."""
     nj = parents.shape[0]
     nv = J_local.shape[2]
     oR = np.zeros((nj, 3, 3))
@@ -267,11 +270,12 @@ class NodeKinematics:
             raise ValueError(f"{Q.shape[0]} configurations for {self.n_nodes} nodes")
         c = self.chain
         if c is not None:
-            _chain_kinematics(Q, self.n_nodes, jacobians, c.parents, c.placement_R, c.placement_p,
-                              c.subspace, c.kind, c.q_index, c.v_index, c.supports, c.frame_joint,
-                              c.frame_R, c.frame_p, self.ee_position, self.ee_rotation,
-                              self.base_position, self.base_rotation, self.ee_jacobian_local,
-                              self.ee_position_jacobian)
+            chain_kinematics_kernel(Q, self.n_nodes, jacobians, c.parents, c.placement_R,
+                                    c.placement_p, c.subspace, c.kind, c.q_index, c.v_index,
+                                    c.supports, c.frame_joint, c.frame_R, c.frame_p,
+                                    self.ee_position, self.ee_rotation, self.base_position,
+                                    self.base_rotation, self.ee_jacobian_local,
+                                    self.ee_position_jacobian)
             return self
         model, data, fid = self.robot.model, self.robot.data, self.robot.ee_frame_id
         local = pin.ReferenceFrame.LOCAL
