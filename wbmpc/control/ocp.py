@@ -167,6 +167,7 @@ class OptimalControlProblem:
             self.lq.dq_upper = np.zeros((N + 1, n))
         self._node_values, self._stage_values = np.zeros(N + 1), np.zeros(N)
         self._one_call_args = None  # the constant arguments of _linearize_kernel, on first use
+        self._fused, self._fused_version = None, -1  # costs.fused(...) at costs.version
         self._node_trial_values, self._stage_trial_values = np.zeros(N + 1), np.zeros(N)
         self.t0 = 0.0
         self._offsets = np.arange(N + 1) * self.dt
@@ -204,7 +205,10 @@ class OptimalControlProblem:
         lq = self.lq
         dt = self.dt
         if self.compiled:
-            fused = self.costs.fused(X.shape[1], self.nx, self.horizon_steps + 1)
+            if self._fused_version != self.costs.version:
+                self._fused = self.costs.fused(X.shape[1], self.nx, self.horizon_steps + 1)
+                self._fused_version = self.costs.version
+            fused = self._fused
             if not (fused.other_state_terms or fused.other_input_terms):
                 self._linearize_in_one_call(X, U, x0, fused)
                 self._bounds(X, U)

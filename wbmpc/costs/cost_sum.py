@@ -33,6 +33,7 @@ class CostSum:
         self._state_terms: list[StateCost] = []
         self._input_terms: list[InputCost] = []
         self._fused: dict = {}
+        self.version = 0  # counts the terms' changes (add), for callers that cache fused()
         for name, term in (terms or {}).items():
             self.add(name, term)
 
@@ -46,6 +47,7 @@ class CostSum:
         self._state_terms = [t for t in self._terms.values() if isinstance(t, StateCost)]
         self._input_terms = [t for t in self._terms.values() if isinstance(t, InputCost)]
         self._fused.clear()
+        self.version += 1
 
     def __getitem__(self, name: str) -> StateCost | InputCost:
         try:

@@ -162,7 +162,7 @@ class FusedCosts:
             for i, v in enumerate(vectors):
                 self.vectors[t, i, :len(v)] = v
         self.scratch = np.empty(max(n_nodes, 1))
-        self._no_reference = (np.zeros((n_nodes, 3)), np.zeros((n_nodes, 3, 3)))
+        self._reference = (np.zeros((n_nodes, 3)), np.zeros((n_nodes, 3, 3)))  # p_ref, R_ref
 
     def evaluate(self, X, U, kin, times, q, Q, r, R, node_values, stage_values) -> None:
         """Zero ``q, Q, r, R`` and fill them, and the per-node and per-stage values, with every
@@ -183,11 +183,13 @@ class FusedCosts:
             stage_values += term.evaluate_compiled(U)
 
     def reference_samples(self, times):
-        """The tracking term's reference (positions (K, 3), rotations (K, 3, 3)) at ``times``,
-        zeros without one."""
-        if self.tracking is None:
-            return self._no_reference
-        return self.tracking.reference.sample_compiled(times)
+        """The tracking term's reference (positions (K, 3), rotations (K, 3, 3)) at ``times``
+        (K = n_nodes), zeros without one; the arrays are the program's, refreshed per call."""
+        if self.tracking is not None:
+            if len(times) != len(self.scratch):
+                return self.tracking.reference.sample_compiled(times)
+            self.tracking.reference.sample_into(times, *self._reference)
+        return self._reference
 
     def _run(self, X, U, kin, times, derivatives, q, Q, r, R, node_values, stage_values):
         p_ref, R_ref = self.reference_samples(times)

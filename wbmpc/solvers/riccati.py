@@ -316,6 +316,18 @@ def riccati_forward_kernel(A, B, c, dx0, K, kff, dX, dU):
             dX[k + 1, i] = acc
 
 
+@kernel
+def riccati_solve_block_kernel(A, B, c, Q, q, R, r, S, dx0, P, p, K, kff, dX, dU,
+                               regularization, max_regularization, mb, nb):
+    """:func:`riccati_backward_block_kernel` and :func:`riccati_forward_kernel` in one call;
+    False, and no forward pass, if some Quu stays indefinite."""
+    ok = riccati_backward_block_kernel(A, B, c, Q, q, R, r, S, P, p, K, kff, regularization,
+                                       max_regularization, mb, nb)
+    if ok:
+        riccati_forward_kernel(A, B, c, dx0, K, kff, dX, dU)
+    return ok
+
+
 class RiccatiSolver:
     """Riccati recursion with preallocated workspace for a fixed (N, nx, nu).
 
@@ -337,6 +349,7 @@ class RiccatiSolver:
         self.dX = np.zeros((N + 1, nx))
         self.dU = np.zeros((N, nu))
         self._rhs = np.zeros((nu, nx + 1))
+        self._solution = LQSolution(self.dX, self.dU, self.K, self.kff)
 
     def backward(self, lq: LQProblem) -> None:
         """Value function and gains; raises :class:`NoSolutionError` if Quu stays indefinite."""
@@ -395,6 +408,13 @@ class RiccatiSolver:
 
     def solve(self, lq: LQProblem) -> LQSolution:
         """Backward and forward pass; returns views of the workspace (copy to keep)."""
+        if self.compiled and lq.base_dims is not None:  # both passes in one kernel call
+            if not riccati_solve_block_kernel(lq.A, lq.B, lq.c, lq.Q, lq.q, lq.R, lq.r, lq.S,
+                                              lq.dx0, self.P, self.p, self.K, self.kff, self.dX,
+                                              self.dU, self.regularization,
+                                              self.max_regularization, *lq.base_dims):
+                raise NoSolutionError("Riccati: Quu is not positive definite", "indefinite")
+            return self._solution
         self.backward(lq)
         self.forward(lq)
-        return LQSolution(self.dX, self.dU, self.K, self.kff)
+        return self._solution

@@ -43,6 +43,11 @@ class Reference(ABC):
         """The same as :meth:`sample`, compiled where the reference can be (default: sample)."""
         return self.sample(times)
 
+    def sample_into(self, times: np.ndarray, positions: np.ndarray, rotations: np.ndarray) -> None:
+        """:meth:`sample_compiled` written into ``positions`` (K, 3) and ``rotations`` (K, 3, 3)
+        (the MPC's per-update sampling, without new arrays where the reference is compiled)."""
+        positions[:], rotations[:] = self.sample_compiled(times)
+
 
 def smooth_speed_profile(t: np.ndarray, length: float, speed: float, ramp_time: float) -> np.ndarray:
     """Arc length s(t) [m] for cruising at ``speed`` [m/s] with raised-cosine speed ramps.
@@ -500,6 +505,12 @@ class Trajectory(Reference):
         """Path length [m] of the recorded segments (lines and circles)."""
         return float(sum(getattr(s, "scored_length", getattr(s, "length", 0.0))
                          for s in self.segments if s.recorded))
+
+    def sample_into(self, times, positions, rotations) -> None:
+        if self._table is None:
+            positions[:], rotations[:] = self.sample(times)
+            return
+        _sample_table(self._table, self.boundaries, times, positions, rotations)
 
     def sample_compiled(self, times) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`sample` by a compiled kernel when every segment is a line, hold or circle
