@@ -752,6 +752,8 @@ class SceneDistances:
         joint = self._joint
         # obstacle by obstacle, node by node, object by object: the order the pairs are summed in
         pair_b, pair_k, pair_a = np.nonzero(self._horizon_bounds(oR, op) < self.cutoff)
+        if not len(pair_k) and not self._has_fields:  # nothing near: what the full pass returns
+            return np.zeros(0, dtype=int), np.zeros(0), np.zeros((0, nv)) if gradients else None
         # the objects' world placements, batched (numpy's matmul rounds a stack as it rounds
         # each matrix: the same bits as one product per pair)
         pair_joint = joint[pair_a]
