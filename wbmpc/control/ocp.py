@@ -103,13 +103,13 @@ def _linearize_kernel(X, U, x0, dt, world, derivatives, A, B, c, dx0, parents, p
                       placement_p, subspace, kind, q_index, v_index, supports, frame_joint,
                       frame_R, frame_p, ee_position, ee_rotation, base_position, base_rotation,
                       J_local, J_position, p_ref, R_ref, program, floats, vectors, q, Q, r, R,
-                      node, stage, scratch, node_weights):
-    """The whole compiled linearisation in one call, for a cost sum that the fused program
-    covers entirely: eq. (1)'s Jacobians and defects, ``dx0``, the node kinematics, every cost
-    term with its derivatives, and the quadrature weights; returns ``(defect max-norm, cost)``.
-    The same kernels, in the same order per quantity, as the call-by-call path
-    (``derivatives`` is True: a flag, not a literal, so that each kernel keeps the one
-    compiled version Python's calls use)."""
+                      node, stage, scratch, node_weights, weigh):
+    """The compiled linearisation in one call: eq. (1)'s Jacobians and defects, ``dx0``, the
+    node kinematics, the fused program's cost terms with their derivatives and, with ``weigh``
+    (the program covers every term), the quadrature weights; returns ``(defect max-norm,
+    cost)`` (cost 0 without ``weigh``). The same kernels, in the same order per quantity, as
+    calling them one by one (``derivatives`` is True: a flag, not a literal, so that each
+    kernel keeps the one compiled version Python's calls use)."""
     defect_norm = linearize_horizon_kernel(X, U, dt, world, A, B, c)
     config_difference(X[0], x0, dx0)
     chain_kinematics_kernel(X, node.shape[0], derivatives, parents, placement_R, placement_p,
@@ -119,6 +119,8 @@ def _linearize_kernel(X, U, x0, dt, world, derivatives, A, B, c, dx0, parents, p
     fused_costs_kernel(X, U, ee_position, ee_rotation, J_local, J_position, base_position,
                        base_rotation, p_ref, R_ref, program, floats, vectors, derivatives, q, Q,
                        r, R, node, stage, scratch)
+    if not weigh:
+        return defect_norm, 0.0
     return defect_norm, _weigh_lq(node_weights, dt, node, stage, q, Q, r, R)
 
 
@@ -205,46 +207,37 @@ class OptimalControlProblem:
         lq = self.lq
         dt = self.dt
         if self.compiled:
-            if self._fused_version != self.costs.version:
-                self._fused = self.costs.fused(X.shape[1], self.nx, self.horizon_steps + 1)
-                self._fused_version = self.costs.version
-            fused = self._fused
-            if not (fused.other_state_terms or fused.other_input_terms):
-                self._linearize_in_one_call(X, U, x0, fused)
-                self._bounds(X, U)
-                return lq
+            self._linearize_compiled(X, U, x0)
+            self._bounds(X, U)
+            return lq
         lq.defect_norm = self.model.linearize_horizon(X, U, dt, lq.A, lq.B, lq.c)
-        if self.compiled:
-            config_difference(X[0], x0, lq.dx0)
-        else:
-            lq.dx0[:] = pin.difference(self.model.model, X[0], x0)
-
+        lq.dx0[:] = pin.difference(self.model.model, X[0], x0)
         kin = self.kinematics.compute(X, jacobians=True)
         w = self._node_weights
-        if self.compiled:
-            # every term in one compiled call where it can be (wbmpc.costs.fused)
-            node, stage = self._node_values, self._stage_values
-            self.costs.fused(X.shape[1], self.nx, len(w)).evaluate(
-                X, U, kin, self.times, lq.q, lq.Q, lq.r, lq.R, node, stage)
-            lq.cost = _weigh_lq(w, dt, node, stage, lq.q, lq.Q, lq.r, lq.R)
-        else:
-            lq.Q.fill(0.0)
-            lq.q.fill(0.0)
-            node = self.costs.evaluate_state(X, kin, self.times, lq.q, lq.Q)
-            lq.R.fill(0.0)
-            lq.r.fill(0.0)
-            stage = self.costs.evaluate_input(U, lq.r, lq.R)
-            lq.q *= w[:, None]
-            lq.Q *= w[:, None, None]
-            lq.r *= dt
-            lq.R *= dt
-            lq.cost = float(w @ node + dt * stage.sum())
+        lq.Q.fill(0.0)
+        lq.q.fill(0.0)
+        node = self.costs.evaluate_state(X, kin, self.times, lq.q, lq.Q)
+        lq.R.fill(0.0)
+        lq.r.fill(0.0)
+        stage = self.costs.evaluate_input(U, lq.r, lq.R)
+        lq.q *= w[:, None]
+        lq.Q *= w[:, None, None]
+        lq.r *= dt
+        lq.R *= dt
+        lq.cost = float(w @ node + dt * stage.sum())
         self._bounds(X, U)
         return lq
 
-    def _linearize_in_one_call(self, X, U, x0, fused) -> None:
-        """:meth:`linearize` by :func:`_linearize_kernel` (a cost sum the fused program covers)."""
+    def _linearize_compiled(self, X, U, x0) -> None:
+        """:meth:`linearize` by :func:`_linearize_kernel`: in one call when the fused program
+        covers every cost term; otherwise the kernel stops before the quadrature weights, the
+        other terms add theirs one by one (in the sum's order), and ``_weigh_lq`` follows."""
         lq, kin = self.lq, self.kinematics
+        if self._fused_version != self.costs.version:
+            self._fused = self.costs.fused(X.shape[1], self.nx, self.horizon_steps + 1)
+            self._fused_version = self.costs.version
+        fused = self._fused
+        others = fused.other_state_terms or fused.other_input_terms
         if self._one_call_args is None:
             c = kin.chain
             self._one_call_args = (
@@ -258,7 +251,14 @@ class OptimalControlProblem:
         p_ref, R_ref = fused.reference_samples(self.times)
         lq.defect_norm, lq.cost = _linearize_kernel(X, U, x0, *head, p_ref, R_ref, fused.program,
                                                     fused.floats, fused.vectors, *tail,
-                                                    fused.scratch, self._node_weights)
+                                                    fused.scratch, self._node_weights, not others)
+        if others:
+            node, stage = self._node_values, self._stage_values
+            for term in fused.other_state_terms:
+                node += term.evaluate_compiled(X, kin, self.times, lq.q, lq.Q)
+            for term in fused.other_input_terms:
+                stage += term.evaluate_compiled(U, lq.r, lq.R)
+            lq.cost = _weigh_lq(self._node_weights, self.dt, node, stage, lq.q, lq.Q, lq.r, lq.R)
 
     def _bounds(self, X: np.ndarray, U: np.ndarray) -> None:
         """The hard bounds' box on the steps at (X, U)."""
