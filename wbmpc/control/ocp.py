@@ -191,7 +191,7 @@ class OptimalControlProblem:
         kin = self._kin_trial.compute(X, jacobians=False)
         if self.compiled:
             node, stage = self._node_trial_values, self._stage_trial_values
-            self.costs.fused(X.shape[1], self.nx, len(node)).values(X, U, kin, self.times, node, stage)
+            self._fused_costs(X).values(X, U, kin, self.times, node, stage)
         else:
             node = self.costs.evaluate_state(X, kin, self.times)
             stage = self.costs.evaluate_input(U)
@@ -233,10 +233,7 @@ class OptimalControlProblem:
         covers every cost term; otherwise the kernel stops before the quadrature weights, the
         other terms add theirs one by one (in the sum's order), and ``_weigh_lq`` follows."""
         lq, kin = self.lq, self.kinematics
-        if self._fused_version != self.costs.version:
-            self._fused = self.costs.fused(X.shape[1], self.nx, self.horizon_steps + 1)
-            self._fused_version = self.costs.version
-        fused = self._fused
+        fused = self._fused_costs(X)
         others = fused.other_state_terms or fused.other_input_terms
         if self._one_call_args is None:
             c = kin.chain
@@ -259,6 +256,13 @@ class OptimalControlProblem:
             for term in fused.other_input_terms:
                 stage += term.evaluate_compiled(U, lq.r, lq.R)
             lq.cost = _weigh_lq(self._node_weights, self.dt, node, stage, lq.q, lq.Q, lq.r, lq.R)
+
+    def _fused_costs(self, X: np.ndarray):
+        """The cost sum's fused program (:meth:`CostSum.fused`), kept until the sum changes."""
+        if self._fused_version != self.costs.version:
+            self._fused = self.costs.fused(X.shape[1], self.nx, self.horizon_steps + 1)
+            self._fused_version = self.costs.version
+        return self._fused
 
     def _bounds(self, X: np.ndarray, U: np.ndarray) -> None:
         """The hard bounds' box on the steps at (X, U)."""
