@@ -365,3 +365,18 @@ def test_reports_name_files_relative_to_the_working_directory(tmp_path):
     assert provenance["command"] == "wbmpc evaluate cfgs/cfg.yaml --out out --no-plots"
     assert "| tiny | cfgs/cfg.yaml |" in report
     assert str(tmp_path) not in report and str(tmp_path) not in json.dumps(provenance)
+
+
+def test_the_base_collision_plot_is_left_out_when_its_weight_is_zero(tmp_path):
+    """A config without the base-collision term (weight 0) has a flat cost: no plot (matplotlib
+    cannot draw a log scale over a constant), and the report is still written."""
+    from wbmpc.evaluation import ExperimentConfig
+    from wbmpc.evaluation.plots import plot_base_collision
+
+    def config(weight):
+        return ExperimentConfig.model_validate({
+            **TINY, "weights": {**TINY.get("weights", {}), "base_collision": weight}})
+
+    assert plot_base_collision(config(0.0), tmp_path) is None
+    drawn = plot_base_collision(config(1e-3), tmp_path)
+    assert drawn is not None and drawn.exists()

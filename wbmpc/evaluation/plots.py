@@ -122,8 +122,9 @@ def plot_records(records: list[dict], folder: Path) -> list[Path]:
     return written
 
 
-def plot_base_collision(config, folder: Path) -> Path:
-    """The base-collision cost of ``config``'s robot and weights over the plane (Fig. 1a)."""
+def plot_base_collision(config, folder: Path) -> Path | None:
+    """The base-collision cost of ``config``'s robot and weights over the plane (Fig. 1a); None
+    when the term is off (weight 0: a flat cost, nothing to draw)."""
     from matplotlib.colors import LogNorm
     from matplotlib.patches import Circle, Rectangle
 
@@ -143,6 +144,8 @@ def plot_base_collision(config, folder: Path) -> Path:
     # minimum so that the log scale shows the whole landscape
     values = cost.planar_cost(x, y)
     shifted = values - values.min()
+    if not shifted.max() > 0:
+        return None
     floor = max(shifted.max() * 1e-8, 1e-12)
     fig, ax = plt.subplots(figsize=(6.5, 5.5))
     mesh = ax.pcolormesh(x, y, np.maximum(shifted, floor), norm=LogNorm(vmin=floor, vmax=shifted.max()),

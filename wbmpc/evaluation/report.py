@@ -262,8 +262,8 @@ def write_outputs(out_dir: Path, records: list[dict], configs: list[ExperimentCo
         from .plots import plot_base_collision, plot_clearances, plot_records, plot_scene
         written["plots"] = plot_records(records, out_dir / "plots")
         for c in configs:
-            written["plots"].append(plot_base_collision(c, out_dir / "plots"))
-            for figure in (plot_scene(c, records, out_dir / "plots"),
+            for figure in (plot_base_collision(c, out_dir / "plots"),
+                           plot_scene(c, records, out_dir / "plots"),
                            plot_clearances(c, records, out_dir / "plots")):
                 if figure is not None:
                     written["plots"].append(figure)
