@@ -507,6 +507,7 @@ class Trajectory(Reference):
                          for s in self.segments if s.recorded))
 
     def sample_into(self, times, positions, rotations) -> None:
+        """:meth:`sample_compiled` into the arrays (``times``: a float array)."""
         if self._table is None:
             positions[:], rotations[:] = self.sample(times)
             return
@@ -518,9 +519,8 @@ class Trajectory(Reference):
         if self._table is None:
             return self.sample(times)
         times = np.atleast_1d(np.asarray(times, dtype=float))
-        positions = np.empty((len(times), 3))
-        rotations = np.empty((len(times), 3, 3))
-        _sample_table(self._table, self.boundaries, times, positions, rotations)
+        positions, rotations = np.empty((len(times), 3)), np.empty((len(times), 3, 3))
+        self.sample_into(times, positions, rotations)
         return positions, rotations
 
     def sample(self, times):
