@@ -251,10 +251,7 @@ class OptimalControlProblem:
                                                     fused.scratch, self._node_weights, not others)
         if others:
             node, stage = self._node_values, self._stage_values
-            for term in fused.other_state_terms:
-                node += term.evaluate_compiled(X, kin, self.times, lq.q, lq.Q)
-            for term in fused.other_input_terms:
-                stage += term.evaluate_compiled(U, lq.r, lq.R)
+            fused.add_others(X, U, kin, self.times, lq.q, lq.Q, lq.r, lq.R, node, stage)
             lq.cost = _weigh_lq(self._node_weights, self.dt, node, stage, lq.q, lq.Q, lq.r, lq.R)
 
     def _fused_costs(self, X: np.ndarray):

@@ -168,6 +168,10 @@ class FusedCosts:
         """Zero ``q, Q, r, R`` and fill them, and the per-node and per-stage values, with every
         term's contribution (the program's, then the other terms' one by one)."""
         self._run(X, U, kin, times, True, q, Q, r, R, node_values, stage_values)
+        self.add_others(X, U, kin, times, q, Q, r, R, node_values, stage_values)
+
+    def add_others(self, X, U, kin, times, q, Q, r, R, node_values, stage_values) -> None:
+        """Add the terms after the program (values and derivatives), one by one in order."""
         for term in self.other_state_terms:
             node_values += term.evaluate_compiled(X, kin, times, q, Q)
         for term in self.other_input_terms:

@@ -621,7 +621,7 @@ class SceneDistances:
         """The distance of :meth:`_exact` alone (a shape obstacle b)."""
         R, t = self._object_transform(a)
         d = self._coal_distance(a, b, R, t)
-        return float(d) if d > -1e3 else -float(self._radius[a])
+        return float(d) if d > -1e3 else self._deep(a, b, self._centre(a))[0]
 
     def _query(self, a: int, b: int, R: np.ndarray, t: np.ndarray):
         """``(distance, point on the robot, point on the obstacle, normal robot -> obstacle)`` of
