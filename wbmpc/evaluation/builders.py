@@ -438,7 +438,7 @@ def build_monitor(config: ExperimentConfig, robot: Robot, scene: Scene = Scene()
     if config.validation.collision:
         from ..sim.collision_checker import CollisionChecker
         try:
-            checker = CollisionChecker(robot)
+            checker = CollisionChecker(robot, compiled=use_compiled())
         except RobotModelError:
             checker = None  # a collision model coal cannot load: not checked
     return TrialMonitor(robot, checker, SceneDistances(robot, scene) if scene else None)

@@ -449,6 +449,7 @@ class SceneDistances:
     def __init__(self, robot: Robot, scene: Scene, cutoff: float = np.inf, compiled: bool = True):
         self.compiled = compiled
         self._placement_buffers = self._single_buffers = None
+        self._frames_stale = False  # _joint_R, _joint_t behind the compiled placements
         self.model, geom = robot_collision_model(robot)
         self.data = self.model.createData()
         skip = _ground_contact_links(robot)
@@ -492,6 +493,7 @@ class SceneDistances:
         self._joint_R = np.zeros((len(self._joints_used), 3, 3))
         self._joint_t = np.zeros((len(self._joints_used), 3))
         self._centres = None
+        self._single_q = np.zeros((1, self.model.nq))
         self.obstacles = list(scene.obstacles)
         self._shapes = [o.shape() for o in self.obstacles]
         self._tf = [coal.Transform3s(o.placement.rotation, o.placement.translation) for o in self.obstacles]
@@ -530,12 +532,21 @@ class SceneDistances:
         self._result = coal.DistanceResult()
 
     def _placements(self, q: np.ndarray) -> None:
-        """Joint placements at q and the robot objects' bounding-sphere centres [m] (world)."""
+        """Joint placements at q and the robot objects' bounding-sphere centres [m] (world).
+        Compiled: the kernel's placements of every joint (``_single_buffers``); the copies of
+        the objects' joints (``_joint_R``, ``_joint_t``) are made when a query needs them
+        (:meth:`_joint_frames`)."""
         if self.compiled:
-            oR, op = chain_placements(self._chain, q[None], True, self._single_buffers)
-            self._single_buffers = (oR, op)
-            self._joint_R[:] = oR[0, self._joints_used]
-            self._joint_t[:] = op[0, self._joints_used]
+            if self._single_buffers is None:
+                nj = len(self._chain.parents)
+                self._single_buffers = (np.zeros((1, nj, 3, 3)), np.zeros((1, nj, 3)))
+            oR, op = self._single_buffers
+            chain = self._chain
+            self._single_q[0] = q
+            chain_placements_kernel(self._single_q, chain.parents, chain.placement_R,
+                                    chain.placement_p, chain.subspace, chain.kind, chain.q_index,
+                                    oR, op)
+            self._frames_stale = True
         else:
             pin.forwardKinematics(self.model, self.data, q)
             for slot, joint in enumerate(self._joints_used):
@@ -544,24 +555,39 @@ class SceneDistances:
                 self._joint_t[slot] = M.translation
         self._centres = None  # the objects' centres, computed when a query needs them (_centre)
         if not self.compiled or self._has_fields:  # the compiled bounds need no sphere centres
-            R = self._joint_R[self._sphere_slot]
-            self._sphere_centres = (np.einsum("nij,nj->ni", R, self._sphere_in_joint)
-                                    + self._joint_t[self._sphere_slot])
+            joint_R, joint_t = self._joint_frames()
+            self._sphere_centres = (np.einsum("nij,nj->ni", joint_R[self._sphere_slot],
+                                              self._sphere_in_joint) + joint_t[self._sphere_slot])
+
+    def _joint_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(R (J, 3, 3), t (J, 3))``: the world placements of the joints the robot objects
+        hang from (order of ``_joints_used``) at the last :meth:`_placements`."""
+        if self._frames_stale:
+            oR, op = self._single_buffers
+            self._joint_R[:] = oR[0, self._joints_used]
+            self._joint_t[:] = op[0, self._joints_used]
+            self._frames_stale = False
+        return self._joint_R, self._joint_t
 
     def _centre(self, a: int) -> np.ndarray:
         """World centre [m] of robot object a's bounding sphere at the last :meth:`_placements`
         (all objects' at once, on first use after the placements changed)."""
         if self._centres is None:
-            R = self._joint_R[self._joint_slot]
-            self._centres = (np.einsum("nij,nj->ni", R, self._centre_in_joint)
-                             + self._joint_t[self._joint_slot])
+            joint_R, joint_t = self._joint_frames()
+            self._centres = (np.einsum("nij,nj->ni", joint_R[self._joint_slot], self._centre_in_joint)
+                             + joint_t[self._joint_slot])
         return self._centres[a]
 
     def _object_transform(self, a: int):
         """World placement of robot object a (rotation, translation) from its joint's."""
-        slot = self._joint_slot[a]
-        R_joint = self._joint_R[slot]
-        return R_joint @ self._object_R[a], R_joint @ self._object_t[a] + self._joint_t[slot]
+        if self.compiled:  # the kernel's placement of the joint itself (the same numbers)
+            oR, op = self._single_buffers
+            joint = self._object_joint[a]
+            R_joint, t_joint = oR[0, joint], op[0, joint]
+        else:
+            slot = self._joint_slot[a]
+            R_joint, t_joint = self._joint_R[slot], self._joint_t[slot]
+        return R_joint @ self._object_R[a], R_joint @ self._object_t[a] + t_joint
 
     def _lower_bounds(self) -> np.ndarray:
         """(n_objects, n_obstacles) lower bounds [m] of the pair distances at the placements of
@@ -610,7 +636,8 @@ class SceneDistances:
     def _exact(self, a: int, b: int):
         if self.obstacles[b].kind == "field":  # the closest of the object's surface points
             slot = self._joint_slot[a]
-            points = self._surface_in_joint[a] @ self._joint_R[slot].T + self._joint_t[slot]
+            joint_R, joint_t = self._joint_frames()
+            points = self._surface_in_joint[a] @ joint_R[slot].T + joint_t[slot]
             d, normal = self._field_spheres(b, points, np.zeros(len(points)))
             i = int(np.argmin(d))
             return float(d[i]), points[i], points[i] - d[i] * normal[i], normal[i]
@@ -667,8 +694,9 @@ class SceneDistances:
 
         Branch and bound: pairs are computed exactly in the order of their lower bounds
         (:meth:`_lower_bounds`) until the next bound is no smaller than the closest distance
-        found, so that usually one or two of the pairs are queried; the result is the exact
-        minimum over all pairs. A caller tracking a running minimum m passes ``within=m``: a
+        found (or than 0, once a pair penetrates: the spheres bound a distance, not a
+        penetration depth), so that usually one or two of the pairs are queried; the result is
+        the exact minimum over all pairs. A caller tracking a running minimum m passes ``within=m``: a
         pair whose bound exceeds m cannot lower it, and most configurations then need no exact
         query at all. ``witness_points=False``: the result's points are None (what a caller
         that only needs the distance saves: their copies out of coal's result)."""
@@ -678,7 +706,9 @@ class SceneDistances:
         for flat in np.argsort(bounds, axis=None, kind="stable"):
             a, b = divmod(int(flat), len(self.obstacles))
             bound = bounds[a, b]
-            if bound >= self.cutoff or bound > within or (best is not None and bound >= best.distance):
+            # a bound is one of the distance, not of a penetration depth: below 0 go on
+            if (bound >= self.cutoff or bound > within
+                    or (best is not None and bound >= max(best.distance, 0.0))):
                 break
             if witness_points or self.obstacles[b].kind == "field":
                 d, p1, p2, _ = self._exact(a, b)
@@ -707,7 +737,7 @@ class SceneDistances:
         for row, (a, b, d, p_robot, normal) in enumerate(close):
             joint = int(self._joint[a])
             J = pin.getJointJacobian(self.model, self.data, joint, frame)
-            r = p_robot - self._joint_t[self._joint_slot[a]]
+            r = p_robot - self._joint_frames()[1][self._joint_slot[a]]
             values[row] = d
             grads[row] = np.cross(normal, r) @ J[3:] - normal @ J[:3]  # -n^T (J_lin - [r]x J_ang)
         return values, grads, [(a, b) for a, b, *_ in close]

@@ -11,6 +11,10 @@ horizon at once; the numpy versions in :mod:`~wbmpc.model.scene` stay as their r
 - the gradient rows (:func:`normal_velocity_rows_kernel`): ``n^T J_p``, the velocity along a
   unit normal n of a point p fixed to a joint's body per unit of tangent velocity.
 
+A third serves the trial monitor's self-collision check
+(:class:`~wbmpc.sim.collision_checker.CollisionChecker`): the same kind of lower bound for the
+robot's own collision pairs, sphere against sphere (:func:`self_pair_bounds_kernel`).
+
 The exact distances of the pairs that pass stay coal's (called from Python).
 """
 
@@ -19,8 +23,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import inline_helper, kernel
+from .node_kinematics import _joint_placements
 
-__all__ = ["OBSTACLE_CODES", "sphere_bounds_kernel", "normal_velocity_rows_kernel"]
+__all__ = ["OBSTACLE_CODES", "sphere_bounds_kernel", "normal_velocity_rows_kernel",
+           "self_pair_bounds_kernel"]
 
 #: Obstacle kinds as the broad-phase kernel takes them; a field (-1) is left to numpy.
 OBSTACLE_CODES = {"plane": 0, "sphere": 1, "mesh": 2, "convex": 2, "capsule": 3, "box": 4,
@@ -176,3 +182,66 @@ def normal_velocity_rows_kernel(kind, subspace, v_index, moved_by, oR, op, node,
                 vz = ax * ey - ay * ex
             # summed as numpy's einsum sums a contiguous 3-vector dot (two lanes): the same bits
             rows[r, v_index[i]] = (nx * vx + nz * vz) + ny * vy
+
+
+@kernel
+def self_pair_bounds_kernel(q, parents, placement_R, placement_p, subspace, kind, q_index,
+                            sphere_joint, sphere_in_joint, sphere_radius, object_spheres, pairs,
+                            within, bounds, candidates):
+    """Lower bounds [m] of the distances of a robot's own collision pairs at configuration q,
+    from the spheres covering each collision object (:func:`~wbmpc.model.scene.covering_spheres`):
+    ``bounds[p] = min_{s in A, t in B} |c_s - c_t| - r_s - r_t`` for pair p = (A, B), with the
+    sphere centres ``c_s = oR[j_s] c_s^j + op[j_s]`` at the joint placements of q; and per
+    group g the pairs whose bound is at most ``within[g]``, in ascending order of their bounds
+    (ties: the lower index first).
+
+    The union of an object's spheres contains it, so two objects are at least that far apart
+    whenever the bound is positive (it says nothing finer about a penetration).
+
+    Args:
+        q: (nq,) configuration; parents ... q_index: the :class:`~wbmpc.model.node_kinematics.
+            KinematicChain` arrays.
+        sphere_joint, sphere_in_joint, sphere_radius: (S,) each sphere's joint, (S, 3) its
+            centre in that joint's frame [m], (S,) its radius [m].
+        object_spheres: (n_objects + 1,) each object's range in the sphere arrays.
+        pairs: (P, 3) per pair its two objects and its group (0 or 1).
+        within: (2,) each group's threshold [m].
+        bounds: (P,) output; candidates: (2, P) output, row g's first entries the candidates.
+
+    Returns:
+        The number of candidates of group 0 and of group 1.
+    """
+    nj = parents.shape[0]
+    oR = np.empty((nj, 3, 3))
+    op = np.empty((nj, 3))
+    Rm = np.empty((3, 3))
+    RR = np.empty((3, 3))
+    _joint_placements(q, parents, placement_R, placement_p, subspace, kind, q_index, oR, op, Rm, RR)
+    S = sphere_joint.shape[0]
+    world = np.empty((S, 3))
+    for s in range(S):
+        j = sphere_joint[s]
+        cx, cy, cz = sphere_in_joint[s, 0], sphere_in_joint[s, 1], sphere_in_joint[s, 2]
+        for i in range(3):
+            world[s, i] = oR[j, i, 0] * cx + oR[j, i, 1] * cy + oR[j, i, 2] * cz + op[j, i]
+    counts = np.zeros(2, dtype=np.int64)
+    for p in range(pairs.shape[0]):
+        best = np.inf
+        for s in range(object_spheres[pairs[p, 0]], object_spheres[pairs[p, 0] + 1]):
+            for t in range(object_spheres[pairs[p, 1]], object_spheres[pairs[p, 1] + 1]):
+                dx = world[s, 0] - world[t, 0]
+                dy = world[s, 1] - world[t, 1]
+                dz = world[s, 2] - world[t, 2]
+                gap = np.sqrt(dx * dx + dy * dy + dz * dz) - sphere_radius[s] - sphere_radius[t]
+                if gap < best:
+                    best = gap
+        bounds[p] = best
+        g = pairs[p, 2]
+        if best <= within[g]:  # insert by bound; pairs come in index order, so ties stay stable
+            n = counts[g]
+            while n > 0 and bounds[candidates[g, n - 1]] > best:
+                candidates[g, n] = candidates[g, n - 1]
+                n -= 1
+            candidates[g, n] = p
+            counts[g] += 1
+    return counts[0], counts[1]

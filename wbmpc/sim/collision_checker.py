@@ -20,20 +20,54 @@ other one. A pair counts as *invariant* when its distance varies by less than
 with their distance in :attr:`CollisionChecker.invariant_pairs` and never queried again (they
 cannot come into contact). :meth:`CollisionChecker.clearances` returns the closest arm-base pair
 and the closest arm-arm pair (signed distances [m]; negative: penetration depth).
+
+A trial's monitor only needs the running minimum of these, and whether a check is in contact.
+:meth:`CollisionChecker.clearances_within` gives exactly that for a fraction of the cost: each
+object is covered by spheres (:func:`~wbmpc.model.scene.covering_spheres`), and a compiled
+kernel bounds every pair's distance from below by its closest pair of spheres. Only the pairs
+whose bound does not exceed the running minimum (nor 0) are queried with coal, in the order of
+their bounds, until the next bound exceeds the closest distance found: a branch and bound
+whose answer is the one the full query gives whenever that answer could change the minimum.
 """
 
 from __future__ import annotations
 
+import warnings
 from typing import NamedTuple
 
+import coal
 import numpy as np
 import pinocchio as pin
 
+from ..errors import RobotModelError
 from ..model.collision_model import (CLASSIFICATION_SAMPLES, INVARIANT_TOLERANCE,
                                       collision_pairs)
+from ..model.node_kinematics import KinematicChain
 from ..model.robot import Robot
+from ..model.scene import covering_spheres
+from ..model.scene_kernels import self_pair_bounds_kernel
 
-__all__ = ["CollisionChecker", "Clearances", "INVARIANT_TOLERANCE", "CLASSIFICATION_SAMPLES"]
+__all__ = ["CollisionChecker", "Clearances", "GJK_TOLERANCE", "INVARIANT_TOLERANCE",
+           "CLASSIFICATION_SAMPLES"]
+
+
+#: GJK's tolerance [m] in the checker's queries (coal's default, 1e-6, shows in reported clearances).
+GJK_TOLERANCE = 1e-10
+
+
+def _exact_geometry_data(geom: pin.GeometryModel) -> pin.GeometryData:
+    """Geometry data whose distance queries depend on the configuration alone: GJK starts from
+    its default guess instead of the previous query's result (pinocchio enables that warm
+    start, which makes a distance depend on the queries before it by up to GJK's tolerance), at
+    :data:`GJK_TOLERANCE`."""
+    data = pin.GeometryData(geom)
+    for request in data.distanceRequests:
+        request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
+        with warnings.catch_warnings():  # the flag is deprecated, and pinocchio still sets it
+            warnings.simplefilter("ignore", DeprecationWarning)
+            request.enable_cached_gjk_guess = False
+        request.gjk_tolerance = GJK_TOLERANCE
+    return data
 
 
 class Clearances(NamedTuple):
@@ -51,6 +85,9 @@ class Clearances(NamedTuple):
         return min(self.arm_base, self.arm_arm)
 
 
+_NOTHING_WITHIN = Clearances(np.inf, "", np.inf, "")
+
+
 class CollisionChecker:
     """Minimum distance between the checked link pairs of a robot at a configuration.
 
@@ -61,14 +98,17 @@ class CollisionChecker:
         invariant_pairs: ``{(name_a, name_b): distance [m]}`` of the pairs no joint moves
             (not queried).
         excluded: Pairs in contact at the initial configuration (not checked).
+        compiled: :meth:`pair_bounds` by the compiled kernel (False: numpy, its reference; also
+            for a robot whose root the compiled kinematics do not take).
     """
 
-    def __init__(self, robot: Robot):
+    def __init__(self, robot: Robot, compiled: bool = True):
+        self.compiled = compiled
         pairs = collision_pairs(robot)
         model, geom = pairs.model, pairs.geom
         self.model, self.geom = model, geom
         self.data = model.createData()
-        self.geom_data = pin.GeometryData(geom)
+        self.geom_data = _exact_geometry_data(geom)
         self.pairs = pairs.names
         self.arm_base = pairs.arm_base
         self.invariant_pairs = pairs.invariant
@@ -85,7 +125,76 @@ class CollisionChecker:
                 if kept:
                     part.addCollisionPair(pin.CollisionPair(pair.first, pair.second))
                     names.append(f"{objects[pair.first].name} / {objects[pair.second].name}")
-            self._split.append((part, pin.GeometryData(part), names))
+            self._split.append((part, _exact_geometry_data(part), names))
+        self._names = [f"{objects[p.first].name} / {objects[p.second].name}" for p in geom.collisionPairs]
+        self._group = np.where(self.arm_base, 0, 1).astype(np.int64)
+        self._pair_objects = np.array([[p.first, p.second] for p in geom.collisionPairs],
+                                      dtype=np.int64).reshape(-1, 2)
+        # the spheres covering each object, in its joint's frame (the bounds' kernel)
+        centres, radii, joints, counts = [], [], [], []
+        for obj in objects:
+            c, r = covering_spheres(obj.geometry)
+            centres.append(c @ np.array(obj.placement.rotation).T + obj.placement.translation)
+            radii.append(r)
+            joints += [obj.parentJoint] * len(r)
+            counts.append(len(r))
+        self._sphere_in_joint = np.vstack(centres)
+        self._sphere_radius = np.concatenate(radii)
+        self._sphere_joint = np.array(joints, dtype=np.int64)
+        self._object_spheres = np.r_[0, np.cumsum(counts)].astype(np.int64)
+        self._pair_table = np.column_stack([self._pair_objects, self._group]).astype(np.int64)
+        try:
+            self._chain = KinematicChain.from_robot(robot)
+        except RobotModelError:  # a root the compiled kinematics do not take: numpy bounds
+            self.compiled = False
+        self._bounds = np.empty(len(self.pairs))
+        self._within = np.empty(2)
+        self._candidate_rows = np.empty((2, len(self.pairs)), dtype=np.int64)
+
+    def pair_bounds(self, q: np.ndarray) -> np.ndarray:
+        """(P,) lower bounds [m] of the checked pairs' distances at configuration q (order of
+        :attr:`pairs`): ``min |c_s - c_t| - r_s - r_t`` over the spheres s covering one object
+        and t covering the other. A positive bound is a true lower bound of the distance
+        (compiled: :func:`~wbmpc.model.scene_kernels.self_pair_bounds_kernel`; else numpy and
+        pinocchio's forward kinematics, its reference)."""
+        q = np.asarray(q, float)
+        if self.compiled:
+            self._candidates_compiled(q, (np.inf, np.inf))
+            return self._bounds.copy()
+        pin.forwardKinematics(self.model, self.data, q)
+        R = np.array([self.data.oMi[int(j)].rotation for j in self._sphere_joint]).reshape(-1, 3, 3)
+        t = np.array([self.data.oMi[int(j)].translation for j in self._sphere_joint]).reshape(-1, 3)
+        world = np.einsum("sij,sj->si", R, self._sphere_in_joint) + t
+        out = np.empty(len(self.pairs))
+        for p, (a, b) in enumerate(self._pair_objects):
+            sa = slice(self._object_spheres[a], self._object_spheres[a + 1])
+            sb = slice(self._object_spheres[b], self._object_spheres[b + 1])
+            gap = (np.linalg.norm(world[sa, None] - world[None, sb], axis=-1)
+                   - self._sphere_radius[sa, None] - self._sphere_radius[None, sb])
+            out[p] = gap.min()
+        return out
+
+    def candidates(self, q: np.ndarray, within: tuple[float, float]) -> tuple[np.ndarray, list]:
+        """``(bounds (P,), [group 0's candidates, group 1's])``: :meth:`pair_bounds` at q and per
+        group (arm-base, arm-arm) the pairs whose bound is at most ``within[g]`` [m], in
+        ascending order of their bounds (ties: the lower index first)."""
+        q = np.asarray(q, float)
+        if self.compiled:
+            counts = self._candidates_compiled(q, within)
+            return self._bounds, [self._candidate_rows[g, :n] for g, n in enumerate(counts)]
+        bounds = self.pair_bounds(q)
+        index = [np.flatnonzero((self._group == g) & (bounds <= within[g])) for g in (0, 1)]
+        return bounds, [i[np.argsort(bounds[i], kind="stable")] for i in index]
+
+    def _candidates_compiled(self, q: np.ndarray, within) -> tuple[int, int]:
+        """The kernel into ``self._bounds`` and ``self._candidate_rows``; returns the counts."""
+        chain = self._chain
+        self._within[0], self._within[1] = within
+        return self_pair_bounds_kernel(q, chain.parents, chain.placement_R, chain.placement_p,
+                                       chain.subspace, chain.kind, chain.q_index,
+                                       self._sphere_joint, self._sphere_in_joint,
+                                       self._sphere_radius, self._object_spheres, self._pair_table,
+                                       self._within, self._bounds, self._candidate_rows)
 
     def _distances(self, q: np.ndarray) -> np.ndarray:
         pin.computeDistances(self.model, self.data, self.geom, self.geom_data, np.asarray(q, float))
@@ -117,6 +226,35 @@ class CollisionChecker:
                 continue
             index = pin.computeDistances(self.model, self.data, part, part_data, q)
             closest += [float(part_data.distanceResults[index].min_distance), names[index]]
+        return Clearances(*closest)
+
+    def clearances_within(self, q: np.ndarray, arm_base_within: float = np.inf,
+                          arm_arm_within: float = np.inf) -> Clearances:
+        """:meth:`clearances` where it matters to a running minimum: a group's closest pair when
+        its distance is at most ``*_within`` [m] (or the pair is in contact), else ``inf`` and
+        ``""``. Only pairs whose lower bound (:meth:`pair_bounds`) is at most
+        ``max(within, 0)`` are queried with coal, in the order of their bounds, until the next
+        bound exceeds the closest distance found, or 0 once a pair penetrates (the spheres
+        bound a distance, not a penetration depth); ties go to the lower pair index, as in
+        :meth:`clearances`. A caller keeping the running minimum m of each group passes
+        m: most checks then query nothing.
+        """
+        within = (max(arm_base_within, 0.0), max(arm_arm_within, 0.0))
+        bounds, candidates = self.candidates(q, within)
+        if not (len(candidates[0]) or len(candidates[1])):
+            return _NOTHING_WITHIN
+        pin.updateGeometryPlacements(self.model, self.data, self.geom, self.geom_data,
+                                     np.asarray(q, float))
+        closest = []
+        for rows in candidates:
+            best, best_pair = np.inf, -1
+            for p in rows.tolist():
+                if bounds[p] > max(best, 0.0):  # a penetration depth has no sphere bound
+                    break
+                d = pin.computeDistance(self.geom, self.geom_data, p).min_distance
+                if d < best or (d == best and p < best_pair):
+                    best, best_pair = d, p
+            closest += [float(best), self._names[best_pair] if best_pair >= 0 else ""]
         return Clearances(*closest)
 
     def clearance(self, q: np.ndarray) -> float:

@@ -3,6 +3,8 @@ the scene's obstacles, joint limits, base pitch."""
 
 from __future__ import annotations
 
+from operator import sub
+
 import numpy as np
 
 from ..model.lie import pitch_deg
@@ -36,6 +38,7 @@ class TrialMonitor:
         self.env_collision_steps = 0
         self.closest_env_pair = ""
         self.lower, self.upper = robot.arm_q_lower, robot.arm_q_upper
+        self._lower, self._upper = self.lower.tolist(), self.upper.tolist()
         self.min_arm_base_clearance = float("inf")
         self.closest_arm_base_pair = ""
         self.min_self_clearance = float("inf")
@@ -45,13 +48,17 @@ class TrialMonitor:
         self.max_pitch_deg = 0.0
 
     def check(self, q: np.ndarray) -> None:
-        """Update every figure with the true configuration q."""
-        arm = q[7:]
-        self.max_violation = max(self.max_violation, float(np.max(self.lower - arm)),
-                                 float(np.max(arm - self.upper)))
-        self.max_pitch_deg = max(self.max_pitch_deg, abs(pitch_deg(q)))
+        """Update every figure with the true configuration q (finite: the closed loop stops at
+        a non-finite state before it is checked)."""
+        arm = q[7:].tolist()
+        self.max_violation = max(self.max_violation, *map(max, map(sub, self._lower, arm),
+                                                          map(sub, arm, self._upper)))
+        if q[3] != 0.0 or q[4] != 0.0:  # a yaw-only base quaternion has no pitch
+            self.max_pitch_deg = max(self.max_pitch_deg, abs(pitch_deg(q)))
         if self.checker is not None:
-            closest = self.checker.clearances(q)
+            # only pairs that could lower a running minimum or be in contact are computed
+            closest = self.checker.clearances_within(q, self.min_arm_base_clearance,
+                                                     self.min_self_clearance)
             if closest.arm_base < self.min_arm_base_clearance:
                 self.min_arm_base_clearance = closest.arm_base
                 self.closest_arm_base_pair = closest.arm_base_pair

@@ -1,0 +1,97 @@
+"""The trial monitor's collision checks: the pruned query (sphere bounds, then coal for the
+pairs that could matter) keeps every figure the full query gives."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from wbmpc.model.robot import load_robot
+from wbmpc.sim.collision_checker import CollisionChecker
+from wbmpc.sim.trial_monitor import TrialMonitor
+
+from helpers import random_configuration
+
+ROBOTS = ["mabi_mobile", "ur5_diffdrive", "panda_diffdrive"]
+
+
+@pytest.fixture(scope="module", params=ROBOTS)
+def robot_and_checkers(request):
+    robot = load_robot(request.param)
+    return robot, CollisionChecker(robot), CollisionChecker(robot, compiled=False)
+
+
+def test_the_pair_bounds_kernel_matches_numpy_and_bounds_coals_distances(robot_and_checkers):
+    robot, compiled, reference = robot_and_checkers
+    rng = np.random.default_rng(11)
+    positive = 0
+    for _ in range(40):
+        q = random_configuration(robot, rng)
+        bounds = compiled.pair_bounds(q)
+        np.testing.assert_allclose(bounds, reference.pair_bounds(q), rtol=0, atol=1e-12)
+        distances = compiled.distances(q)
+        separated = bounds > 0  # the spheres bound a distance (not a penetration depth)
+        positive += separated.sum()
+        assert np.all(distances[separated] >= bounds[separated] - 1e-9)
+        assert np.all(distances[distances <= 0] <= 0) and np.all(bounds[distances <= 0] <= 1e-9)
+    assert positive > 100
+
+
+def test_distances_do_not_depend_on_the_queries_before_them(robot_and_checkers):
+    """GJK starts from its default guess (pinocchio's warm start would carry the last query's
+    error, up to GJK's tolerance, into the next)."""
+    robot, checker, _ = robot_and_checkers
+    rng = np.random.default_rng(2)
+    Q = [random_configuration(robot, rng) for _ in range(6)]
+    forward = [checker.distances(q) for q in Q]
+    backward = [checker.distances(q) for q in reversed(Q)][::-1]
+    for a, b in zip(forward, backward):
+        assert np.array_equal(a, b)
+
+
+def _walk(robot, rng, n, step):
+    """A random walk of the arm from a random configuration (slow: the distances hover near
+    their minima; large steps: contacts)."""
+    q = random_configuration(robot, rng)
+    for _ in range(n):
+        q = q.copy()
+        q[7:] = np.clip(q[7:] + rng.normal(0.0, step, robot.n_arm), robot.arm_q_lower,
+                        robot.arm_q_upper)
+        yield q
+
+
+class _FullQueryChecker:
+    """The checker as the monitor used it before the pruning: every pair at every check."""
+
+    def __init__(self, checker):
+        self.checker = checker
+
+    def clearances_within(self, q, arm_base_within, arm_arm_within):
+        return self.checker.clearances(q)
+
+
+@pytest.mark.parametrize("step", [0.01, 0.2])
+def test_the_pruned_check_keeps_every_figure_of_the_full_check(robot_and_checkers, step):
+    """Same running minima, same closest pairs, same count of checks in contact, and the
+    bounds let most checks skip coal."""
+    robot, checker, reference = robot_and_checkers
+    for candidate in (checker, reference):  # compiled and numpy bounds
+        pruned = TrialMonitor(robot, candidate)
+        full = TrialMonitor(robot, _FullQueryChecker(checker))
+        queried = []
+        original = pin.computeDistance
+
+        def counting(*args):
+            queried.append(1)
+            return original(*args)
+
+        pin.computeDistance = counting
+        try:
+            for q in _walk(robot, np.random.default_rng(int(step * 100)), 300, step):
+                pruned.check(q)
+                full.check(q)
+        finally:
+            pin.computeDistance = original
+        assert pruned.collision_metrics() == full.collision_metrics()
+        assert len(queried) < 0.5 * 300 * len(checker.pairs)
+    if step > 0.1:
+        assert full.collision_steps > 0  # the large steps reach contacts
