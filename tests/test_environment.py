@@ -268,6 +268,13 @@ def test_the_closest_pair_by_branch_and_bound_is_the_exact_minimum(robot_name):
         # the trial monitor's query, without the witness points: the same pair and distance
         bare = distances.closest(q, witness_points=False)
         assert bare[:3] == closest[:3] and bare.point_on_robot is None
+        # with a running minimum m: the same answer whenever it is at most m
+        for within in (0.0, float(np.median(every[np.isfinite(every)])), every[a, b]):
+            pruned = distances.closest(q, within=within, witness_points=False)
+            if every[a, b] <= within:
+                assert pruned[:3] == closest[:3]
+            else:
+                assert pruned is None or pruned.distance > within
         penetrating += closest.distance < 0
     assert 0 < penetrating < 30
 

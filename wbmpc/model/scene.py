@@ -36,7 +36,8 @@ import pinocchio as pin
 from .collision_model import robot_collision_model
 from .node_kinematics import KinematicChain, chain_placements_kernel
 from .robot import Robot
-from .scene_kernels import OBSTACLE_CODES, normal_velocity_rows_kernel, sphere_bounds_kernel
+from .scene_kernels import (OBSTACLE_CODES, closest_candidates_kernel, normal_velocity_rows_kernel,
+                            sphere_bounds_kernel)
 
 __all__ = ["Obstacle", "Scene", "SceneDistances", "PairDistance", "load_mesh_hull",
            "convex_decomposition", "MISSING_DECOMPOSITION", "voxel_centres", "MAX_ENGINE_VOXELS"]
@@ -450,6 +451,7 @@ class SceneDistances:
         self.compiled = compiled
         self._placement_buffers = self._single_buffers = None
         self._frames_stale = False  # _joint_R, _joint_t behind the compiled placements
+        self._closest_buffers = None  # the bounds and candidates of _closest_candidates
         self.model, geom = robot_collision_model(robot)
         self.data = self.model.createData()
         skip = _ground_contact_links(robot)
@@ -493,7 +495,6 @@ class SceneDistances:
         self._joint_R = np.zeros((len(self._joints_used), 3, 3))
         self._joint_t = np.zeros((len(self._joints_used), 3))
         self._centres = None
-        self._single_q = np.zeros((1, self.model.nq))
         self.obstacles = list(scene.obstacles)
         self._shapes = [o.shape() for o in self.obstacles]
         self._tf = [coal.Transform3s(o.placement.rotation, o.placement.translation) for o in self.obstacles]
@@ -532,21 +533,13 @@ class SceneDistances:
         self._result = coal.DistanceResult()
 
     def _placements(self, q: np.ndarray) -> None:
-        """Joint placements at q and the robot objects' bounding-sphere centres [m] (world).
-        Compiled: the kernel's placements of every joint (``_single_buffers``); the copies of
-        the objects' joints (``_joint_R``, ``_joint_t``) are made when a query needs them
-        (:meth:`_joint_frames`)."""
+        """Joint placements at q, the robot objects' world placements and the bounding-sphere
+        centres [m] (world). Compiled: one call of
+        :func:`~wbmpc.model.scene_kernels.closest_candidates_kernel` (its bounds kept for
+        :meth:`_lower_bounds`); the copies of the objects' joints (``_joint_R``, ``_joint_t``)
+        are made when a query needs them (:meth:`_joint_frames`)."""
         if self.compiled:
-            if self._single_buffers is None:
-                nj = len(self._chain.parents)
-                self._single_buffers = (np.zeros((1, nj, 3, 3)), np.zeros((1, nj, 3)))
-            oR, op = self._single_buffers
-            chain = self._chain
-            self._single_q[0] = q
-            chain_placements_kernel(self._single_q, chain.parents, chain.placement_R,
-                                    chain.placement_p, chain.subspace, chain.kind, chain.q_index,
-                                    oR, op)
-            self._frames_stale = True
+            self._closest_candidates(np.ascontiguousarray(q, dtype=float), -np.inf)
         else:
             pin.forwardKinematics(self.model, self.data, q)
             for slot, joint in enumerate(self._joints_used):
@@ -579,15 +572,14 @@ class SceneDistances:
         return self._centres[a]
 
     def _object_transform(self, a: int):
-        """World placement of robot object a (rotation, translation) from its joint's."""
-        if self.compiled:  # the kernel's placement of the joint itself (the same numbers)
-            oR, op = self._single_buffers
-            joint = self._object_joint[a]
-            R_joint, t_joint = oR[0, joint], op[0, joint]
-        else:
-            slot = self._joint_slot[a]
-            R_joint, t_joint = self._joint_R[slot], self._joint_t[slot]
-        return R_joint @ self._object_R[a], R_joint @ self._object_t[a] + t_joint
+        """World placement of robot object a (rotation, translation) from its joint's
+        (compiled: the kernel's, from the last :meth:`_placements`)."""
+        if self.compiled:
+            world_R, world_t = self._object_placements
+            return world_R[a], world_t[a]
+        slot = self._joint_slot[a]
+        R_joint = self._joint_R[slot]
+        return R_joint @ self._object_R[a], R_joint @ self._object_t[a] + self._joint_t[slot]
 
     def _lower_bounds(self) -> np.ndarray:
         """(n_objects, n_obstacles) lower bounds [m] of the pair distances at the placements of
@@ -595,8 +587,7 @@ class SceneDistances:
         distance from a sphere's centre to the obstacle minus its radius."""
         if not self.compiled or self._has_fields:
             return self._bounds(self._sphere_centres)
-        oR, op = self._single_buffers
-        return self._horizon_bounds(oR, op, single=True)[:, 0, :].T
+        return self._closest_buffers[0][:, 0, :].T
 
     def _bounds(self, sphere_centres: np.ndarray, fields: bool = True) -> np.ndarray:
         """:meth:`_lower_bounds` for sphere centres (..., S, 3): (..., n_objects, n_obstacles)
@@ -700,15 +691,20 @@ class SceneDistances:
         pair whose bound exceeds m cannot lower it, and most configurations then need no exact
         query at all. ``witness_points=False``: the result's points are None (what a caller
         that only needs the distance saves: their copies out of coal's result)."""
-        self._placements(np.asarray(q, float))
-        bounds = self._lower_bounds()
+        q = np.ascontiguousarray(q, dtype=float)
+        n_obstacles = len(self.obstacles)
+        if self.compiled and not self._has_fields:  # placements, bounds and order in one call
+            bounds, order = self._closest_candidates(q, float(within))
+        else:
+            self._placements(q)
+            bounds = self._lower_bounds()
+            order = [flat for flat in np.argsort(bounds, axis=None, kind="stable").tolist()
+                     if bounds.flat[flat] < self.cutoff and bounds.flat[flat] <= within]
         best = None
-        for flat in np.argsort(bounds, axis=None, kind="stable"):
-            a, b = divmod(int(flat), len(self.obstacles))
-            bound = bounds[a, b]
+        for flat in order:
+            a, b = divmod(flat, n_obstacles)
             # a bound is one of the distance, not of a penetration depth: below 0 go on
-            if (bound >= self.cutoff or bound > within
-                    or (best is not None and bound >= max(best.distance, 0.0))):
+            if best is not None and bounds[a, b] >= max(best.distance, 0.0):
                 break
             if witness_points or self.obstacles[b].kind == "field":
                 d, p1, p2, _ = self._exact(a, b)
@@ -717,6 +713,34 @@ class SceneDistances:
             if best is None or d < best.distance:
                 best = PairDistance(self.robot_objects[a], self.obstacles[b].name, d, p1, p2)
         return best
+
+    def _closest_candidates(self, q: np.ndarray, within: float) -> tuple[np.ndarray, list[int]]:
+        """:meth:`closest`'s broad phase, compiled (no field obstacles): the joint placements
+        of q (as :meth:`_placements` leaves them), the (n_objects, n_obstacles) bounds, and the
+        flat indices of the pairs below the cutoff and at most ``within``, by their bounds
+        (:func:`~wbmpc.model.scene_kernels.closest_candidates_kernel`)."""
+        if self._single_buffers is None:
+            nj = len(self._chain.parents)
+            self._single_buffers = (np.zeros((1, nj, 3, 3)), np.zeros((1, nj, 3)))
+        if self._closest_buffers is None:
+            n_objects = len(self._objects)
+            self._closest_buffers = (np.empty((len(self.obstacles), 1, n_objects)),
+                                     np.empty(len(self.obstacles) * n_objects, dtype=np.int64))
+            self._object_placements = (np.empty((n_objects, 3, 3)), np.empty((n_objects, 3)))
+        oR, op = self._single_buffers
+        bounds, candidates = self._closest_buffers
+        world_R, world_t = self._object_placements
+        chain = self._chain
+        count = closest_candidates_kernel(
+            q, chain.parents, chain.placement_R, chain.placement_p, chain.subspace, chain.kind,
+            chain.q_index, self._object_joint, self._centre_in_joint, self._object_reach,
+            self._sphere_ranges, self._sphere_in_joint, self._sphere_radius, self._obstacle_codes,
+            self._obstacle_R, self._obstacle_centre, self._obstacle_sizes, self._bound_centres,
+            self._bound_radii, self.cutoff, float(within), self._object_R, self._object_t,
+            oR, op, bounds, candidates, world_R, world_t)
+        self._frames_stale = True
+        self._centres = None
+        return bounds[:, 0, :].T, candidates[:count].tolist()
 
     def distances_and_gradients(self, q: np.ndarray):
         """Every pair closer than the cutoff at q: ``(distances (P,), gradients (P, nv), pairs)``,
@@ -742,12 +766,11 @@ class SceneDistances:
             grads[row] = np.cross(normal, r) @ J[3:] - normal @ J[:3]  # -n^T (J_lin - [r]x J_ang)
         return values, grads, [(a, b) for a, b, *_ in close]
 
-    def _horizon_bounds(self, oR: np.ndarray, op: np.ndarray, single: bool = False) -> np.ndarray:
+    def _horizon_bounds(self, oR: np.ndarray, op: np.ndarray) -> np.ndarray:
         """(n_obstacles, K, n_objects) broad-phase lower bounds [m] (:meth:`_lower_bounds`) at
         the joint placements of K nodes; a field obstacle's rows are ``inf`` (its pairs are its
         covering spheres, see :meth:`horizon`). Compiled, a pair whose bound is at least the
-        cutoff may hold a smaller (coarser) bound that is still at least the cutoff.
-        ``single``: the buffer of the one-configuration queries."""
+        cutoff may hold a smaller (coarser) bound that is still at least the cutoff."""
         K = len(oR)
         shape = (len(self.obstacles), K, len(self._objects))
         if not self.compiled:
@@ -755,9 +778,9 @@ class SceneDistances:
             spheres = np.einsum("knab,nb->kna", oR[:, joint], self._sphere_in_joint) + op[:, joint]
             bounds = np.moveaxis(self._bounds(spheres, fields=False), -1, 0).copy()
         else:
-            bounds = self._bound_buffers.get((single, shape))
+            bounds = self._bound_buffers.get(shape)
             if bounds is None:
-                bounds = self._bound_buffers[single, shape] = np.empty(shape)
+                bounds = self._bound_buffers[shape] = np.empty(shape)
             sphere_bounds_kernel(oR, op, self._object_joint, self._centre_in_joint, self._object_reach,
                                  self._sphere_ranges, self._sphere_in_joint, self._sphere_radius,
                                  self._obstacle_codes, self._obstacle_R, self._obstacle_centre,

@@ -26,7 +26,7 @@ from ..jit import inline_helper, kernel
 from .node_kinematics import _joint_placements
 
 __all__ = ["OBSTACLE_CODES", "sphere_bounds_kernel", "normal_velocity_rows_kernel",
-           "self_pair_bounds_kernel"]
+           "self_pair_bounds_kernel", "closest_candidates_kernel"]
 
 #: Obstacle kinds as the broad-phase kernel takes them; a field (-1) is left to numpy.
 OBSTACLE_CODES = {"plane": 0, "sphere": 1, "mesh": 2, "convex": 2, "capsule": 3, "box": 4,
@@ -245,3 +245,58 @@ def self_pair_bounds_kernel(q, parents, placement_R, placement_p, subspace, kind
             candidates[g, n] = p
             counts[g] += 1
     return counts[0], counts[1]
+
+
+@kernel
+def closest_candidates_kernel(q, parents, placement_R, placement_p, subspace, kind, q_index,
+                              object_joint, object_centre, object_reach, sphere_start,
+                              sphere_in_joint, sphere_radius, codes, obstacle_R, obstacle_centre,
+                              sizes, bound_centres, bound_radii, cutoff, limit, object_R,
+                              object_t, oR, op, bounds, candidates, world_R, world_t):
+    """The broad phase of one configuration for a branch and bound over its robot-obstacle
+    pairs: the joint placements of q into ``oR`` (1, nj, 3, 3), ``op`` (1, nj, 3), the bounds
+    of :func:`sphere_bounds_kernel` into ``bounds`` (n_obstacles, 1, n_objects), and into
+    ``candidates`` the flat indices ``a * n_obstacles + b`` of the pairs whose bound is below
+    ``cutoff`` and at most ``limit`` [m], in ascending order of their bounds (ties: the lower
+    flat index first, as a stable sort of the (n_objects, n_obstacles) bounds orders them).
+
+    Also every robot object's world placement, ``world_R[a] = R_j object_R[a]`` and
+    ``world_t[a] = R_j object_t[a] + p_j`` (j its joint, (object_R, object_t) its placement in
+    the joint's frame), summed in index order: the same bits on every CPU, where numpy's 3x3
+    products go through the BLAS kernel the CPU selects.
+
+    Returns:
+        The number of candidates.
+    """
+    Rm = np.empty((3, 3))
+    RR = np.empty((3, 3))
+    _joint_placements(q, parents, placement_R, placement_p, subspace, kind, q_index, oR[0], op[0],
+                      Rm, RR)
+    for a in range(object_joint.shape[0]):
+        j = object_joint[a]
+        for r in range(3):
+            for c in range(3):
+                world_R[a, r, c] = (oR[0, j, r, 0] * object_R[a, 0, c] + oR[0, j, r, 1] * object_R[a, 1, c]
+                                    + oR[0, j, r, 2] * object_R[a, 2, c])
+            world_t[a, r] = (oR[0, j, r, 0] * object_t[a, 0] + oR[0, j, r, 1] * object_t[a, 1]
+                             + oR[0, j, r, 2] * object_t[a, 2] + op[0, j, r])
+    sphere_bounds_kernel(oR, op, object_joint, object_centre, object_reach, sphere_start,
+                         sphere_in_joint, sphere_radius, codes, obstacle_R, obstacle_centre, sizes,
+                         bound_centres, bound_radii, cutoff, bounds)
+    n_obstacles = codes.shape[0]
+    count = 0
+    for a in range(object_joint.shape[0]):
+        for b in range(n_obstacles):
+            bound = bounds[b, 0, a]
+            if bound >= cutoff or bound > limit:
+                continue
+            n = count
+            while n > 0:
+                previous = candidates[n - 1]
+                if bounds[previous % n_obstacles, 0, previous // n_obstacles] <= bound:
+                    break
+                candidates[n] = previous
+                n -= 1
+            candidates[n] = a * n_obstacles + b
+            count += 1
+    return count

@@ -178,7 +178,7 @@ class CollisionChecker:
         """``(bounds (P,), [group 0's candidates, group 1's])``: :meth:`pair_bounds` at q and per
         group (arm-base, arm-arm) the pairs whose bound is at most ``within[g]`` [m], in
         ascending order of their bounds (ties: the lower index first)."""
-        q = np.asarray(q, float)
+        q = np.ascontiguousarray(q, dtype=float)
         if self.compiled:
             counts = self._candidates_compiled(q, within)
             return self._bounds, [self._candidate_rows[g, :n] for g, n in enumerate(counts)]
