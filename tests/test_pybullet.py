@@ -229,6 +229,20 @@ def test_ideal_estimator_is_exact_and_default_noise_has_its_magnitudes(mabi):
     assert error == pytest.approx(2.0 * (drift.scale - 1.0))  # proportional to the distance
 
 
+def test_the_estimators_noise_is_numpys_normal_stream_bit_for_bit():
+    """The estimator draws its noise from standard normals drawn ahead in blocks; the values
+    are those of ``rng.normal(0, scale, n)`` call after call, across block boundaries."""
+    profile = PROFILES["default"]
+    est = StateEstimator(profile, 7, 1e-3, 6)
+    reference = np.random.default_rng(7)
+    reference.normal(0.0, profile.drift_per_distance)  # the drift's scale and heading
+    reference.normal(0.0, profile.drift_yaw_rad)
+    rng = np.random.default_rng(0)
+    for _ in range(6000):  # some 16000 values: four blocks
+        n, scale = int(rng.integers(1, 7)), float(rng.uniform(1e-5, 1.0))
+        assert est._draw(scale, n) == reference.normal(0.0, scale, n).tolist()
+
+
 SHORT_PB = {
     "name": "short_pybullet", "mpc": {"terminal_weight": 50.0}, "recording": {"poses": 40},
     "simulation": {"engine": "pybullet", "noise": "ideal", "settle_time": 0.5},

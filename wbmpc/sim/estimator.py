@@ -36,6 +36,9 @@ from ..model.lie import base_rotation, yaw_rotation
 
 __all__ = ["NoiseProfile", "PROFILES", "StateEstimator"]
 
+#: Standard normals drawn from the estimator's generator at a time.
+_BLOCK = 4096
+
 
 @dataclass(frozen=True)
 class NoiseProfile:
@@ -80,22 +83,44 @@ class StateEstimator:
         self.rotation = yaw_rotation(self.yaw)
         self._origin: np.ndarray | None = None
         self._last: np.ndarray | None = None
-        self.walk = np.zeros(3)
+        self._walk = (0.0, 0.0)  # the random walk's planar offset [m] (floats: updated per step)
         self.distance = 0.0
+        self._normals: list[float] = []  # standard normals drawn ahead from rng (see _draw)
+        self._next = 0
+
+    def _draw(self, scale: float, n: int) -> list[float]:
+        """``rng.normal(0.0, scale, n)`` as floats, bit for bit, from standard normals drawn
+        ahead in blocks: numpy computes ``loc + scale * z`` from the generator's next standard
+        normals in turn, and a block of them is the same sequence (the rng has no other
+        consumer). Per physics step this costs a few float operations instead of numpy's
+        calls and temporaries."""
+        if self._next + n > len(self._normals):
+            self._normals = self._normals[self._next:] + self.rng.standard_normal(_BLOCK).tolist()
+            self._next = 0
+        z = self._normals[self._next:self._next + n]
+        self._next += n
+        return [0.0 + scale * v for v in z]
 
     def observe(self, x_true: np.ndarray) -> None:
         """Take the true state of the next physics step (copied)."""
         x = np.array(x_true, dtype=float)
+        px, py = float(x[0]), float(x[1])
         if self._origin is None:
             self._origin = x[:3].copy()
-            self._last = (x[0], x[1])
-        dx, dy = x[0] - self._last[0], x[1] - self._last[1]
+            self._last = (px, py)
+        dx, dy = px - self._last[0], py - self._last[1]
         step = math.sqrt(dx * dx + dy * dy)
         if step > 0 and self.profile.drift_walk_m:
-            self.walk[:2] += self.rng.normal(0.0, self.profile.drift_walk_m * math.sqrt(step), 2)
+            wx, wy = self._draw(self.profile.drift_walk_m * math.sqrt(step), 2)
+            self._walk = (self._walk[0] + wx, self._walk[1] + wy)
         self.distance += step
-        self._last = (x[0], x[1])
+        self._last = (px, py)
         self._buffer.append((x, self.distance))
+
+    @property
+    def walk(self) -> np.ndarray:
+        """The random walk's planar offset so far [m] (x, y, 0)."""
+        return np.array([self._walk[0], self._walk[1], 0.0])
 
     def estimate(self) -> np.ndarray:
         """The estimate of the (delayed) true state, with drift and noise."""
@@ -105,11 +130,11 @@ class StateEstimator:
         displacement = x[:3] - self._origin
         x[:3] = self._origin + self.scale * (self.rotation @ displacement) + self.walk
         if p.position_noise_m:
-            x[:3] += self.rng.normal(0.0, p.position_noise_m, 3)
+            x[:3] += self._draw(p.position_noise_m, 3)
         R = yaw_rotation(self.yaw * distance) @ base_rotation(x)
         if p.orientation_noise_rad:
-            R = R @ pin.exp3(self.rng.normal(0.0, p.orientation_noise_rad, 3))
+            R = R @ pin.exp3(np.array(self._draw(p.orientation_noise_rad, 3)))
         x[3:7] = pin.Quaternion(R).coeffs()
         if p.joint_noise_rad:
-            x[7:] += self.rng.normal(0.0, p.joint_noise_rad, self.n_arm)
+            x[7:] += self._draw(p.joint_noise_rad, self.n_arm)
         return x

@@ -159,12 +159,10 @@ class PyBulletPlant(SteppedPhysicsPlant):
             com_pos, com_orn = pybullet.getBasePositionAndOrientation(self.body, physicsClientId=c)
             pos, orn = pybullet.multiplyTransforms(com_pos, com_orn, *self._base_in_com,
                                                    physicsClientId=c)
-            q = np.empty(self.robot.nq)
-            q[:3] = pos
             norm = math.sqrt(orn[0] * orn[0] + orn[1] * orn[1] + orn[2] * orn[2] + orn[3] * orn[3])
-            q[3:7] = [orn[0] / norm, orn[1] / norm, orn[2] / norm, orn[3] / norm]
-            q[7:] = [s[0] for s in pybullet.getJointStates(self.body, self.arm, physicsClientId=c)]
-            self._state = q
+            arm = [s[0] for s in pybullet.getJointStates(self.body, self.arm, physicsClientId=c)]
+            self._state = np.array([*pos, orn[0] / norm, orn[1] / norm, orn[2] / norm,
+                                    orn[3] / norm, *arm])
         return self._state
 
     def set_scene(self, scene: Scene) -> None:

@@ -3,6 +3,7 @@ the scene's obstacles, joint limits, base pitch."""
 
 from __future__ import annotations
 
+import math
 from operator import sub
 
 import numpy as np
@@ -53,8 +54,13 @@ class TrialMonitor:
         arm = q[7:].tolist()
         self.max_violation = max(self.max_violation, *map(max, map(sub, self._lower, arm),
                                                           map(sub, arm, self._upper)))
-        if q[3] != 0.0 or q[4] != 0.0:  # a yaw-only base quaternion has no pitch
-            self.max_pitch_deg = max(self.max_pitch_deg, abs(pitch_deg(q)))
+        x, y = float(q[3]), float(q[4])
+        if x != 0.0 or y != 0.0:  # a yaw-only base quaternion has no pitch
+            # |pitch| is at most the tilt of the base's z axis, 2 asin(|(x, y)|) (unit
+            # quaternion; 1e-9 deg for the rounding): only a tilt above the maximum can raise it
+            tilt_deg = math.degrees(2.0 * math.asin(min(1.0, math.sqrt(x * x + y * y))))
+            if tilt_deg + 1e-9 >= self.max_pitch_deg:
+                self.max_pitch_deg = max(self.max_pitch_deg, abs(pitch_deg(q)))
         if self.checker is not None:
             # only pairs that could lower a running minimum or be in contact are computed
             closest = self.checker.clearances_within(q, self.min_arm_base_clearance,
