@@ -205,3 +205,40 @@ def test_without_meshcat_replay_is_exit_2_naming_the_extra_and_the_report_says_s
     report = (copy / "report.md").read_text()
     assert "[animation](plots/" in report and "[3D replay]" not in report
     assert "3D replays need meshcat" in report
+
+
+def test_the_batched_animation_is_meshcats_own_bit_for_bit():
+    """The replay records pinocchio's per-frame transforms and builds meshcat's tracks for all
+    frames at once (quaternions by one stacked eigh); the lowered animation and its packed
+    bytes equal what meshcat's Animation and umsgpack make frame by frame."""
+    meshcat = pytest.importorskip("meshcat")
+    umsgpack = pytest.importorskip("umsgpack")
+    import pinocchio as pin
+    from meshcat.animation import Animation
+    from meshcat.commands import SetAnimation
+
+    from wbmpc.evaluation.replay import _CollectingWindow, _FrameRecorder
+
+    rng = np.random.default_rng(4)
+    paths = ["robot/collisions/a", "robot/collisions/b", "wbmpc/ee"]
+    frames = []
+    for _ in range(40):
+        T = {}
+        for name in paths:
+            M = pin.SE3.Random().homogeneous
+            M[:3, :3] *= rng.uniform(0.5, 2.0, 3)  # a mesh scale, as pinocchio applies it
+            T[name] = M
+        frames.append(T)
+    vis = meshcat.Visualizer(window=_CollectingWindow())
+    reference = Animation(default_framerate=25.0)
+    recorder = _FrameRecorder()
+    for k, T in enumerate(frames):
+        with reference.at_frame(vis, k) as frame:
+            for name in paths:
+                frame[name].set_transform(T[name])
+                recorder[name].set_transform(T[name])
+    ours = recorder.animation(vis, 25.0)
+    assert ours.lower() == reference.lower()
+    command = SetAnimation(ours)
+    assert _CollectingWindow()._packer.pack(command.lower()) == \
+        umsgpack.packb(SetAnimation(reference).lower(), force_float_precision="single")

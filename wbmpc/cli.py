@@ -284,7 +284,7 @@ def evaluate(configs, solvers, sim, out_dir, workers, resume, executor, schedule
         finally:
             progress.close()
         write_outputs(out_dir, result.records, config_list, plots=plots and not result.interrupted,
-                      prov=prov, run_notes=run_notes(result))
+                      prov=prov, run_notes=run_notes(result), workers=workers)
         diff = _ci_outputs(result, config_list, prov, base, junit_file, summary_file, timing_file)
     _finish(result, config_list, out_dir, diff)
 
@@ -370,7 +370,9 @@ def replay(out_dir, trial, out_file):
 @main.command()
 @click.argument("out_dir", type=click.Path(path_type=Path, exists=True, file_okay=False))
 @click.option("--plots/--no-plots", default=True, show_default=True)
-def report(out_dir, plots):
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Processes for the per-trajectory animations and 3D replays.")
+def report(out_dir, plots, workers):
     """Rebuild OUT_DIR's table1.csv, report.md and plots/ from its trials.jsonl.
 
     Exit codes as for evaluate (for the recorded trials).
@@ -379,7 +381,7 @@ def report(out_dir, plots):
         _fail_input(f"{out_dir}: no trials.jsonl (not an output folder of wbmpc evaluate)")
     if not (out_dir / "configs.json").exists():
         _fail_input(f"{out_dir}: no configs.json (not an output folder of wbmpc evaluate)")
-    records, configs, gate_failures = rebuild_report(out_dir, plots=plots)
+    records, configs, gate_failures = rebuild_report(out_dir, plots=plots, workers=workers)
     _finish(EvaluationResult(table_from_records(records), records, gate_failures), configs, out_dir)
 
 
@@ -529,7 +531,8 @@ def compare(configs, solver_list, sim, out_dir, workers, resume, executor, sched
             progress.close()
         write_csv_atomic(summary, out_dir / "solvers.csv")
         write_outputs(out_dir, result.records, [c for _, c in pairs],
-                      plots=plots and not result.interrupted, prov=prov, run_notes=run_notes(result))
+                      plots=plots and not result.interrupted, prov=prov, run_notes=run_notes(result),
+                      workers=workers)
         if plots and not result.interrupted:
             from .evaluation.evaluate import performance_profile
             from .evaluation.plots import plot_performance_profile

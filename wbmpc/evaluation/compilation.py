@@ -47,9 +47,8 @@ def warm_up(pairs: Iterable[tuple[ExperimentConfig, str]]) -> float:
         if (config.robot, solver) in seen:
             continue
         seen.add((config.robot, solver))
-        short = config.model_copy(update={
-            "recording": config.recording.model_copy(update={"poses": 2}),
-            "validation": config.validation.model_copy(update={"collision": False})})
+        # the trial monitor's kernels too (coal's self-collision bounds, the scene's broad phase)
+        short = config.model_copy(update={"recording": config.recording.model_copy(update={"poses": 2})})
         try:
             run_trial(short, config.trajectories[0], solver, robot=build_robot(config),
                       sim="kinematic", until_s=_WARM_UP_S)

@@ -337,7 +337,7 @@ def animate_record(record: dict, robot, reference, path: Path, frames: int = 24)
         axis.set_major_locator(plt.MaxNLocator(3))
         axis.set_tick_params(labelsize=6)
     ax.legend(loc="upper left", fontsize=7)
-    title = ax.set_title("", fontsize=9)
+    title = fig.text(0.5, 0.94, "", ha="center", va="top", fontsize=9)  # redrawn every frame
 
     def draw(i):
         points = np.array(ees[:i + 1])
@@ -349,9 +349,18 @@ def animate_record(record: dict, robot, reference, path: Path, frames: int = 24)
 
     images = []
     fig.set_dpi(70)
-    for i in range(len(picks)):  # one draw per frame (matplotlib's writers draw twice)
+    # the axes, the reference and the legend drawn once; each frame restores them and draws
+    # only what moves (a full 3D draw per frame took 0.15 s)
+    moving = (trail, footprint, chain, title)
+    for artist in moving:
+        artist.set_animated(True)
+    fig.canvas.draw()
+    background = fig.canvas.copy_from_bbox(fig.bbox)
+    for i in range(len(picks)):
         draw(i)
-        fig.canvas.draw()
+        fig.canvas.restore_region(background)
+        for artist in moving:
+            ax.draw_artist(artist)
         images.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3]).quantize(64))
     plt.close(fig)
     path = Path(path)

@@ -34,7 +34,7 @@ from .statistics import tracking_errors
 __all__ = ["ReplayError", "replay_html", "select_records", "write_replays", "MISSING_VIEWER"]
 
 MISSING_VIEWER = ("the 3D replay needs meshcat's viewer: pip install 'wbmpc[replay]' "
-                  "(or pip install meshcat)")
+                  "(or pip install meshcat msgpack)")
 
 
 class ReplayError(WbmpcError):
@@ -44,16 +44,83 @@ class ReplayError(WbmpcError):
 class _CollectingWindow:
     """Stands in for meshcat's ZMQ window: keeps every command, packed, in order. Floats are
     packed as float32 (1e-7 relative: 0.1 um at 1 m), half the bytes of meshcat's float64, so
-    the page is smaller and opens faster."""
+    the page is smaller and opens faster. The packer is msgpack's compiled one (the bytes
+    meshcat's pure-Python umsgpack gives, some 50x faster on an animation's thousands of
+    keys); meshcat's typed arrays (``umsgpack.Ext``) become msgpack extension types."""
 
     def __init__(self):
+        import msgpack
         import umsgpack
 
-        self._pack = umsgpack.packb
+        def extension(obj):
+            if isinstance(obj, umsgpack.Ext):
+                return msgpack.ExtType(obj.type, obj.data)
+            raise TypeError(f"cannot pack {type(obj).__name__}")
+
+        self._packer = msgpack.Packer(use_single_float=True, use_bin_type=True, default=extension)
         self.commands: list[bytes] = []
 
     def send(self, command):
-        self.commands.append(self._pack(command.lower(), force_float_precision="single"))
+        self.commands.append(self._packer.pack(command.lower()))
+
+
+class _FrameRecorder:
+    """Stands in for meshcat's animation frame while pinocchio's ``MeshcatVisualizer`` places
+    the robot: keeps each path's 4x4 transform per frame. :meth:`animation` then builds the
+    tracks meshcat's ``Animation`` would hold, with its quaternion computed for all frames at
+    once (:func:`_meshcat_quaternions`) instead of once per object and frame."""
+
+    def __init__(self, root: str = ""):
+        self.root = root
+        self.transforms: dict[str, list[np.ndarray]] = {}
+
+    def __getitem__(self, name: str) -> "_FrameRecorder":
+        node = _FrameRecorder(f"{self.root}/{name}" if self.root else name)
+        node.transforms = self.transforms
+        return node
+
+    def set_transform(self, matrix: np.ndarray) -> None:
+        self.transforms.setdefault(self.root, []).append(np.asarray(matrix, dtype=float))
+
+    def animation(self, visualizer, rate: float):
+        """meshcat's ``Animation`` of the recorded frames (frame k at time k / rate) for the
+        scene of ``visualizer``: per path a position and a quaternion track."""
+        from meshcat.animation import Animation, AnimationClip, AnimationTrack
+
+        animation = Animation(default_framerate=rate)
+        for name, matrices in self.transforms.items():
+            stack = np.array(matrices)
+            frames = list(range(len(stack)))
+            clip = AnimationClip(fps=rate)
+            clip.tracks["position"] = AnimationTrack("position", "vector3", frames,
+                                                     stack[:, :3, 3].tolist())
+            wxyz = _meshcat_quaternions(stack)
+            clip.tracks["quaternion"] = AnimationTrack("quaternion", "quaternion", list(frames),
+                                                       wxyz[:, [1, 2, 3, 0]].tolist())
+            animation.clips[visualizer[name].path] = clip
+        return animation
+
+
+def _meshcat_quaternions(matrices: np.ndarray) -> np.ndarray:
+    """(N, 4) quaternions (w, x, y, z) of (N, 4, 4) transforms, bit for bit those of meshcat's
+    ``transformations.quaternion_from_matrix`` (its general branch: the eigenvector of the
+    largest eigenvalue of Bar-Itzhack's symmetric matrix K, w made non-negative), with numpy's
+    ``eigh`` over the whole stack in one call."""
+    M = matrices[:, :4, :4]
+    m00, m01, m02 = M[:, 0, 0], M[:, 0, 1], M[:, 0, 2]
+    m10, m11, m12 = M[:, 1, 0], M[:, 1, 1], M[:, 1, 2]
+    m20, m21, m22 = M[:, 2, 0], M[:, 2, 1], M[:, 2, 2]
+    K = np.zeros((len(M), 4, 4))
+    K[:, 0, 0] = m00 - m11 - m22
+    K[:, 1, 0], K[:, 1, 1] = m01 + m10, m11 - m00 - m22
+    K[:, 2, 0], K[:, 2, 1], K[:, 2, 2] = m02 + m20, m12 + m21, m22 - m00 - m11
+    K[:, 3, 0], K[:, 3, 1], K[:, 3, 2], K[:, 3, 3] = m21 - m12, m02 - m20, m10 - m01, m00 + m11 + m22
+    K /= 3.0
+    w, V = np.linalg.eigh(K)
+    largest = np.argmax(w, axis=1)
+    q = V[np.arange(len(M))[:, None], np.array([3, 0, 1, 2])[None, :], largest[:, None]]
+    q[q[:, 0] < 0.0] *= -1.0
+    return q
 
 
 def _scene_geometry(robot: Robot):
@@ -105,7 +172,6 @@ def replay_html(record: dict, config: ExperimentConfig, robot: Robot | None = No
     """
     import meshcat
     import meshcat.geometry as g
-    from meshcat.animation import Animation
     from pinocchio.visualize import MeshcatVisualizer
 
     if not record.get("motion"):
@@ -142,17 +208,16 @@ def replay_html(record: dict, config: ExperimentConfig, robot: Robot | None = No
             vis[f"wbmpc/closest/{end}"].set_object(g.Sphere(0.02),
                                                    g.MeshLambertMaterial(color=0xff0000))
 
-    animation = Animation(default_framerate=rate)
+    frame = _FrameRecorder()
+    viz.viewer = frame
     for k, q in enumerate(states):
-        with animation.at_frame(vis, k) as frame:
-            viz.viewer = frame
-            viz.display(q)
-            frame["wbmpc/ee"].set_transform(_translation(ee_pos[k]))
-            if checker is not None:
-                frame["wbmpc/closest/a"].set_transform(_translation(points[k, 0]))
-                frame["wbmpc/closest/b"].set_transform(_translation(points[k, 1]))
+        viz.display(q)
+        frame["wbmpc/ee"].set_transform(_translation(ee_pos[k]))
+        if checker is not None:
+            frame["wbmpc/closest/a"].set_transform(_translation(points[k, 0]))
+            frame["wbmpc/closest/b"].set_transform(_translation(points[k, 1]))
     viz.viewer = vis
-    vis.set_animation(animation, play=True)
+    vis.set_animation(frame.animation(vis, rate), play=True)
 
     data = {
         "title": _name(record), "rate": rate, "times": np.round(times, 6).tolist(),

@@ -119,48 +119,78 @@ def _views_markdown(views: dict, config: str) -> list[str]:
     return out
 
 
-def _write_views(out_dir: Path, records: list[dict], config_map: dict[str, dict]) -> dict:
+def _write_views(out_dir: Path, records: list[dict], config_map: dict[str, dict],
+                 workers: int = 1):
     """One GIF animation (plots/) and, with meshcat installed, one 3D replay (replays/) per
-    (config, trajectory) with a motion log. Returns the links for the report (relative to
-    ``out_dir``) and whether the viewer was available."""
+    (config, trajectory) with a motion log. With ``workers`` > 1 they are made in that many
+    forked processes (they are independent, and each takes a second or two), started here, so
+    that the caller draws its other figures meanwhile. Returns a function that waits for them
+    and returns the links for the report (relative to ``out_dir``) and whether the viewer was
+    available."""
+    from .replay import select_records
+
+    try:
+        import meshcat  # noqa: F401
+        import msgpack  # noqa: F401
+        viewer = True
+    except ImportError:
+        viewer = False
+    jobs = [(record, config_map[record["config_hash"]], out_dir, viewer)
+            for record in select_records(records) if record.get("config_hash") in config_map]
+
+    def links(entries) -> dict:
+        return {"trials": {key: entry for key, entry in filter(None, entries)}, "viewer": viewer}
+
+    if workers > 1 and len(jobs) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
+                                   mp_context=mp.get_context("fork"))
+        futures = [pool.submit(_trial_views, job) for job in jobs]
+
+        def collect() -> dict:
+            try:
+                return links([future.result() for future in futures])
+            finally:
+                pool.shutdown(cancel_futures=True)
+        return collect
+    return lambda: links([_trial_views(job) for job in jobs])
+
+
+_VIEW_ROBOTS: dict[str, object] = {}  # per process: the robots of the views made in it
+
+
+def _trial_views(job) -> tuple[tuple[str, str], dict] | None:
+    """The GIF and (``viewer``) the replay of one record: ``((config, trajectory), links)``, or
+    None when its trajectory or its robot's files are gone (the tables stand)."""
     from ..errors import WbmpcError
     from .builders import build_reference, build_robot
     from .plots import _safe, animate_record
     from .record_store import decode_motion
-    from .replay import replay_file_name, replay_html, select_records
+    from .replay import replay_file_name, replay_html
 
+    record, dump, out_dir, viewer = job
+    config = ExperimentConfig.model_validate(dump)
+    trajectory = next((t for t in config.trajectories if t.name == record["trajectory"]), None)
     try:
-        import meshcat  # noqa: F401
-        viewer = True
-    except ImportError:
-        viewer = False
-    trials: dict[tuple[str, str], dict] = {}
-    robots: dict[str, object] = {}
-    for record in select_records(records):
-        dump = config_map.get(record.get("config_hash"))
-        if dump is None:
-            continue
-        config = ExperimentConfig.model_validate(dump)
-        trajectory = next((t for t in config.trajectories if t.name == record["trajectory"]), None)
-        try:
-            robot = robots.get(record["config_hash"]) or build_robot(config)
-        except WbmpcError:
-            continue  # the robot's files moved since the run: no views, the tables stand
-        robots[record["config_hash"]] = robot
-        if trajectory is None:
-            continue
-        _, states = decode_motion(record["motion"])
-        reference = build_reference(trajectory, robot, states[0])
-        gif = Path("plots") / f"{_safe(record['config'])}_{_safe(record['trajectory'])}_motion.gif"
-        animate_record(record, robot, reference, out_dir / gif)
-        entry = {"solver": record["solver"], "animation": gif.as_posix()}
-        if viewer:
-            page = Path("replays") / replay_file_name(record)
-            (out_dir / page).parent.mkdir(parents=True, exist_ok=True)
-            write_text_atomic(replay_html(record, config, robot), out_dir / page)
-            entry["replay"] = page.as_posix()
-        trials[(record["config"], record["trajectory"])] = entry
-    return {"trials": trials, "viewer": viewer}
+        robot = _VIEW_ROBOTS.get(record["config_hash"]) or build_robot(config)
+    except WbmpcError:
+        return None  # the robot's files moved since the run: no views, the tables stand
+    _VIEW_ROBOTS[record["config_hash"]] = robot
+    if trajectory is None:
+        return None
+    _, states = decode_motion(record["motion"])
+    reference = build_reference(trajectory, robot, states[0])
+    gif = Path("plots") / f"{_safe(record['config'])}_{_safe(record['trajectory'])}_motion.gif"
+    animate_record(record, robot, reference, out_dir / gif)
+    entry = {"solver": record["solver"], "animation": gif.as_posix()}
+    if viewer:
+        page = Path("replays") / replay_file_name(record)
+        (out_dir / page).parent.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(replay_html(record, config, robot), out_dir / page)
+        entry["replay"] = page.as_posix()
+    return (record["config"], record["trajectory"]), entry
 
 
 def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failures: list[str],
@@ -239,11 +269,13 @@ def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failure
 
 def write_outputs(out_dir: Path, records: list[dict], configs: list[ExperimentConfig],
                   command: list[str] | None = None, plots: bool = True,
-                  prov: dict | None = None, run_notes: list[str] | None = None) -> dict:
+                  prov: dict | None = None, run_notes: list[str] | None = None,
+                  workers: int = 1) -> dict:
     """Write table1.csv, configs.json, provenance.json, report.md and plots/ for ``records``.
 
     ``prov``: the provenance of the run (default: this process's, see :func:`provenance`);
-    ``run_notes``: lines for the report's "This run" section (interruption, resumed trials).
+    ``run_notes``: lines for the report's "This run" section (interruption, resumed trials);
+    ``workers``: processes for the per-trajectory animations and replays.
     """
     out_dir = Path(out_dir)
     table = table_from_records(records)
@@ -260,6 +292,7 @@ def write_outputs(out_dir: Path, records: list[dict], configs: list[ExperimentCo
     views = None
     if plots:
         from .plots import plot_base_collision, plot_clearances, plot_records, plot_scene
+        collect_views = _write_views(out_dir, records, config_map, workers)  # in parallel
         written["plots"] = plot_records(records, out_dir / "plots")
         for c in configs:
             for figure in (plot_base_collision(c, out_dir / "plots"),
@@ -267,13 +300,14 @@ def write_outputs(out_dir: Path, records: list[dict], configs: list[ExperimentCo
                            plot_clearances(c, records, out_dir / "plots")):
                 if figure is not None:
                     written["plots"].append(figure)
-        views = _write_views(out_dir, records, config_map)
+        views = collect_views()
     write_text_atomic(_report_markdown(records, config_map, gate_failures, prov, run_notes, views),
                       out_dir / "report.md")
     return written
 
 
-def rebuild_report(out_dir: Path, command: list[str] | None = None, plots: bool = True):
+def rebuild_report(out_dir: Path, command: list[str] | None = None, plots: bool = True,
+                   workers: int = 1):
     """Rebuild every output of ``out_dir`` from its trials.jsonl and configs.json.
 
     Returns ``(records, configs, gate_failures)``.
@@ -290,7 +324,7 @@ def rebuild_report(out_dir: Path, command: list[str] | None = None, plots: bool 
         prov = json.loads((out_dir / "provenance.json").read_text())
         rebuilt = provenance(command)
         prov["date"] = prov["date"].split(" (report rebuilt")[0] + f" (report rebuilt {rebuilt['date']})"
-    write_outputs(out_dir, records, configs, command, plots=plots, prov=prov)
+    write_outputs(out_dir, records, configs, command, plots=plots, prov=prov, workers=workers)
     table = table_from_records(records)
     gate_failures = [m for c in configs for m in check_gates(c, table)]
     return records, configs, gate_failures
