@@ -114,7 +114,8 @@ def _meshcat_quaternions(matrices: np.ndarray) -> np.ndarray:
     K[:, 0, 0] = m00 - m11 - m22
     K[:, 1, 0], K[:, 1, 1] = m01 + m10, m11 - m00 - m22
     K[:, 2, 0], K[:, 2, 1], K[:, 2, 2] = m02 + m20, m12 + m21, m22 - m00 - m11
-    K[:, 3, 0], K[:, 3, 1], K[:, 3, 2], K[:, 3, 3] = m21 - m12, m02 - m20, m10 - m01, m00 + m11 + m22
+    K[:, 3, 0], K[:, 3, 1] = m21 - m12, m02 - m20
+    K[:, 3, 2], K[:, 3, 3] = m10 - m01, m00 + m11 + m22
     K /= 3.0
     w, V = np.linalg.eigh(K)
     largest = np.argmax(w, axis=1)

@@ -567,8 +567,8 @@ class SceneDistances:
         (all objects' at once, on first use after the placements changed)."""
         if self._centres is None:
             joint_R, joint_t = self._joint_frames()
-            self._centres = (np.einsum("nij,nj->ni", joint_R[self._joint_slot], self._centre_in_joint)
-                             + joint_t[self._joint_slot])
+            self._centres = (np.einsum("nij,nj->ni", joint_R[self._joint_slot],
+                                       self._centre_in_joint) + joint_t[self._joint_slot])
         return self._centres[a]
 
     def _object_transform(self, a: int):
@@ -687,9 +687,9 @@ class SceneDistances:
         (:meth:`_lower_bounds`) until the next bound is no smaller than the closest distance
         found (or than 0, once a pair penetrates: the spheres bound a distance, not a
         penetration depth), so that usually one or two of the pairs are queried; the result is
-        the exact minimum over all pairs. A caller tracking a running minimum m passes ``within=m``: a
-        pair whose bound exceeds m cannot lower it, and most configurations then need no exact
-        query at all. ``witness_points=False``: the result's points are None (what a caller
+        the exact minimum over all pairs. A caller tracking a running minimum m passes
+        ``within=m``: a pair whose bound exceeds m cannot lower it, and a configuration away
+        from the minimum then needs no exact query at all. ``witness_points=False``: the result's points are None (what a caller
         that only needs the distance saves: their copies out of coal's result)."""
         q = np.ascontiguousarray(q, dtype=float)
         n_obstacles = len(self.obstacles)

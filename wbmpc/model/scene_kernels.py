@@ -276,7 +276,8 @@ def closest_candidates_kernel(q, parents, placement_R, placement_p, subspace, ki
         j = object_joint[a]
         for r in range(3):
             for c in range(3):
-                world_R[a, r, c] = (oR[0, j, r, 0] * object_R[a, 0, c] + oR[0, j, r, 1] * object_R[a, 1, c]
+                world_R[a, r, c] = (oR[0, j, r, 0] * object_R[a, 0, c]
+                                    + oR[0, j, r, 1] * object_R[a, 1, c]
                                     + oR[0, j, r, 2] * object_R[a, 2, c])
             world_t[a, r] = (oR[0, j, r, 0] * object_t[a, 0] + oR[0, j, r, 1] * object_t[a, 1]
                              + oR[0, j, r, 2] * object_t[a, 2] + op[0, j, r])

@@ -25,9 +25,10 @@ A trial's monitor only needs the running minimum of these, and whether a check i
 :meth:`CollisionChecker.clearances_within` gives exactly that for a fraction of the cost: each
 object is covered by spheres (:func:`~wbmpc.model.scene.covering_spheres`), and a compiled
 kernel bounds every pair's distance from below by its closest pair of spheres. Only the pairs
-whose bound does not exceed the running minimum (nor 0) are queried with coal, in the order of
-their bounds, until the next bound exceeds the closest distance found: a branch and bound
-whose answer is the one the full query gives whenever that answer could change the minimum.
+whose bound is at most the running minimum (or at most 0, where contact is possible) are
+queried with coal, in the order of their bounds, until the next bound exceeds the closest
+distance found. It is a branch and bound: its answer is the full query's whenever that answer
+could change the minimum or count a contact.
 """
 
 from __future__ import annotations
@@ -51,7 +52,8 @@ __all__ = ["CollisionChecker", "Clearances", "GJK_TOLERANCE", "INVARIANT_TOLERAN
            "CLASSIFICATION_SAMPLES"]
 
 
-#: GJK's tolerance [m] in the checker's queries (coal's default, 1e-6, shows in reported clearances).
+#: GJK's tolerance [m] in the checker's queries (coal's default of 1e-6 m would show in the
+#: reported clearances' last digits).
 GJK_TOLERANCE = 1e-10
 
 
@@ -126,7 +128,8 @@ class CollisionChecker:
                     part.addCollisionPair(pin.CollisionPair(pair.first, pair.second))
                     names.append(f"{objects[pair.first].name} / {objects[pair.second].name}")
             self._split.append((part, _exact_geometry_data(part), names))
-        self._names = [f"{objects[p.first].name} / {objects[p.second].name}" for p in geom.collisionPairs]
+        self._names = [f"{objects[p.first].name} / {objects[p.second].name}"
+                       for p in geom.collisionPairs]
         self._group = np.where(self.arm_base, 0, 1).astype(np.int64)
         self._pair_objects = np.array([[p.first, p.second] for p in geom.collisionPairs],
                                       dtype=np.int64).reshape(-1, 2)
@@ -157,7 +160,7 @@ class CollisionChecker:
         and t covering the other. A positive bound is a true lower bound of the distance
         (compiled: :func:`~wbmpc.model.scene_kernels.self_pair_bounds_kernel`; else numpy and
         pinocchio's forward kinematics, its reference)."""
-        q = np.asarray(q, float)
+        q = np.ascontiguousarray(q, dtype=float)
         if self.compiled:
             self._candidates_compiled(q, (np.inf, np.inf))
             return self._bounds.copy()
@@ -237,7 +240,8 @@ class CollisionChecker:
         bound exceeds the closest distance found, or 0 once a pair penetrates (the spheres
         bound a distance, not a penetration depth); ties go to the lower pair index, as in
         :meth:`clearances`. A caller keeping the running minimum m of each group passes
-        m: most checks then query nothing.
+        m; a check then queries only the pairs that come near their minimum (none, where the
+        robot moves away from it).
         """
         within = (max(arm_base_within, 0.0), max(arm_arm_within, 0.0))
         bounds, candidates = self.candidates(q, within)
