@@ -242,3 +242,28 @@ def test_the_batched_animation_is_meshcats_own_bit_for_bit():
     command = SetAnimation(ours)
     assert _CollectingWindow()._packer.pack(command.lower()) == \
         umsgpack.packb(SetAnimation(reference).lower(), force_float_precision="single")
+
+
+def test_the_views_made_in_worker_processes_are_those_made_in_one(runs, tmp_path):
+    """Two trajectories' GIFs and replays made by two forked processes: the same links, and
+    the same GIF bytes, as one process makes."""
+    pytest.importorskip("meshcat")
+    from wbmpc.evaluation.report import _write_views
+
+    record = _record(runs["with"])
+    config_map = json.loads((runs["with"] / "configs.json").read_text())
+    dump = json.loads(json.dumps(config_map[record["config_hash"]]))
+    twin = dict(dump["trajectories"][0], name="twin")
+    dump["trajectories"].append(twin)
+    config_map = {record["config_hash"]: dump}
+    records = [record, dict(record, trajectory="twin")]
+    links = {}
+    for workers in (1, 2):
+        out = tmp_path / f"w{workers}"
+        links[workers] = _write_views(out, records, config_map, workers)()
+        assert len(links[workers]["trials"]) == 2
+    assert links[1] == links[2]
+    for entry in links[1]["trials"].values():
+        one, two = tmp_path / "w1" / entry["animation"], tmp_path / "w2" / entry["animation"]
+        assert one.read_bytes() == two.read_bytes()
+        assert (tmp_path / "w2" / entry["replay"]).stat().st_size > 100_000
