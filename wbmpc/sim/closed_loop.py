@@ -110,7 +110,7 @@ def run_closed_loop(controller: ModelPredictiveController, plant: Plant, referen
         t_us = tick * step_us
         t = t_us * 1e-6
         x_true = plant.true_state()
-        if not np.isfinite(x_true).all():
+        if not all(map(math.isfinite, x_true.tolist())):  # floats: cheaper than a ufunc here
             status = "diverged"
             break
         mpc_tick = t_us % mpc_us == 0 and tick > 0
