@@ -244,15 +244,23 @@ class CollisionChecker:
         robot moves away from it).
         """
         within = (max(arm_base_within, 0.0), max(arm_arm_within, 0.0))
-        bounds, candidates = self.candidates(q, within)
-        if not (len(candidates[0]) or len(candidates[1])):
-            return _NOTHING_WITHIN
-        pin.updateGeometryPlacements(self.model, self.data, self.geom, self.geom_data,
-                                     np.asarray(q, float))
+        q = np.ascontiguousarray(q, dtype=float)
+        if self.compiled:  # the kernel's candidates, read as floats and ints (the hot path)
+            counts = self._candidates_compiled(q, within)
+            if not (counts[0] or counts[1]):
+                return _NOTHING_WITHIN
+            bounds = self._bounds.tolist()
+            candidates = [self._candidate_rows[g, :n].tolist() for g, n in enumerate(counts)]
+        else:
+            bounds, rows = self.candidates(q, within)
+            if not (len(rows[0]) or len(rows[1])):
+                return _NOTHING_WITHIN
+            bounds, candidates = bounds.tolist(), [r.tolist() for r in rows]
+        pin.updateGeometryPlacements(self.model, self.data, self.geom, self.geom_data, q)
         closest = []
         for rows in candidates:
             best, best_pair = np.inf, -1
-            for p in rows.tolist():
+            for p in rows:
                 if bounds[p] > max(best, 0.0):  # a penetration depth has no sphere bound
                     break
                 d = pin.computeDistance(self.geom, self.geom_data, p).min_distance
