@@ -127,10 +127,14 @@ class StateEstimator:
         x, distance = self._buffer[0]  # the oldest kept state: `latency` ago
         x = x.copy()
         p = self.profile
-        displacement = x[:3] - self._origin
-        x[:3] = self._origin + self.scale * (self.rotation @ displacement) + self.walk
+        # the base position in floats, as numpy would round it element by element:
+        # origin + scale * (rotation @ displacement) + walk (+ noise)
+        drifted = (self.rotation @ (x[:3] - self._origin)).tolist()
+        origin, walk = self._origin.tolist(), (self._walk[0], self._walk[1], 0.0)
+        position = [o + self.scale * d + w for o, d, w in zip(origin, drifted, walk)]
         if p.position_noise_m:
-            x[:3] += self._draw(p.position_noise_m, 3)
+            position = [v + n for v, n in zip(position, self._draw(p.position_noise_m, 3))]
+        x[:3] = position
         R = yaw_rotation(self.yaw * distance) @ base_rotation(x)
         if p.orientation_noise_rad:
             R = R @ pin.exp3(np.array(self._draw(p.orientation_noise_rad, 3)))

@@ -135,6 +135,7 @@ class PyBulletPlant(SteppedPhysicsPlant):
                             else base_acceleration_limit / self.radius * self.physics_dt)
         self._wheel_goal = np.zeros(2)
         self._wheel_target = np.zeros(2)
+        self._arm_forces, self._wheel_forces = self.arm_effort.tolist(), self.wheel_effort.tolist()
         #: the scene's obstacles by name: PyBullet body ids (see set_scene)
         self.obstacles: dict[str, int] = {}
 
@@ -225,14 +226,14 @@ class PyBulletPlant(SteppedPhysicsPlant):
         if self._wheel_rate is None:
             self._set_wheels(self._wheel_goal)
         pybullet.setJointMotorControlArray(self.body, self.arm, pybullet.VELOCITY_CONTROL,
-                                           targetVelocities=[float(x) for x in u[2:]],
-                                           forces=list(self.arm_effort), physicsClientId=c)
+                                           targetVelocities=np.asarray(u[2:], dtype=float).tolist(),
+                                           forces=self._arm_forces, physicsClientId=c)
 
     def _set_wheels(self, targets) -> None:
         self._wheel_target[:] = targets
         pybullet.setJointMotorControlArray(self.body, self.wheels, pybullet.VELOCITY_CONTROL,
-                                           targetVelocities=list(self._wheel_target),
-                                           forces=list(self.wheel_effort), physicsClientId=self.client)
+                                           targetVelocities=self._wheel_target.tolist(),
+                                           forces=self._wheel_forces, physicsClientId=self.client)
 
     def step(self) -> None:
         """One physics step, with the wheel-speed ramps and the castor springs applied."""
