@@ -95,3 +95,21 @@ def test_the_pruned_check_keeps_every_figure_of_the_full_check(robot_and_checker
         assert len(queried) < 0.5 * 300 * len(checker.pairs)
     if step > 0.1:
         assert full.collision_steps > 0  # the large steps reach contacts
+
+
+def test_the_pitch_skipped_below_the_tilt_bound_is_still_the_maximum():
+    """The monitor computes the pitch only where the base's tilt, which bounds it, could raise
+    the maximum: the result is the maximum over every check all the same."""
+    from wbmpc.model.lie import pitch_deg
+
+    robot = load_robot("mabi_mobile")
+    monitor = TrialMonitor(robot)
+    rng = np.random.default_rng(8)
+    expected = 0.0
+    for _ in range(2000):
+        rpy = rng.normal(0.0, [0.02, 0.03, 1.0])
+        q = robot.initial_configuration().copy()
+        q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(rpy)).coeffs()
+        monitor.check(q)
+        expected = max(expected, abs(pitch_deg(q)))
+    assert monitor.max_pitch_deg == expected > 1.0

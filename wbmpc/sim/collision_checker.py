@@ -116,6 +116,8 @@ class CollisionChecker:
         self.invariant_pairs = pairs.invariant
         self.excluded = pairs.excluded
         objects = geom.geometryObjects
+        self._names = [f"{objects[p.first].name} / {objects[p.second].name}"
+                       for p in geom.collisionPairs]
         # the same pairs split in two models, so that each query returns its own closest pair
         # (reading all 84 distance results back from Python costs 3x the queries themselves)
         self._split = []
@@ -123,16 +125,16 @@ class CollisionChecker:
             part = geom.copy()
             part.removeAllCollisionPairs()
             names = []
-            for pair, kept in zip(geom.collisionPairs, keep):
+            for pair, name, kept in zip(geom.collisionPairs, self._names, keep):
                 if kept:
                     part.addCollisionPair(pin.CollisionPair(pair.first, pair.second))
-                    names.append(f"{objects[pair.first].name} / {objects[pair.second].name}")
+                    names.append(name)
             self._split.append((part, _exact_geometry_data(part), names))
-        self._names = [f"{objects[p.first].name} / {objects[p.second].name}"
-                       for p in geom.collisionPairs]
         self._group = np.where(self.arm_base, 0, 1).astype(np.int64)
-        self._pair_objects = np.array([[p.first, p.second] for p in geom.collisionPairs],
-                                      dtype=np.int64).reshape(-1, 2)
+        # per pair its two objects and its group (0 arm-base, 1 arm-arm): the bounds' kernel
+        self._pair_table = np.array([[p.first, p.second, g] for p, g in
+                                     zip(geom.collisionPairs, self._group)],
+                                    dtype=np.int64).reshape(-1, 3)
         # the spheres covering each object, in its joint's frame (the bounds' kernel)
         centres, radii, joints, counts = [], [], [], []
         for obj in objects:
@@ -145,7 +147,6 @@ class CollisionChecker:
         self._sphere_radius = np.concatenate(radii)
         self._sphere_joint = np.array(joints, dtype=np.int64)
         self._object_spheres = np.r_[0, np.cumsum(counts)].astype(np.int64)
-        self._pair_table = np.column_stack([self._pair_objects, self._group]).astype(np.int64)
         try:
             self._chain = KinematicChain.from_robot(robot)
         except RobotModelError:  # a root the compiled kinematics do not take: numpy bounds
@@ -169,7 +170,7 @@ class CollisionChecker:
         t = np.array([self.data.oMi[int(j)].translation for j in self._sphere_joint]).reshape(-1, 3)
         world = np.einsum("sij,sj->si", R, self._sphere_in_joint) + t
         out = np.empty(len(self.pairs))
-        for p, (a, b) in enumerate(self._pair_objects):
+        for p, (a, b, _) in enumerate(self._pair_table):
             sa = slice(self._object_spheres[a], self._object_spheres[a + 1])
             sb = slice(self._object_spheres[b], self._object_spheres[b + 1])
             gap = (np.linalg.norm(world[sa, None] - world[None, sb], axis=-1)
@@ -177,17 +178,20 @@ class CollisionChecker:
             out[p] = gap.min()
         return out
 
-    def candidates(self, q: np.ndarray, within: tuple[float, float]) -> tuple[np.ndarray, list]:
-        """``(bounds (P,), [group 0's candidates, group 1's])``: :meth:`pair_bounds` at q and per
-        group (arm-base, arm-arm) the pairs whose bound is at most ``within[g]`` [m], in
-        ascending order of their bounds (ties: the lower index first)."""
+    def candidates(self, q: np.ndarray, within: tuple[float, float]) -> tuple[list, list]:
+        """``(bounds, [group 0's candidates, group 1's])`` as floats and ints: :meth:`pair_bounds`
+        at q and per group (arm-base, arm-arm) the pairs whose bound is at most ``within[g]``
+        [m], in ascending order of their bounds (ties: the lower index first)."""
         q = np.ascontiguousarray(q, dtype=float)
         if self.compiled:
             counts = self._candidates_compiled(q, within)
-            return self._bounds, [self._candidate_rows[g, :n] for g, n in enumerate(counts)]
+            if not (counts[0] or counts[1]):
+                return [], [[], []]
+            return self._bounds.tolist(), [self._candidate_rows[g, :n].tolist()
+                                           for g, n in enumerate(counts)]
         bounds = self.pair_bounds(q)
         index = [np.flatnonzero((self._group == g) & (bounds <= within[g])) for g in (0, 1)]
-        return bounds, [i[np.argsort(bounds[i], kind="stable")] for i in index]
+        return bounds.tolist(), [i[np.argsort(bounds[i], kind="stable")].tolist() for i in index]
 
     def _candidates_compiled(self, q: np.ndarray, within) -> tuple[int, int]:
         """The kernel into ``self._bounds`` and ``self._candidate_rows``; returns the counts."""
@@ -245,17 +249,9 @@ class CollisionChecker:
         """
         within = (max(arm_base_within, 0.0), max(arm_arm_within, 0.0))
         q = np.ascontiguousarray(q, dtype=float)
-        if self.compiled:  # the kernel's candidates, read as floats and ints (the hot path)
-            counts = self._candidates_compiled(q, within)
-            if not (counts[0] or counts[1]):
-                return _NOTHING_WITHIN
-            bounds = self._bounds.tolist()
-            candidates = [self._candidate_rows[g, :n].tolist() for g, n in enumerate(counts)]
-        else:
-            bounds, rows = self.candidates(q, within)
-            if not (len(rows[0]) or len(rows[1])):
-                return _NOTHING_WITHIN
-            bounds, candidates = bounds.tolist(), [r.tolist() for r in rows]
+        bounds, candidates = self.candidates(q, within)
+        if not (candidates[0] or candidates[1]):
+            return _NOTHING_WITHIN
         pin.updateGeometryPlacements(self.model, self.data, self.geom, self.geom_data, q)
         closest = []
         for rows in candidates:
