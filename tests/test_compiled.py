@@ -118,8 +118,9 @@ def test_the_lq_subproblem_gains_and_steps_match_the_reference(robot, twist_fram
     for trajectory in cfg.trajectories:
         reference = build_reference(trajectory, robot, x0)
         ocps = [OptimalControlProblem(KinematicModel(robot, twist_frame, compiled=c),
-                                      build_costs(cfg, robot, reference), 20, 0.1, 50.0)
-                for c in (False, True)]
+                                      build_costs(cfg, robot, reference), 20, 0.1, 50.0,
+                                      reference_evaluation=mixed)
+                for c, mixed in ((False, False), (True, False), (True, True))]
         for _ in range(4):
             X = np.array([random_configuration(robot, rng) for _ in range(21)])
             U = rng.normal(size=(20, robot.nu)) * 0.3
@@ -129,11 +130,14 @@ def test_the_lq_subproblem_gains_and_steps_match_the_reference(robot, twist_fram
             for ocp in ocps:
                 ocp.set_time(t0)
                 lqs.append(ocp.linearize(X, U, x_start).copy())
-            ref, fast = lqs
+            ref, fast, mixed = lqs  # mixed: compiled solvers, the OCP evaluated by reference
             for name in ("A", "B", "c", "Q", "q", "R", "r", "S", "dx0"):
                 assert _rel(getattr(fast, name), getattr(ref, name)) < TOL, name
+                assert _rel(getattr(mixed, name), getattr(ref, name)) < TOL, name
             assert _rel(fast.cost, ref.cost) < TOL and _rel(fast.defect_norm, ref.defect_norm) < TOL
+            assert _rel(mixed.cost, ref.cost) < TOL
             assert _rel(ocps[1].cost(X, U), ocps[0].cost(X, U)) < TOL
+            assert _rel(ocps[2].cost(X, U), ocps[0].cost(X, U)) < TOL
             assert _rel(ocps[1].defects(X, U), ocps[0].defects(X, U)) < TOL
             assert _rel(ocps[1].rollout(x_start, U), ocps[0].rollout(x_start, U)) < TOL
             solutions = [RiccatiSolver(20, robot.nv, robot.nu, compiled=c).solve(lq)

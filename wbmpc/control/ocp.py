@@ -134,10 +134,14 @@ class OptimalControlProblem:
         dt: Stage duration [s].
         terminal_weight: w_N (see module docstring).
         t0: Start time [s] of the horizon currently set by :meth:`set_time`.
+        reference_evaluation: A compiled OCP (``model.compiled``) that evaluates its cost and
+            linearisation on the reference path (pinocchio, the cost terms one by one) all the
+            same; its solvers stay compiled. The warm-up's helper process uses it (:mod:`wbmpc.evaluation.compilation`).
     """
 
     def __init__(self, model: KinematicModel, costs: CostSum, horizon_steps: int, dt: float,
-                 terminal_weight: float = 1.0, hard_bounds: HardBounds = HardBounds()):
+                 terminal_weight: float = 1.0, hard_bounds: HardBounds = HardBounds(),
+                 reference_evaluation: bool = False):
         if horizon_steps < 1 or not dt > 0:
             raise ValueError("horizon needs at least one step of positive duration")
         self.model = model
@@ -149,8 +153,14 @@ class OptimalControlProblem:
         nx, nu = model.nx, model.nu
         self.nx, self.nu = nx, nu
         self.compiled = model.compiled
-        self.kinematics = NodeKinematics(self.robot, N + 1, compiled=self.compiled)
-        self._kin_trial = NodeKinematics(self.robot, N + 1, compiled=self.compiled)
+        # a compiled OCP evaluated on the reference path all the same (the warm-up's helper,
+        # which compiles the solver, policy and plant kernels but not the linearisation's)
+        self.reference_evaluation = bool(reference_evaluation) and self.compiled
+        self._reference_model = KinematicModel(self.robot, model.twist_frame) \
+            if self.reference_evaluation else model
+        fast = self.compiled and not self.reference_evaluation
+        self.kinematics = NodeKinematics(self.robot, N + 1, compiled=fast)
+        self._kin_trial = NodeKinematics(self.robot, N + 1, compiled=fast)
         self._node_weights = np.full(N + 1, self.dt)
         self._node_weights[-1] *= self.terminal_weight
         self.lq = LQProblem(
@@ -189,7 +199,7 @@ class OptimalControlProblem:
     def cost(self, X: np.ndarray, U: np.ndarray) -> float:
         """Nonlinear cost J of (X, U) on the current horizon."""
         kin = self._kin_trial.compute(X, jacobians=False)
-        if self.compiled:
+        if self.compiled and not self.reference_evaluation:
             node, stage = self._node_trial_values, self._stage_trial_values
             self._fused_costs(X).values(X, U, kin, self.times, node, stage)
         else:
@@ -206,12 +216,13 @@ class OptimalControlProblem:
         """Refresh and return the LQ subproblem at (X, U) for initial state x0."""
         lq = self.lq
         dt = self.dt
-        if self.compiled:
+        if self.compiled and not self.reference_evaluation:
             self._linearize_compiled(X, U, x0)
             self._bounds(X, U)
             return lq
-        lq.defect_norm = self.model.linearize_horizon(X, U, dt, lq.A, lq.B, lq.c)
-        lq.dx0[:] = pin.difference(self.model.model, X[0], x0)
+        model = self._reference_model
+        lq.defect_norm = model.linearize_horizon(X, U, dt, lq.A, lq.B, lq.c)
+        lq.dx0[:] = pin.difference(model.model, X[0], x0)
         kin = self.kinematics.compute(X, jacobians=True)
         w = self._node_weights
         lq.Q.fill(0.0)

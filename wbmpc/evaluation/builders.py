@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import NamedTuple
 
 import numpy as np
@@ -39,8 +40,8 @@ from ..tasks.reference import (CircleSegment, GoalSegment, LineSegment, Segment,
                                Trajectory, WaypointSegment)
 from .config import ExperimentConfig, TrajectoryConfig
 
-__all__ = ["use_compiled", "input_limits", "build_robot", "build_reference", "build_motion_log", "CostContext", "COST_TERMS", "build_costs",
-           "build_ocp", "solver_settings", "build_controller", "build_plant", "build_monitor",
+__all__ = ["use_compiled", "reference_parts", "input_limits", "build_robot", "build_reference",
+           "build_motion_log", "CostContext", "COST_TERMS", "build_costs", "build_ocp", "solver_settings", "build_controller", "build_plant", "build_monitor",
            "build_recorder"]
 
 
@@ -51,9 +52,34 @@ def build_robot(config: ExperimentConfig) -> Robot:
                       initial_arm_configuration=config.initial_arm_configuration)
 
 
-def use_compiled() -> bool:
-    """Whether models are built with the compiled kernels (``WBMPC_COMPILED`` is not ``0``)."""
+#: Parts built on the reference path whatever ``WBMPC_COMPILED`` says (:func:`reference_parts`).
+_REFERENCE_PARTS: set[str] = set()
+
+
+def use_compiled(part: str | None = None) -> bool:
+    """Whether models are built with the compiled kernels (``WBMPC_COMPILED`` is not ``0``);
+    with ``part`` (``"ocp_evaluation"``: the OCP's, :attr:`OptimalControlProblem.reference_evaluation`),
+    whether that part is, which :func:`reference_parts` can switch off."""
+    if part is not None and part in _REFERENCE_PARTS:
+        return False
     return os.environ.get("WBMPC_COMPILED", "1").strip() != "0"
+
+
+@contextmanager
+def reference_parts(*parts: str) -> Iterator[None]:
+    """Build ``parts`` (see :func:`use_compiled`) on the reference path inside the block. The
+    warm-up's helper process uses it to compile everything but the linearisation, which the
+    main process compiles meanwhile."""
+    unknown = set(parts) - {"ocp_evaluation"}
+    if unknown:
+        raise ValueError(f"unknown parts {sorted(unknown)}; valid: ['ocp_evaluation']")
+    before = set(_REFERENCE_PARTS)
+    _REFERENCE_PARTS.update(parts)
+    try:
+        yield
+    finally:
+        _REFERENCE_PARTS.clear()
+        _REFERENCE_PARTS.update(before)
 
 
 def build_reference(traj: TrajectoryConfig, robot: Robot, q0: np.ndarray) -> Trajectory:
@@ -275,7 +301,8 @@ def build_ocp(config: ExperimentConfig, robot: Robot, reference: Trajectory,
     return OptimalControlProblem(KinematicModel(robot, mpc.twist_frame, compiled=use_compiled()),
                                  build_costs(config, robot, reference, scene), mpc.steps,
                                  mpc.horizon / mpc.steps, terminal_weight=mpc.terminal_weight,
-                                 hard_bounds=_hard_bounds(config, robot))
+                                 hard_bounds=_hard_bounds(config, robot),
+                                 reference_evaluation=not use_compiled("ocp_evaluation"))
 
 
 def solver_settings(config: ExperimentConfig, **overrides) -> SolverSettings:

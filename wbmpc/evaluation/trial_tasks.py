@@ -92,8 +92,9 @@ def _files_hash(files: tuple[tuple[str, float, int], ...]) -> str:
 
 
 def robot_files_hash(robot: str) -> str:
-    """Hash of the contents of every file the robot is read from (spec, URDFs, meshes; see
-    :func:`~wbmpc.model.robot.robot_description_files`); ``unreadable`` if they cannot be read."""
+    """Hash of the path, modification time and size of every file the robot is read from
+    (spec, URDFs, meshes; see :func:`~wbmpc.model.robot.robot_description_files`), a stamp
+    rather than the contents (meshes are large); ``unreadable`` if they cannot be read."""
     try:
         files = robot_description_files(robot)
         stamps = tuple((str(p), p.stat().st_mtime, p.stat().st_size) for p in files)
