@@ -279,6 +279,36 @@ def test_the_closest_pair_by_branch_and_bound_is_the_exact_minimum(robot_name):
     assert 0 < penetrating < 30
 
 
+@pytest.mark.parametrize("robot_name", ["mabi_mobile", "panda_diffdrive"])
+def test_the_motion_bound_keeps_the_closest_pair_along_a_motion(robot_name):
+    """The trial monitor's query with the motion bound (each pair's last exact distance less
+    how far its object can have moved) along a slow motion, against the same query without:
+    the same answers at every step with a running minimum, for fewer exact queries."""
+    robot = load_robot(robot_name)
+    rng = np.random.default_rng(4)
+    q0 = robot.initial_configuration()
+    scene = _scene(rng, robot.end_effector_placement(q0).translation, spread=0.6)
+    counted, plain = SceneDistances(robot, scene), SceneDistances(robot, scene)
+    queries = {}
+    for distances, motion in ((counted, True), (plain, False)):
+        exact = distances._exact_distance
+        calls = []
+        distances._exact_distance = lambda a, b, exact=exact, calls=calls: calls.append(1) or exact(a, b)
+        queries[motion] = calls
+    q, minimum = q0.copy(), np.inf
+    for _ in range(200):
+        q = pin.integrate(robot.model, q, rng.normal(0, 0.01, robot.nv))
+        with_motion = counted.closest(q, within=max(minimum, 0.0), witness_points=False,
+                                      motion_bound=True)
+        without = plain.closest(q, within=max(minimum, 0.0), witness_points=False)
+        assert (with_motion is None) == (without is None)
+        if without is not None:
+            assert with_motion[:3] == without[:3]
+            minimum = min(minimum, without.distance)
+    assert np.isfinite(minimum)
+    assert len(queries[True]) < len(queries[False])
+
+
 def test_the_environment_cost_is_c1_at_activation_and_its_gradient_is_exact():
     robot = load_robot("mabi_mobile")
     rng = np.random.default_rng(3)

@@ -74,7 +74,8 @@ def test_the_pruned_check_keeps_every_figure_of_the_full_check(robot_and_checker
     """Same running minima, same closest pairs, same count of checks in contact, and the
     bounds let most checks skip coal."""
     robot, checker, reference = robot_and_checkers
-    for candidate in (checker, reference):  # compiled and numpy bounds
+    queries = []
+    for candidate in (CollisionChecker(robot), reference):  # compiled (motion bounds) and numpy
         pruned = TrialMonitor(robot, candidate)
         full = TrialMonitor(robot, _FullQueryChecker(checker))
         queried = []
@@ -93,8 +94,32 @@ def test_the_pruned_check_keeps_every_figure_of_the_full_check(robot_and_checker
             pin.computeDistance = original
         assert pruned.collision_metrics() == full.collision_metrics()
         assert len(queried) < 0.5 * 300 * len(checker.pairs)
+        queries.append(len(queried) - 300 * len(checker.pairs))  # less the full checks'
+    if step < 0.1:  # the motion bounds spare some of the sphere bounds' queries
+        assert queries[0] < queries[1]
     if step > 0.1:
         assert full.collision_steps > 0  # the large steps reach contacts
+
+
+@pytest.mark.parametrize("step", [0.003, 0.05])
+def test_the_motion_bounds_stay_below_every_distance(robot_and_checkers, step):
+    """Along a walk checked as the monitor checks it, a pair's bound (its sphere bound, or its
+    last coal distance less how far its objects can have moved since) is at most its distance,
+    and at most 0 in contact; and the motion bound is often the tighter one."""
+    robot, _, _ = robot_and_checkers
+    checker = CollisionChecker(robot)  # its own motion state
+    minima = [np.inf, np.inf]
+    tighter = 0
+    for q in _walk(robot, np.random.default_rng(int(step * 1000)), 150, step):
+        bounds = np.array(checker.candidates(q, (np.inf, np.inf), motion=True)[0])
+        distances = checker.distances(q)
+        apart = distances > 0
+        assert np.all(bounds[apart] <= distances[apart])
+        assert np.all(bounds[~apart] <= 1e-9)
+        tighter += int(np.sum(bounds > checker.pair_bounds(q) + 1e-9))
+        closest = checker.clearances_within(q, *minima)  # queries some pairs: new origins
+        minima = [min(minima[0], closest.arm_base), min(minima[1], closest.arm_arm)]
+    assert tighter > 0
 
 
 def test_the_pitch_skipped_below_the_tilt_bound_is_still_the_maximum():

@@ -678,8 +678,8 @@ class SceneDistances:
             out[a, b] = self._exact(a, b)[0]
         return out
 
-    def closest(self, q: np.ndarray, within: float = np.inf,
-                witness_points: bool = True) -> PairDistance | None:
+    def closest(self, q: np.ndarray, within: float = np.inf, witness_points: bool = True,
+                motion_bound: bool = False) -> PairDistance | None:
         """The closest pair at q among the pairs whose lower bound is at most ``within`` [m]
         and below the cutoff (None when there is none).
 
@@ -689,12 +689,21 @@ class SceneDistances:
         penetration depth), so that usually one or two of the pairs are queried; the result is
         the exact minimum over all pairs. A caller tracking a running minimum m passes
         ``within=m``: a pair whose bound exceeds m cannot lower it, and a configuration away
-        from the minimum then needs no exact query at all. ``witness_points=False``: the result's points are None (what a caller
-        that only needs the distance saves: their copies out of coal's result)."""
+        from the minimum then needs no exact query at all. ``witness_points=False``: the result's
+        points are None (what a caller that only needs the distance saves: their copies out of
+        coal's result).
+
+        ``motion_bound`` (compiled, no field obstacles; for a caller that follows one motion,
+        like the trial monitor): the bounds are also the motion bounds of
+        :func:`~wbmpc.model.scene_kernels.closest_candidates_kernel`, from each pair's last
+        exact distance here and how far its robot object can have moved between the calls
+        since. The answer is the same; a pair that stays near a running minimum is queried
+        again only once its motion could have taken it below."""
         q = np.ascontiguousarray(q, dtype=float)
         n_obstacles = len(self.obstacles)
+        motion_bound = motion_bound and self.compiled and not self._has_fields
         if self.compiled and not self._has_fields:  # placements, bounds and order in one call
-            bounds, order = self._closest_candidates(q, float(within))
+            bounds, order = self._closest_candidates(q, float(within), motion_bound)
         else:
             self._placements(q)
             bounds = self._lower_bounds()
@@ -710,11 +719,16 @@ class SceneDistances:
                 d, p1, p2, _ = self._exact(a, b)
             else:
                 d, p1, p2 = self._exact_distance(a, b), None, None
+            if motion_bound:
+                last, travel = self._motion_state[2:]
+                last[flat] = d
+                travel[flat] = 0.0
             if best is None or d < best.distance:
                 best = PairDistance(self.robot_objects[a], self.obstacles[b].name, d, p1, p2)
         return best
 
-    def _closest_candidates(self, q: np.ndarray, within: float) -> tuple[np.ndarray, list[int]]:
+    def _closest_candidates(self, q: np.ndarray, within: float,
+                            motion: bool = False) -> tuple[np.ndarray, list[int]]:
         """:meth:`closest`'s broad phase, compiled (no field obstacles): the joint placements
         of q (as :meth:`_placements` leaves them), the (n_objects, n_obstacles) bounds, and the
         flat indices of the pairs below the cutoff and at most ``within``, by their bounds
@@ -727,6 +741,12 @@ class SceneDistances:
             self._closest_buffers = (np.empty((len(self.obstacles), 1, n_objects)),
                                      np.empty(len(self.obstacles) * n_objects, dtype=np.int64))
             self._object_placements = (np.empty((n_objects, 3, 3)), np.empty((n_objects, 3)))
+            # the motion bound's state: the previous call's object centres and joint
+            # rotations, each pair's last exact distance and its object's travel since
+            n_pairs = len(self.obstacles) * n_objects
+            self._motion_state = (np.zeros((n_objects, 3)),
+                                  np.full((len(self._chain.parents), 3, 3), np.nan),
+                                  np.full(n_pairs, -np.inf), np.zeros(n_pairs))
         oR, op = self._single_buffers
         bounds, candidates = self._closest_buffers
         world_R, world_t = self._object_placements
@@ -737,7 +757,7 @@ class SceneDistances:
             self._sphere_ranges, self._sphere_in_joint, self._sphere_radius, self._obstacle_codes,
             self._obstacle_R, self._obstacle_centre, self._obstacle_sizes, self._bound_centres,
             self._bound_radii, self.cutoff, float(within), self._object_R, self._object_t,
-            oR, op, bounds, candidates, world_R, world_t)
+            oR, op, bounds, candidates, world_R, world_t, motion, *self._motion_state)
         self._frames_stale = True
         self._centres = None
         return bounds[:, 0, :].T, candidates[:count].tolist()

@@ -25,7 +25,7 @@ import numpy as np
 from ..jit import inline_helper, kernel
 from .node_kinematics import _joint_placements
 
-__all__ = ["OBSTACLE_CODES", "sphere_bounds_kernel", "normal_velocity_rows_kernel",
+__all__ = ["OBSTACLE_CODES", "MOTION_MARGIN", "sphere_bounds_kernel", "normal_velocity_rows_kernel",
            "self_pair_bounds_kernel", "closest_candidates_kernel"]
 
 #: Obstacle kinds as the broad-phase kernel takes them; a field (-1) is left to numpy.
@@ -184,19 +184,38 @@ def normal_velocity_rows_kernel(kind, subspace, v_index, moved_by, oR, op, node,
             rows[r, v_index[i]] = (nx * vx + nz * vz) + ny * vy
 
 
+#: Slack [m] of the motion bound (:func:`self_pair_bounds_kernel`): coal's distances are
+#: exact to GJK's tolerance (1e-10 m), and a bound within this of the threshold is not trusted.
+MOTION_MARGIN = 1e-8
+
+
 @kernel
 def self_pair_bounds_kernel(q, parents, placement_R, placement_p, subspace, kind, q_index,
                             sphere_joint, sphere_in_joint, sphere_radius, object_spheres, pairs,
-                            within, bounds, candidates):
+                            within, bounds, candidates, motion, previous_world, previous_R,
+                            last_distance, travel):
     """Lower bounds [m] of the distances of a robot's own collision pairs at configuration q,
-    from the spheres covering each collision object (:func:`~wbmpc.model.scene.covering_spheres`):
-    ``bounds[p] = min_{s in A, t in B} |c_s - c_t| - r_s - r_t`` for pair p = (A, B), with the
-    sphere centres ``c_s = oR[j_s] c_s^j + op[j_s]`` at the joint placements of q; and per
-    group g the pairs whose bound is at most ``within[g]``, in ascending order of their bounds
-    (ties: the lower index first).
+    and per group g the pairs whose bound is at most ``within[g]``, in ascending order of their
+    bounds (ties: the lower index first).
 
-    The union of an object's spheres contains it, so two objects are at least that far apart
-    whenever the bound is positive (it says nothing finer about a penetration).
+    The sphere bound, from the spheres covering each collision object
+    (:func:`~wbmpc.model.scene.covering_spheres`): ``min_{s in A, t in B} |c_s - c_t| - r_s -
+    r_t`` for pair p = (A, B), with the sphere centres ``c_s = oR[j_s] c_s^j + op[j_s]`` at the
+    joint placements of q. The union of an object's spheres contains it, so two objects are at
+    least that far apart whenever the bound is positive (it says nothing finer about a
+    penetration).
+
+    With ``motion``, also the motion bound ``last_distance[p] - travel[p]`` (less
+    :data:`MOTION_MARGIN`), where the caller sets ``last_distance[p]`` to a coal distance of
+    the pair and ``travel[p]`` to 0 when it queries the pair, and every call adds to
+    ``travel[p]`` how far any point of either object can have moved since the previous call:
+    for an object on joint j, ``max_s |c_s - c_s'| + r_s ||oR_j - oR_j'||_F`` over its spheres
+    (a point ``c_s^j + e``, ``|e| <= r_s``, moves by ``(c_s - c_s') + (oR_j - oR_j') e``; the
+    Frobenius norm bounds the spectral one). A distance changes by at most the two objects'
+    displacements, so while the pair is apart the motion bound holds at every call; the sphere
+    loop of a pair whose motion bound already exceeds its threshold is skipped. The previous
+    call's centres and rotations are kept in ``previous_world`` and ``previous_R`` (a first
+    call: ``previous_R[0, 0, 0]`` NaN, travel infinite).
 
     Args:
         q: (nq,) configuration; parents ... q_index: the :class:`~wbmpc.model.node_kinematics.
@@ -207,6 +226,8 @@ def self_pair_bounds_kernel(q, parents, placement_R, placement_p, subspace, kind
         pairs: (P, 3) per pair its two objects and its group (0 or 1).
         within: (2,) each group's threshold [m].
         bounds: (P,) output; candidates: (2, P) output, row g's first entries the candidates.
+        motion: Whether to use (and update) the motion bound's state: ``previous_world`` (S, 3),
+            ``previous_R`` (nj, 3, 3), ``last_distance`` (P,) [m] and ``travel`` (P,) [m].
 
     Returns:
         The number of candidates of group 0 and of group 1.
@@ -224,8 +245,42 @@ def self_pair_bounds_kernel(q, parents, placement_R, placement_p, subspace, kind
         cx, cy, cz = sphere_in_joint[s, 0], sphere_in_joint[s, 1], sphere_in_joint[s, 2]
         for i in range(3):
             world[s, i] = oR[j, i, 0] * cx + oR[j, i, 1] * cy + oR[j, i, 2] * cz + op[j, i]
+    n_objects = object_spheres.shape[0] - 1
+    moved = np.zeros(n_objects)
+    if motion:
+        if previous_R[0, 0, 0] != previous_R[0, 0, 0]:  # NaN: the first call
+            moved[:] = np.inf
+        else:
+            turned = np.empty(nj)
+            for j in range(nj):
+                total = 0.0
+                for r in range(3):
+                    for c in range(3):
+                        d = oR[j, r, c] - previous_R[j, r, c]
+                        total += d * d
+                turned[j] = np.sqrt(total)
+            for o in range(n_objects):
+                most = 0.0
+                for s in range(object_spheres[o], object_spheres[o + 1]):
+                    dx = world[s, 0] - previous_world[s, 0]
+                    dy = world[s, 1] - previous_world[s, 1]
+                    dz = world[s, 2] - previous_world[s, 2]
+                    shift = np.sqrt(dx * dx + dy * dy + dz * dz) + sphere_radius[s] * turned[sphere_joint[s]]
+                    if shift > most:
+                        most = shift
+                moved[o] = most
+        previous_world[:, :] = world
+        previous_R[:, :, :] = oR
     counts = np.zeros(2, dtype=np.int64)
     for p in range(pairs.shape[0]):
+        g = pairs[p, 2]
+        floor = -np.inf
+        if motion:
+            travel[p] += moved[pairs[p, 0]] + moved[pairs[p, 1]]
+            floor = last_distance[p] - travel[p] - MOTION_MARGIN
+            if floor > within[g]:
+                bounds[p] = floor
+                continue
         best = np.inf
         for s in range(object_spheres[pairs[p, 0]], object_spheres[pairs[p, 0] + 1]):
             for t in range(object_spheres[pairs[p, 1]], object_spheres[pairs[p, 1] + 1]):
@@ -235,8 +290,9 @@ def self_pair_bounds_kernel(q, parents, placement_R, placement_p, subspace, kind
                 gap = np.sqrt(dx * dx + dy * dy + dz * dz) - sphere_radius[s] - sphere_radius[t]
                 if gap < best:
                     best = gap
+        if floor > best:
+            best = floor
         bounds[p] = best
-        g = pairs[p, 2]
         if best <= within[g]:  # insert by bound; pairs come in index order, so ties stay stable
             n = counts[g]
             while n > 0 and bounds[candidates[g, n - 1]] > best:
@@ -252,7 +308,8 @@ def closest_candidates_kernel(q, parents, placement_R, placement_p, subspace, ki
                               object_joint, object_centre, object_reach, sphere_start,
                               sphere_in_joint, sphere_radius, codes, obstacle_R, obstacle_centre,
                               sizes, bound_centres, bound_radii, cutoff, limit, object_R,
-                              object_t, oR, op, bounds, candidates, world_R, world_t):
+                              object_t, oR, op, bounds, candidates, world_R, world_t, motion,
+                              previous_centre, previous_R, last_distance, travel):
     """The broad phase of one configuration for a branch and bound over its robot-obstacle
     pairs: the joint placements of q into ``oR`` (1, nj, 3, 3), ``op`` (1, nj, 3), the bounds
     of :func:`sphere_bounds_kernel` into ``bounds`` (n_obstacles, 1, n_objects), and into
@@ -264,6 +321,15 @@ def closest_candidates_kernel(q, parents, placement_R, placement_p, subspace, ki
     ``world_t[a] = R_j object_t[a] + p_j`` (j its joint, (object_R, object_t) its placement in
     the joint's frame), summed in index order: the same bits on every CPU, where numpy's 3x3
     products go through the BLAS kernel the CPU selects.
+
+    With ``motion``, a pair's bound is also at least its motion bound, as in
+    :func:`self_pair_bounds_kernel` with static obstacles: ``last_distance[f] - travel[f]``
+    (less :data:`MOTION_MARGIN`) for the flat pair index f, where the caller sets
+    ``last_distance[f]`` to a coal distance of the pair and ``travel[f]`` to 0 when it queries
+    it, and every call adds the object's displacement bound since the previous one,
+    ``|c_a - c_a'| + reach_a ||oR_j - oR_j'||_F`` (its points lie within ``reach_a`` of its
+    centre c_a); ``previous_centre`` (n_objects, 3) and ``previous_R`` (nj, 3, 3) keep the
+    previous call's (a first call: ``previous_R[0, 0, 0]`` NaN).
 
     Returns:
         The number of candidates.
@@ -285,10 +351,41 @@ def closest_candidates_kernel(q, parents, placement_R, placement_p, subspace, ki
                          sphere_in_joint, sphere_radius, codes, obstacle_R, obstacle_centre, sizes,
                          bound_centres, bound_radii, cutoff, bounds)
     n_obstacles = codes.shape[0]
+    n_objects = object_joint.shape[0]
+    moved = np.zeros(n_objects)
+    if motion:
+        first = previous_R[0, 0, 0] != previous_R[0, 0, 0]  # NaN
+        for a in range(n_objects):
+            j = object_joint[a]
+            centre = np.empty(3)
+            for r in range(3):
+                centre[r] = (oR[0, j, r, 0] * object_centre[a, 0] + oR[0, j, r, 1] * object_centre[a, 1]
+                             + oR[0, j, r, 2] * object_centre[a, 2] + op[0, j, r])
+            if first:
+                moved[a] = np.inf
+            else:
+                shift = 0.0
+                turn = 0.0
+                for r in range(3):
+                    d = centre[r] - previous_centre[a, r]
+                    shift += d * d
+                    for c in range(3):
+                        e = oR[0, j, r, c] - previous_R[j, r, c]
+                        turn += e * e
+                moved[a] = np.sqrt(shift) + object_reach[a] * np.sqrt(turn)
+            previous_centre[a, :] = centre
+        previous_R[:, :, :] = oR[0]
     count = 0
-    for a in range(object_joint.shape[0]):
+    for a in range(n_objects):
         for b in range(n_obstacles):
             bound = bounds[b, 0, a]
+            if motion:
+                f = a * n_obstacles + b
+                travel[f] += moved[a]
+                floor = last_distance[f] - travel[f] - MOTION_MARGIN
+                if floor > bound:
+                    bound = floor
+                    bounds[b, 0, a] = floor
             if bound >= cutoff or bound > limit:
                 continue
             n = count

@@ -154,6 +154,12 @@ class CollisionChecker:
         self._bounds = np.empty(len(self.pairs))
         self._within = np.empty(2)
         self._candidate_rows = np.empty((2, len(self.pairs)), dtype=np.int64)
+        # the motion bound's state (self_pair_bounds_kernel): the previous check's sphere
+        # centres and joint rotations, each pair's last coal distance and travel since
+        self._previous_world = np.zeros_like(self._sphere_in_joint)
+        self._previous_R = np.full((len(self._chain.parents) if self.compiled else 1, 3, 3), np.nan)
+        self._last_distance = np.full(len(self.pairs), -np.inf)
+        self._travel = np.zeros(len(self.pairs))
 
     def pair_bounds(self, q: np.ndarray) -> np.ndarray:
         """(P,) lower bounds [m] of the checked pairs' distances at configuration q (order of
@@ -163,7 +169,7 @@ class CollisionChecker:
         pinocchio's forward kinematics, its reference)."""
         q = np.ascontiguousarray(q, dtype=float)
         if self.compiled:
-            self._candidates_compiled(q, (np.inf, np.inf))
+            self._candidates_compiled(q, (np.inf, np.inf), False)
             return self._bounds.copy()
         pin.forwardKinematics(self.model, self.data, q)
         R = np.array([self.data.oMi[int(j)].rotation for j in self._sphere_joint]).reshape(-1, 3, 3)
@@ -178,13 +184,19 @@ class CollisionChecker:
             out[p] = gap.min()
         return out
 
-    def candidates(self, q: np.ndarray, within: tuple[float, float]) -> tuple[list, list]:
+    def candidates(self, q: np.ndarray, within: tuple[float, float],
+                   motion: bool = False) -> tuple[list, list]:
         """``(bounds, [group 0's candidates, group 1's])`` as floats and ints: :meth:`pair_bounds`
         at q and per group (arm-base, arm-arm) the pairs whose bound is at most ``within[g]``
-        [m], in ascending order of their bounds (ties: the lower index first)."""
+        [m], in ascending order of their bounds (ties: the lower index first). ``motion``
+        (compiled only): each bound is also at least the pair's motion bound, its last coal
+        distance less how far its objects can have moved since
+        (:func:`~wbmpc.model.scene_kernels.self_pair_bounds_kernel`; :meth:`clearances_within`
+        records the distances), and a pair whose motion bound exceeds its threshold has only
+        that bound."""
         q = np.ascontiguousarray(q, dtype=float)
         if self.compiled:
-            counts = self._candidates_compiled(q, within)
+            counts = self._candidates_compiled(q, within, motion)
             if not (counts[0] or counts[1]):
                 return [], [[], []]
             return self._bounds.tolist(), [self._candidate_rows[g, :n].tolist()
@@ -193,7 +205,7 @@ class CollisionChecker:
         index = [np.flatnonzero((self._group == g) & (bounds <= within[g])) for g in (0, 1)]
         return bounds.tolist(), [i[np.argsort(bounds[i], kind="stable")].tolist() for i in index]
 
-    def _candidates_compiled(self, q: np.ndarray, within) -> tuple[int, int]:
+    def _candidates_compiled(self, q: np.ndarray, within, motion: bool) -> tuple[int, int]:
         """The kernel into ``self._bounds`` and ``self._candidate_rows``; returns the counts."""
         chain = self._chain
         self._within[0], self._within[1] = within
@@ -201,7 +213,9 @@ class CollisionChecker:
                                        chain.subspace, chain.kind, chain.q_index,
                                        self._sphere_joint, self._sphere_in_joint,
                                        self._sphere_radius, self._object_spheres, self._pair_table,
-                                       self._within, self._bounds, self._candidate_rows)
+                                       self._within, self._bounds, self._candidate_rows, motion,
+                                       self._previous_world, self._previous_R,
+                                       self._last_distance, self._travel)
 
     def _distances(self, q: np.ndarray) -> np.ndarray:
         pin.computeDistances(self.model, self.data, self.geom, self.geom_data, np.asarray(q, float))
@@ -249,10 +263,11 @@ class CollisionChecker:
         """
         within = (max(arm_base_within, 0.0), max(arm_arm_within, 0.0))
         q = np.ascontiguousarray(q, dtype=float)
-        bounds, candidates = self.candidates(q, within)
+        bounds, candidates = self.candidates(q, within, motion=True)
         if not (candidates[0] or candidates[1]):
             return _NOTHING_WITHIN
         pin.updateGeometryPlacements(self.model, self.data, self.geom, self.geom_data, q)
+        last, travel = self._last_distance, self._travel
         closest = []
         for rows in candidates:
             best, best_pair = np.inf, -1
@@ -260,6 +275,8 @@ class CollisionChecker:
                 if bounds[p] > max(best, 0.0):  # a penetration depth has no sphere bound
                     break
                 d = pin.computeDistance(self.geom, self.geom_data, p).min_distance
+                last[p] = d  # the motion bound's new origin
+                travel[p] = 0.0
                 if d < best or (d == best and p < best_pair):
                     best, best_pair = d, p
             closest += [float(best), self._names[best_pair] if best_pair >= 0 else ""]

@@ -63,6 +63,7 @@ class TrialMonitor:
                 self.max_pitch_deg = max(self.max_pitch_deg, abs(pitch_deg(q)))
         if self.checker is not None:
             # only pairs that could lower a running minimum or be in contact are computed
+            # (sphere and motion bounds: CollisionChecker.clearances_within)
             closest = self.checker.clearances_within(q, self.min_arm_base_clearance,
                                                      self.min_self_clearance)
             if closest.arm_base < self.min_arm_base_clearance:
@@ -75,7 +76,7 @@ class TrialMonitor:
         if self.scene is not None:
             # only pairs that could lower the running minimum or be in contact are computed
             closest = self.scene.closest(q, within=max(self.min_env_clearance, 0.0),
-                                         witness_points=False)
+                                         witness_points=False, motion_bound=True)
             if closest is not None:
                 if closest.distance < self.min_env_clearance:
                     self.min_env_clearance = closest.distance
