@@ -684,10 +684,10 @@ class SceneDistances:
         and below the cutoff (None when there is none).
 
         Branch and bound: pairs are computed exactly in the order of their lower bounds
-        (:meth:`_lower_bounds`) until the next bound is no smaller than the closest distance
-        found (or than 0, once a pair penetrates: the spheres bound a distance, not a
-        penetration depth), so that usually one or two of the pairs are queried; the result is
-        the exact minimum over all pairs. A caller tracking a running minimum m passes
+        (:meth:`_lower_bounds`) until the next bound exceeds the closest distance found (or
+        0, once a pair penetrates: the spheres bound a distance, not a penetration depth), so
+        that usually one or two of the pairs are queried; the result is the exact minimum over
+        all pairs (ties: the lower pair index, as in :meth:`distances` order). A caller tracking a running minimum m passes
         ``within=m``: a pair whose bound exceeds m cannot lower it, and a configuration away
         from the minimum then needs no exact query at all. ``witness_points=False``: the result's
         points are None (what a caller that only needs the distance saves: their copies out of
@@ -709,11 +709,11 @@ class SceneDistances:
             bounds = self._lower_bounds()
             order = [flat for flat in np.argsort(bounds, axis=None, kind="stable").tolist()
                      if bounds.flat[flat] < self.cutoff and bounds.flat[flat] <= within]
-        best = None
+        best, best_flat = None, -1
         for flat in order:
             a, b = divmod(flat, n_obstacles)
             # a bound is one of the distance, not of a penetration depth: below 0 go on
-            if best is not None and bounds[a, b] >= max(best.distance, 0.0):
+            if best is not None and bounds[a, b] > max(best.distance, 0.0):
                 break
             if witness_points or self.obstacles[b].kind == "field":
                 d, p1, p2, _ = self._exact(a, b)
@@ -723,8 +723,10 @@ class SceneDistances:
                 last, travel = self._motion_state[2:]
                 last[flat] = d
                 travel[flat] = 0.0
-            if best is None or d < best.distance:
+            # ties: the lower flat index, as the full query's argmin, whatever the bounds' order
+            if best is None or d < best.distance or (d == best.distance and flat < best_flat):
                 best = PairDistance(self.robot_objects[a], self.obstacles[b].name, d, p1, p2)
+                best_flat = flat
         return best
 
     def _closest_candidates(self, q: np.ndarray, within: float,
@@ -732,7 +734,8 @@ class SceneDistances:
         """:meth:`closest`'s broad phase, compiled (no field obstacles): the joint placements
         of q (as :meth:`_placements` leaves them), the (n_objects, n_obstacles) bounds, and the
         flat indices of the pairs below the cutoff and at most ``within``, by their bounds
-        (:func:`~wbmpc.model.scene_kernels.closest_candidates_kernel`)."""
+        (:func:`~wbmpc.model.scene_kernels.closest_candidates_kernel`); ``motion``: with the
+        motion bounds (:meth:`closest`)."""
         if self._single_buffers is None:
             nj = len(self._chain.parents)
             self._single_buffers = (np.zeros((1, nj, 3, 3)), np.zeros((1, nj, 3)))
