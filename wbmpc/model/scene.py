@@ -687,9 +687,9 @@ class SceneDistances:
         (:meth:`_lower_bounds`) until the next bound exceeds the closest distance found (or
         0, once a pair penetrates: the spheres bound a distance, not a penetration depth), so
         that usually one or two of the pairs are queried; the result is the exact minimum over
-        all pairs (ties: the lower pair index, as in :meth:`distances` order). A caller tracking a running minimum m passes
-        ``within=m``: a pair whose bound exceeds m cannot lower it, and a configuration away
-        from the minimum then needs no exact query at all. ``witness_points=False``: the result's
+        all pairs (ties: the lower pair index, as in :meth:`distances` order). A caller
+        tracking a running minimum m passes ``within=m``: a pair whose bound exceeds m cannot
+        lower it, and a configuration away from the minimum then needs no exact query at all. ``witness_points=False``: the result's
         points are None (what a caller that only needs the distance saves: their copies out of
         coal's result).
 

@@ -76,31 +76,6 @@ def _obstacle_gap(b, codes, obstacle_R, obstacle_centre, sizes, bound_centres, b
                               bound_centres[b, 1], bound_centres[b, 2], bound_radii[b], lx, ly, lz)
 
 
-@inline_helper
-def _object_obstacle_bound(oR, op, k, a, b, ox, oy, oz, object_joint, object_reach, sphere_start,
-                           sphere_in_joint, sphere_radius, codes, obstacle_R, obstacle_centre,
-                           sizes, bound_centres, bound_radii, cutoff):
-    """The broad-phase bound [m] of object a (its centre at (ox, oy, oz), world) and obstacle
-    b at node k: the coarse one from the object's centre when it is at least ``cutoff``, else
-    the closest of its spheres (:func:`sphere_bounds_kernel`)."""
-    coarse = _obstacle_gap(b, codes, obstacle_R, obstacle_centre, sizes, bound_centres,
-                           bound_radii, ox, oy, oz) - object_reach[a]
-    if coarse >= cutoff:
-        return coarse
-    j = object_joint[a]
-    best = np.inf
-    for s in range(sphere_start[a], sphere_start[a + 1]):
-        cx, cy, cz = sphere_in_joint[s, 0], sphere_in_joint[s, 1], sphere_in_joint[s, 2]
-        wx = oR[k, j, 0, 0] * cx + oR[k, j, 0, 1] * cy + oR[k, j, 0, 2] * cz + op[k, j, 0]
-        wy = oR[k, j, 1, 0] * cx + oR[k, j, 1, 1] * cy + oR[k, j, 1, 2] * cz + op[k, j, 1]
-        wz = oR[k, j, 2, 0] * cx + oR[k, j, 2, 1] * cy + oR[k, j, 2, 2] * cz + op[k, j, 2]
-        gap = _obstacle_gap(b, codes, obstacle_R, obstacle_centre, sizes, bound_centres,
-                            bound_radii, wx, wy, wz) - sphere_radius[s]
-        if gap < best:
-            best = gap
-    return best
-
-
 @kernel
 def sphere_bounds_kernel(oR, op, object_joint, object_centre, object_reach, sphere_start,
                          sphere_in_joint, sphere_radius, codes, obstacle_R, obstacle_centre, sizes,
@@ -142,10 +117,22 @@ def sphere_bounds_kernel(oR, op, object_joint, object_centre, object_reach, sphe
                 if codes[b] < 0:
                     out[b, k, a] = np.inf
                     continue
-                out[b, k, a] = _object_obstacle_bound(
-                    oR, op, k, a, b, ox, oy, oz, object_joint, object_reach, sphere_start,
-                    sphere_in_joint, sphere_radius, codes, obstacle_R, obstacle_centre, sizes,
-                    bound_centres, bound_radii, cutoff)
+                coarse = _obstacle_gap(b, codes, obstacle_R, obstacle_centre, sizes, bound_centres,
+                                       bound_radii, ox, oy, oz) - object_reach[a]
+                if coarse >= cutoff:
+                    out[b, k, a] = coarse
+                    continue
+                best = np.inf
+                for s in range(sphere_start[a], sphere_start[a + 1]):
+                    cx, cy, cz = sphere_in_joint[s, 0], sphere_in_joint[s, 1], sphere_in_joint[s, 2]
+                    wx = oR[k, j, 0, 0] * cx + oR[k, j, 0, 1] * cy + oR[k, j, 0, 2] * cz + op[k, j, 0]
+                    wy = oR[k, j, 1, 0] * cx + oR[k, j, 1, 1] * cy + oR[k, j, 1, 2] * cz + op[k, j, 1]
+                    wz = oR[k, j, 2, 0] * cx + oR[k, j, 2, 1] * cy + oR[k, j, 2, 2] * cz + op[k, j, 2]
+                    gap = _obstacle_gap(b, codes, obstacle_R, obstacle_centre, sizes, bound_centres,
+                                        bound_radii, wx, wy, wz) - sphere_radius[s]
+                    if gap < best:
+                        best = gap
+                out[b, k, a] = best
 
 
 @kernel
@@ -342,8 +329,7 @@ def closest_candidates_kernel(q, parents, placement_R, placement_p, subspace, ki
     it, and every call adds the object's displacement bound since the previous one,
     ``|c_a - c_a'| + reach_a ||oR_j - oR_j'||_F`` (its points lie within ``reach_a`` of its
     centre c_a); ``previous_centre`` (n_objects, 3) and ``previous_R`` (nj, 3, 3) keep the
-    previous call's (a first call: ``previous_R[0, 0, 0]`` NaN). A pair whose motion bound
-    exceeds ``limit`` keeps it as its bound, its spheres unvisited.
+    previous call's (a first call: ``previous_R[0, 0, 0]`` NaN).
 
     Returns:
         The number of candidates.
@@ -361,48 +347,45 @@ def closest_candidates_kernel(q, parents, placement_R, placement_p, subspace, ki
                                     + oR[0, j, r, 2] * object_R[a, 2, c])
             world_t[a, r] = (oR[0, j, r, 0] * object_t[a, 0] + oR[0, j, r, 1] * object_t[a, 1]
                              + oR[0, j, r, 2] * object_t[a, 2] + op[0, j, r])
+    sphere_bounds_kernel(oR, op, object_joint, object_centre, object_reach, sphere_start,
+                         sphere_in_joint, sphere_radius, codes, obstacle_R, obstacle_centre, sizes,
+                         bound_centres, bound_radii, cutoff, bounds)
     n_obstacles = codes.shape[0]
     n_objects = object_joint.shape[0]
-    first = previous_R[0, 0, 0] != previous_R[0, 0, 0]  # NaN: no previous call
-    count = 0
-    for a in range(n_objects):
-        j = object_joint[a]
-        cx, cy, cz = object_centre[a, 0], object_centre[a, 1], object_centre[a, 2]
-        ox = oR[0, j, 0, 0] * cx + oR[0, j, 0, 1] * cy + oR[0, j, 0, 2] * cz + op[0, j, 0]
-        oy = oR[0, j, 1, 0] * cx + oR[0, j, 1, 1] * cy + oR[0, j, 1, 2] * cz + op[0, j, 1]
-        oz = oR[0, j, 2, 0] * cx + oR[0, j, 2, 1] * cy + oR[0, j, 2, 2] * cz + op[0, j, 2]
-        moved = np.inf
-        if motion:
-            if not first:
+    moved = np.zeros(n_objects)
+    if motion:
+        first = previous_R[0, 0, 0] != previous_R[0, 0, 0]  # NaN
+        for a in range(n_objects):
+            j = object_joint[a]
+            centre = np.empty(3)
+            for r in range(3):
+                centre[r] = (oR[0, j, r, 0] * object_centre[a, 0] + oR[0, j, r, 1] * object_centre[a, 1]
+                             + oR[0, j, r, 2] * object_centre[a, 2] + op[0, j, r])
+            if first:
+                moved[a] = np.inf
+            else:
+                shift = 0.0
                 turn = 0.0
                 for r in range(3):
+                    d = centre[r] - previous_centre[a, r]
+                    shift += d * d
                     for c in range(3):
                         e = oR[0, j, r, c] - previous_R[j, r, c]
                         turn += e * e
-                dx = ox - previous_centre[a, 0]
-                dy = oy - previous_centre[a, 1]
-                dz = oz - previous_centre[a, 2]
-                moved = np.sqrt(dx * dx + dy * dy + dz * dz) + object_reach[a] * np.sqrt(turn)
-            previous_centre[a, 0], previous_centre[a, 1], previous_centre[a, 2] = ox, oy, oz
+                moved[a] = np.sqrt(shift) + object_reach[a] * np.sqrt(turn)
+            previous_centre[a, :] = centre
+        previous_R[:, :, :] = oR[0]
+    count = 0
+    for a in range(n_objects):
         for b in range(n_obstacles):
-            floor = -np.inf
+            bound = bounds[b, 0, a]
             if motion:
                 f = a * n_obstacles + b
-                travel[f] += moved
+                travel[f] += moved[a]
                 floor = last_distance[f] - travel[f] - MOTION_MARGIN
-                if floor > limit:
+                if floor > bound:
+                    bound = floor
                     bounds[b, 0, a] = floor
-                    continue
-            if codes[b] < 0:
-                bound = np.inf
-            else:
-                bound = _object_obstacle_bound(
-                    oR, op, 0, a, b, ox, oy, oz, object_joint, object_reach, sphere_start,
-                    sphere_in_joint, sphere_radius, codes, obstacle_R, obstacle_centre, sizes,
-                    bound_centres, bound_radii, cutoff)
-            if floor > bound:
-                bound = floor
-            bounds[b, 0, a] = bound
             if bound >= cutoff or bound > limit:
                 continue
             n = count
@@ -414,6 +397,4 @@ def closest_candidates_kernel(q, parents, placement_R, placement_p, subspace, ki
                 n -= 1
             candidates[n] = a * n_obstacles + b
             count += 1
-    if motion:
-        previous_R[:, :, :] = oR[0]
     return count
