@@ -291,9 +291,13 @@ def test_the_motion_bound_keeps_the_closest_pair_along_a_motion(robot_name):
     counted, plain = SceneDistances(robot, scene), SceneDistances(robot, scene)
     queries = {}
     for distances, motion in ((counted, True), (plain, False)):
-        exact = distances._exact_distance
-        calls = []
-        distances._exact_distance = lambda a, b, exact=exact, calls=calls: calls.append(1) or exact(a, b)
+        exact, calls = distances._exact_distance, []
+
+        def counting(a, b, exact=exact, calls=calls):
+            calls.append(1)
+            return exact(a, b)
+
+        distances._exact_distance = counting
         queries[motion] = calls
     q, minimum = q0.copy(), np.inf
     for _ in range(200):

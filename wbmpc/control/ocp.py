@@ -136,7 +136,8 @@ class OptimalControlProblem:
         t0: Start time [s] of the horizon currently set by :meth:`set_time`.
         reference_evaluation: A compiled OCP (``model.compiled``) that evaluates its cost and
             linearisation on the reference path (pinocchio, the cost terms one by one) all the
-            same; its solvers stay compiled. The warm-up's helper process uses it (:mod:`wbmpc.evaluation.compilation`).
+            same; its solvers stay compiled. The warm-up's helper process uses it
+            (:mod:`wbmpc.evaluation.compilation`).
     """
 
     def __init__(self, model: KinematicModel, costs: CostSum, horizon_steps: int, dt: float,

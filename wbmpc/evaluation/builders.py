@@ -41,8 +41,8 @@ from ..tasks.reference import (CircleSegment, GoalSegment, LineSegment, Segment,
 from .config import ExperimentConfig, TrajectoryConfig
 
 __all__ = ["use_compiled", "reference_parts", "input_limits", "build_robot", "build_reference",
-           "build_motion_log", "CostContext", "COST_TERMS", "build_costs", "build_ocp", "solver_settings", "build_controller", "build_plant", "build_monitor",
-           "build_recorder"]
+           "build_motion_log", "CostContext", "COST_TERMS", "build_costs", "build_ocp",
+           "solver_settings", "build_controller", "build_plant", "build_monitor", "build_recorder"]
 
 
 def build_robot(config: ExperimentConfig) -> Robot:
@@ -58,8 +58,9 @@ _REFERENCE_PARTS: set[str] = set()
 
 def use_compiled(part: str | None = None) -> bool:
     """Whether models are built with the compiled kernels (``WBMPC_COMPILED`` is not ``0``);
-    with ``part`` (``"ocp_evaluation"``: the OCP's, :attr:`OptimalControlProblem.reference_evaluation`),
-    whether that part is, which :func:`reference_parts` can switch off."""
+    with ``part``, whether that part is, which :func:`reference_parts` can switch off
+    (``"ocp_evaluation"``: the OCP's cost and linearisation,
+    :attr:`OptimalControlProblem.reference_evaluation`)."""
     if part is not None and part in _REFERENCE_PARTS:
         return False
     return os.environ.get("WBMPC_COMPILED", "1").strip() != "0"

@@ -38,6 +38,14 @@ __all__ = ["warm_up"]
 _WARM_UP_S = 0.03
 
 
+class _Stopped(Exception):
+    """Raised in the helper by SIGTERM: an Exception, so that numba's cache writer removes the
+    temporary file it may be writing (it cleans up on Exception only)."""
+
+
+_stopping = False  # the helper's SIGTERM came (numba may wrap _Stopped into its own errors)
+
+
 def _warm_up_trials(pairs: list[tuple[ExperimentConfig, str]]) -> None:
     """Run one short kinematic trial per (robot, built-in solver) of ``pairs``; failures are
     left to the trials themselves to report."""
@@ -58,15 +66,19 @@ def _warm_up_trials(pairs: list[tuple[ExperimentConfig, str]]) -> None:
             run_trial(short, config.trajectories[0], solver, robot=build_robot(config),
                       sim="kinematic", until_s=_WARM_UP_S)
         except Exception:  # noqa: BLE001 - the batch layer: the trial itself will report it
+            if _stopping:
+                return
             continue
 
 
 def _helper_main(pairs: list[tuple[ExperimentConfig, str]]) -> None:
     """The helper process: the warm-up without the OCP's evaluation kernels, then exit without
     running the parent's exit handlers (only the disk cache is its output). SIGTERM stops it
-    between two bytecodes, so numba removes a cache file it is writing instead of leaving it."""
+    at the next bytecode, by an exception that numba's cache writer cleans up after."""
     def stop(signum, frame):
-        raise SystemExit
+        global _stopping
+        _stopping = True
+        raise _Stopped
 
     try:
         signal.signal(signal.SIGTERM, stop)

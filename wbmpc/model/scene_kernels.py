@@ -25,8 +25,8 @@ import numpy as np
 from ..jit import inline_helper, kernel
 from .node_kinematics import _joint_placements
 
-__all__ = ["OBSTACLE_CODES", "MOTION_MARGIN", "sphere_bounds_kernel", "normal_velocity_rows_kernel",
-           "self_pair_bounds_kernel", "closest_candidates_kernel"]
+__all__ = ["OBSTACLE_CODES", "MOTION_MARGIN", "sphere_bounds_kernel",
+           "normal_velocity_rows_kernel", "self_pair_bounds_kernel", "closest_candidates_kernel"]
 
 #: Obstacle kinds as the broad-phase kernel takes them; a field (-1) is left to numpy.
 OBSTACLE_CODES = {"plane": 0, "sphere": 1, "mesh": 2, "convex": 2, "capsule": 3, "box": 4,
@@ -249,7 +249,8 @@ def self_pair_bounds_kernel(q, parents, placement_R, placement_p, subspace, kind
     moved = np.zeros(n_objects)
     if motion:
         if previous_R[0, 0, 0] != previous_R[0, 0, 0]:  # NaN: the first call
-            moved[:] = np.inf
+            for o in range(n_objects):
+                moved[o] = np.inf
         else:
             turned = np.empty(nj)
             for j in range(nj):
@@ -265,12 +266,19 @@ def self_pair_bounds_kernel(q, parents, placement_R, placement_p, subspace, kind
                     dx = world[s, 0] - previous_world[s, 0]
                     dy = world[s, 1] - previous_world[s, 1]
                     dz = world[s, 2] - previous_world[s, 2]
-                    shift = np.sqrt(dx * dx + dy * dy + dz * dz) + sphere_radius[s] * turned[sphere_joint[s]]
+                    shift = (np.sqrt(dx * dx + dy * dy + dz * dz)
+                             + sphere_radius[s] * turned[sphere_joint[s]])
                     if shift > most:
                         most = shift
                 moved[o] = most
-        previous_world[:, :] = world
-        previous_R[:, :, :] = oR
+        # copies by loops: a whole-array assignment compiles numba's shape-mismatch message
+        for s in range(S):
+            for i in range(3):
+                previous_world[s, i] = world[s, i]
+        for j in range(nj):
+            for r in range(3):
+                for c in range(3):
+                    previous_R[j, r, c] = oR[j, r, c]
     counts = np.zeros(2, dtype=np.int64)
     for p in range(pairs.shape[0]):
         g = pairs[p, 2]
@@ -357,24 +365,23 @@ def closest_candidates_kernel(q, parents, placement_R, placement_p, subspace, ki
         first = previous_R[0, 0, 0] != previous_R[0, 0, 0]  # NaN
         for a in range(n_objects):
             j = object_joint[a]
-            centre = np.empty(3)
+            shift = 0.0
+            turn = 0.0
             for r in range(3):
-                centre[r] = (oR[0, j, r, 0] * object_centre[a, 0] + oR[0, j, r, 1] * object_centre[a, 1]
-                             + oR[0, j, r, 2] * object_centre[a, 2] + op[0, j, r])
-            if first:
-                moved[a] = np.inf
-            else:
-                shift = 0.0
-                turn = 0.0
-                for r in range(3):
-                    d = centre[r] - previous_centre[a, r]
-                    shift += d * d
-                    for c in range(3):
-                        e = oR[0, j, r, c] - previous_R[j, r, c]
-                        turn += e * e
-                moved[a] = np.sqrt(shift) + object_reach[a] * np.sqrt(turn)
-            previous_centre[a, :] = centre
-        previous_R[:, :, :] = oR[0]
+                centre = (oR[0, j, r, 0] * object_centre[a, 0]
+                          + oR[0, j, r, 1] * object_centre[a, 1]
+                          + oR[0, j, r, 2] * object_centre[a, 2] + op[0, j, r])
+                d = centre - previous_centre[a, r]
+                shift += d * d
+                previous_centre[a, r] = centre
+                for c in range(3):
+                    e = oR[0, j, r, c] - previous_R[j, r, c]
+                    turn += e * e
+            moved[a] = np.inf if first else np.sqrt(shift) + object_reach[a] * np.sqrt(turn)
+        for j in range(oR.shape[1]):  # by loops, as above
+            for r in range(3):
+                for c in range(3):
+                    previous_R[j, r, c] = oR[0, j, r, c]
     count = 0
     for a in range(n_objects):
         for b in range(n_obstacles):
