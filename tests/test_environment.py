@@ -20,7 +20,7 @@ from wbmpc.evaluation.trial import run_trial
 from wbmpc.model.robot import load_robot
 from wbmpc.model.distance_field import DistanceField
 from wbmpc.model.node_kinematics import KinematicChain
-from wbmpc.model.scene import (Obstacle, Scene, SceneDistances, _point_to_shape, chain_placements,
+from wbmpc.model.scene import (Obstacle, RunningDistance, Scene, SceneDistances, _point_to_shape, chain_placements,
                                convex_decomposition, normal_velocity_rows)
 from wbmpc.model.scene_kernels import normal_velocity_rows_kernel
 
@@ -311,6 +311,29 @@ def test_the_motion_bound_keeps_the_closest_pair_along_a_motion(robot_name):
             minimum = min(minimum, without.distance)
     assert np.isfinite(minimum)
     assert len(queries[True]) < len(queries[False])
+
+
+@pytest.mark.parametrize("robot_name", ["mabi_mobile", "panda_diffdrive"])
+def test_a_scan_gives_the_answers_of_closest_at_each_configuration_in_turn(robot_name):
+    """SceneDistances.scan (one kernel call per check that needs coal) against closest() with
+    the motion bound at each configuration: the same minimum, pair and contacts."""
+    robot = load_robot(robot_name)
+    rng = np.random.default_rng(6)
+    q0 = robot.initial_configuration()
+    scene = _scene(rng, robot.end_effector_placement(q0).translation, spread=0.6)
+    Q, q = [], q0.copy()
+    for _ in range(200):
+        q = pin.integrate(robot.model, q, rng.normal(0, 0.02, robot.nv))
+        Q.append(q)
+    scanned, stepped = SceneDistances(robot, scene), SceneDistances(robot, scene)
+    batch, one_by_one = RunningDistance(), RunningDistance()
+    scanned.scan(np.array(Q[:90]), batch)
+    scanned.scan(np.array(Q[90:]), batch)
+    for q in Q:
+        one_by_one.update(stepped.closest(q, within=max(one_by_one.distance, 0.0),
+                                          witness_points=False, motion_bound=True))
+    assert vars(batch) == vars(one_by_one)
+    assert np.isfinite(batch.distance)
 
 
 def test_the_environment_cost_is_c1_at_activation_and_its_gradient_is_exact():

@@ -6,7 +6,7 @@ import pinocchio as pin
 import pytest
 
 from wbmpc.model.robot import load_robot
-from wbmpc.sim.collision_checker import CollisionChecker
+from wbmpc.sim.collision_checker import CollisionChecker, RunningClearances
 from wbmpc.sim.trial_monitor import TrialMonitor
 
 from helpers import random_configuration
@@ -65,8 +65,9 @@ class _FullQueryChecker:
     def __init__(self, checker):
         self.checker = checker
 
-    def clearances_within(self, q, arm_base_within, arm_arm_within):
-        return self.checker.clearances(q)
+    def scan(self, Q, running):
+        for q in Q:
+            running.update(self.checker.clearances(q))
 
 
 @pytest.mark.parametrize("step", [0.01, 0.2])
@@ -90,6 +91,8 @@ def test_the_pruned_check_keeps_every_figure_of_the_full_check(robot_and_checker
             for q in _walk(robot, np.random.default_rng(int(step * 100)), 300, step):
                 pruned.check(q)
                 full.check(q)
+            pruned.flush()  # the checks run in batches
+            full.flush()
         finally:
             pin.computeDistance = original
         assert pruned.collision_metrics() == full.collision_metrics()
@@ -120,6 +123,41 @@ def test_the_motion_bounds_stay_below_every_distance(robot_and_checkers, step):
         closest = checker.clearances_within(q, *minima)  # queries some pairs: new origins
         minima = [min(minima[0], closest.arm_base), min(minima[1], closest.arm_arm)]
     assert tighter > 0
+
+
+@pytest.mark.parametrize("step", [0.01, 0.2])
+def test_a_scan_gives_the_answers_of_checking_each_configuration_in_turn(robot_and_checkers, step):
+    """CollisionChecker.scan (one kernel call per check that needs coal) against
+    clearances_within at each configuration: the same minima, pairs and contacts, and the same
+    motion state after."""
+    robot, _, _ = robot_and_checkers
+    Q = np.array(list(_walk(robot, np.random.default_rng(int(step * 100)), 300, step)))
+    scanned, stepped = CollisionChecker(robot), CollisionChecker(robot)
+    batch, one_by_one = RunningClearances(), RunningClearances()
+    scanned.scan(Q[:170], batch)
+    scanned.scan(Q[170:], batch)  # resumes where the last scan ended
+    for q in Q:
+        one_by_one.update(stepped.clearances_within(q, one_by_one.arm_base, one_by_one.arm_arm))
+    assert vars(batch) == vars(one_by_one)
+    assert np.array_equal(scanned._last_distance, stepped._last_distance)
+    assert np.array_equal(scanned._travel, stepped._travel)
+    assert np.isfinite(batch.arm_base) and (step < 0.1 or batch.contacts > 0)
+
+
+def test_the_monitor_checks_in_batches_as_it_would_one_by_one():
+    """Figures read between checks, a batch size that does not divide the checks: the same
+    figures as one batch at the end."""
+    robot = load_robot("mabi_mobile")
+    Q = list(_walk(robot, np.random.default_rng(8), 60, 0.05))
+    whole, small = TrialMonitor(robot, CollisionChecker(robot)), TrialMonitor(robot, CollisionChecker(robot))
+    small.BATCH = 7
+    for k, q in enumerate(Q):
+        whole.check(q)
+        small.check(q)
+        if k % 11 == 0:
+            small.collision_metrics()  # a read runs the pending checks
+    assert small.collision_metrics() == whole.collision_metrics()
+    assert small.max_pitch_deg == whole.max_pitch_deg
 
 
 def test_the_pitch_skipped_below_the_tilt_bound_is_still_the_maximum():

@@ -36,11 +36,12 @@ import pinocchio as pin
 from .collision_model import robot_collision_model
 from .node_kinematics import KinematicChain, chain_placements_kernel
 from .robot import Robot
-from .scene_kernels import (OBSTACLE_CODES, closest_candidates_kernel, normal_velocity_rows_kernel,
+from .scene_kernels import (OBSTACLE_CODES, closest_candidates_kernel,
+                            closest_candidates_scan_kernel, normal_velocity_rows_kernel,
                             sphere_bounds_kernel)
 
-__all__ = ["Obstacle", "Scene", "SceneDistances", "PairDistance", "load_mesh_hull",
-           "convex_decomposition", "MISSING_DECOMPOSITION", "voxel_centres", "MAX_ENGINE_VOXELS"]
+__all__ = ["Obstacle", "Scene", "SceneDistances", "PairDistance", "RunningDistance",
+           "load_mesh_hull", "convex_decomposition", "MISSING_DECOMPOSITION", "voxel_centres", "MAX_ENGINE_VOXELS"]
 
 #: What to install for ``convex: decomposition`` (CoACD).
 MISSING_DECOMPOSITION = ("a convex decomposition needs CoACD: pip install 'wbmpc[decomposition]' "
@@ -198,6 +199,23 @@ class Scene:
 
     def __bool__(self) -> bool:
         return bool(self.obstacles)
+
+
+class RunningDistance:
+    """The running minimum of a sequence of checks (:meth:`SceneDistances.scan`): the smallest
+    robot-obstacle distance [m] so far, its pair (``"object / obstacle"``), and the checks in
+    contact (a distance <= 0)."""
+
+    def __init__(self):
+        self.distance, self.pair, self.contacts = np.inf, "", 0
+
+    def update(self, closest: PairDistance | None) -> None:
+        """Take one check's :meth:`SceneDistances.closest` within the running minimum."""
+        if closest is not None:
+            if closest.distance < self.distance:
+                self.distance = closest.distance
+                self.pair = f"{closest.robot_object} / {closest.obstacle}"
+            self.contacts += closest.distance <= 0.0
 
 
 class PairDistance(NamedTuple):
@@ -700,7 +718,6 @@ class SceneDistances:
         since. The answer is the same; a pair that stays near a running minimum is queried
         again only once its motion could have taken it below."""
         q = np.ascontiguousarray(q, dtype=float)
-        n_obstacles = len(self.obstacles)
         motion_bound = motion_bound and self.compiled and not self._has_fields
         if self.compiled and not self._has_fields:  # placements, bounds and order in one call
             bounds, order = self._closest_candidates(q, float(within), motion_bound)
@@ -709,6 +726,51 @@ class SceneDistances:
             bounds = self._lower_bounds()
             order = [flat for flat in np.argsort(bounds, axis=None, kind="stable").tolist()
                      if bounds.flat[flat] < self.cutoff and bounds.flat[flat] <= within]
+        return self._branch_and_bound(bounds, order, witness_points, motion_bound)
+
+    def scan(self, Q: np.ndarray, running: RunningDistance) -> None:
+        """:meth:`closest` (without witness points, with the motion bound) at every row of Q
+        (K, nq) in turn, within the running minimum of ``running``, which takes each answer
+        (:meth:`RunningDistance.update`): a trial's checks, the same answers, with one kernel
+        call per check that needs coal
+        (:func:`~wbmpc.model.scene_kernels.closest_candidates_scan_kernel`) where the compiled
+        query applies."""
+        Q = np.ascontiguousarray(Q, dtype=float)
+        if not self.compiled or self._has_fields:
+            for q in Q:
+                running.update(self.closest(q, within=max(running.distance, 0.0),
+                                            witness_points=False, motion_bound=True))
+            return
+        if self._closest_buffers is None or self._single_buffers is None:
+            self._closest_candidates(Q[0], -np.inf)  # the buffers, on first use
+        oR, op = self._single_buffers
+        bounds, candidates = self._closest_buffers
+        world_R, world_t = self._object_placements
+        chain = self._chain
+        k = 0
+        while k < len(Q):
+            k, count = closest_candidates_scan_kernel(
+                Q, k, chain.parents, chain.placement_R, chain.placement_p, chain.subspace,
+                chain.kind, chain.q_index, self._object_joint, self._centre_in_joint,
+                self._object_reach, self._sphere_ranges, self._sphere_in_joint,
+                self._sphere_radius, self._obstacle_codes, self._obstacle_R,
+                self._obstacle_centre, self._obstacle_sizes, self._bound_centres,
+                self._bound_radii, self.cutoff, max(running.distance, 0.0), self._object_R,
+                self._object_t, oR, op, bounds, candidates, world_R, world_t, True,
+                *self._motion_state)
+            self._frames_stale = True
+            self._centres = None
+            if k == len(Q):
+                return
+            running.update(self._branch_and_bound(bounds[:, 0, :].T, candidates[:count].tolist(),
+                                                  False, True))
+            k += 1
+
+    def _branch_and_bound(self, bounds: np.ndarray, order: list[int], witness_points: bool,
+                          motion_bound: bool) -> PairDistance | None:
+        """:meth:`closest`'s exact queries over the candidate pairs ``order`` (flat indices, by
+        their ``bounds`` (n_objects, n_obstacles))."""
+        n_obstacles = len(self.obstacles)
         best, best_flat = None, -1
         for flat in order:
             a, b = divmod(flat, n_obstacles)

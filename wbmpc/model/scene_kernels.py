@@ -26,7 +26,8 @@ from ..jit import inline_helper, kernel
 from .node_kinematics import _joint_placements
 
 __all__ = ["OBSTACLE_CODES", "MOTION_MARGIN", "sphere_bounds_kernel",
-           "normal_velocity_rows_kernel", "self_pair_bounds_kernel", "closest_candidates_kernel"]
+           "normal_velocity_rows_kernel", "self_pair_bounds_kernel", "self_pair_bounds_scan_kernel",
+           "closest_candidates_kernel", "closest_candidates_scan_kernel"]
 
 #: Obstacle kinds as the broad-phase kernel takes them; a field (-1) is left to numpy.
 OBSTACLE_CODES = {"plane": 0, "sphere": 1, "mesh": 2, "convex": 2, "capsule": 3, "box": 4,
@@ -312,6 +313,28 @@ def self_pair_bounds_kernel(q, parents, placement_R, placement_p, subspace, kind
 
 
 @kernel
+def self_pair_bounds_scan_kernel(Q, start, parents, placement_R, placement_p, subspace, kind,
+                                 q_index, sphere_joint, sphere_in_joint, sphere_radius,
+                                 object_spheres, pairs, within, bounds, candidates, motion,
+                                 previous_world, previous_R, last_distance, travel):
+    """:func:`self_pair_bounds_kernel` at the rows ``Q[start:]`` in turn, until a row has a
+    candidate; returns ``(row, count of group 0, count of group 1)`` of that row, its bounds and
+    candidates left in ``bounds`` and ``candidates`` (``(len(Q), 0, 0)`` when none has). The
+    caller queries that row's candidates, records their distances in the motion state, updates
+    ``within`` and goes on from the next row: the checks of a trial, one kernel call per check
+    that needs coal instead of one per check."""
+    for k in range(start, Q.shape[0]):
+        n0, n1 = self_pair_bounds_kernel(Q[k], parents, placement_R, placement_p, subspace, kind,
+                                         q_index, sphere_joint, sphere_in_joint, sphere_radius,
+                                         object_spheres, pairs, within, bounds, candidates,
+                                         motion, previous_world, previous_R, last_distance,
+                                         travel)
+        if n0 > 0 or n1 > 0:
+            return k, n0, n1
+    return Q.shape[0], 0, 0
+
+
+@kernel
 def closest_candidates_kernel(q, parents, placement_R, placement_p, subspace, kind, q_index,
                               object_joint, object_centre, object_reach, sphere_start,
                               sphere_in_joint, sphere_radius, codes, obstacle_R, obstacle_centre,
@@ -405,3 +428,27 @@ def closest_candidates_kernel(q, parents, placement_R, placement_p, subspace, ki
             candidates[n] = a * n_obstacles + b
             count += 1
     return count
+
+
+@kernel
+def closest_candidates_scan_kernel(Q, start, parents, placement_R, placement_p, subspace, kind,
+                                   q_index, object_joint, object_centre, object_reach,
+                                   sphere_start, sphere_in_joint, sphere_radius, codes, obstacle_R,
+                                   obstacle_centre, sizes, bound_centres, bound_radii, cutoff,
+                                   limit, object_R, object_t, oR, op, bounds, candidates, world_R,
+                                   world_t, motion, previous_centre, previous_R, last_distance,
+                                   travel):
+    """:func:`closest_candidates_kernel` at the rows ``Q[start:]`` in turn, until a row has a
+    candidate; returns ``(row, count)`` of that row, its placements, bounds and candidates left
+    in the buffers (``(len(Q), 0)`` when none has), as :func:`self_pair_bounds_scan_kernel`."""
+    for k in range(start, Q.shape[0]):
+        count = closest_candidates_kernel(Q[k], parents, placement_R, placement_p, subspace, kind,
+                                          q_index, object_joint, object_centre, object_reach,
+                                          sphere_start, sphere_in_joint, sphere_radius, codes,
+                                          obstacle_R, obstacle_centre, sizes, bound_centres,
+                                          bound_radii, cutoff, limit, object_R, object_t, oR, op,
+                                          bounds, candidates, world_R, world_t, motion,
+                                          previous_centre, previous_R, last_distance, travel)
+        if count > 0:
+            return k, count
+    return Q.shape[0], 0

@@ -140,6 +140,7 @@ def run_closed_loop(controller: ModelPredictiveController, plant: Plant, referen
         while motion is not None and motion.due(t):
             motion.record(t, x_true)  # the state at this step (nothing advanced it yet)
         plant.advance_to(t_us + step_us)
+    monitor.flush()  # the checks still pending, inside the loop's wall time
     if status == "ok" and not (recorder.finite and np.all(np.isfinite(plant.true_state()))):
         status = "diverged"
     if status == "ok" and not recorder.complete:

@@ -46,10 +46,10 @@ from ..model.collision_model import (CLASSIFICATION_SAMPLES, INVARIANT_TOLERANCE
 from ..model.node_kinematics import KinematicChain
 from ..model.robot import Robot
 from ..model.scene import covering_spheres
-from ..model.scene_kernels import self_pair_bounds_kernel
+from ..model.scene_kernels import self_pair_bounds_kernel, self_pair_bounds_scan_kernel
 
-__all__ = ["CollisionChecker", "Clearances", "GJK_TOLERANCE", "INVARIANT_TOLERANCE",
-           "CLASSIFICATION_SAMPLES"]
+__all__ = ["CollisionChecker", "Clearances", "RunningClearances", "GJK_TOLERANCE",
+           "INVARIANT_TOLERANCE", "CLASSIFICATION_SAMPLES"]
 
 
 #: GJK's tolerance [m] in the checker's queries (coal's default of 1e-6 m would show in the
@@ -88,6 +88,25 @@ class Clearances(NamedTuple):
 
 
 _NOTHING_WITHIN = Clearances(np.inf, "", np.inf, "")
+
+
+class RunningClearances:
+    """The running minima of a sequence of checks (:meth:`CollisionChecker.scan`): per group
+    the smallest clearance [m] so far and its pair (``inf`` and ``""`` before any), and the
+    checks in contact (a clearance <= 0)."""
+
+    def __init__(self):
+        self.arm_base, self.arm_base_pair = np.inf, ""
+        self.arm_arm, self.arm_arm_pair = np.inf, ""
+        self.contacts = 0
+
+    def update(self, closest: Clearances) -> None:
+        """Take one check's :meth:`CollisionChecker.clearances_within` at the running minima."""
+        if closest.arm_base < self.arm_base:
+            self.arm_base, self.arm_base_pair = closest.arm_base, closest.arm_base_pair
+        if closest.arm_arm < self.arm_arm:
+            self.arm_arm, self.arm_arm_pair = closest.arm_arm, closest.arm_arm_pair
+        self.contacts += closest.overall <= 0.0
 
 
 class CollisionChecker:
@@ -266,6 +285,38 @@ class CollisionChecker:
         bounds, candidates = self.candidates(q, within, motion=True)
         if not (candidates[0] or candidates[1]):
             return _NOTHING_WITHIN
+        return self._closest_of(q, bounds, candidates)
+
+    def scan(self, Q: np.ndarray, running: RunningClearances) -> None:
+        """:meth:`clearances_within` at every row of Q (K, nq) in turn, at the running minima of
+        ``running``, which takes each answer (:meth:`RunningClearances.update`): a trial's
+        checks, the same answers, with one kernel call per check that needs coal
+        (:func:`~wbmpc.model.scene_kernels.self_pair_bounds_scan_kernel`) instead of one per
+        check."""
+        Q = np.ascontiguousarray(Q, dtype=float)
+        if not self.compiled:
+            for q in Q:
+                running.update(self.clearances_within(q, running.arm_base, running.arm_arm))
+            return
+        chain, within = self._chain, self._within
+        k = 0
+        while k < len(Q):
+            within[0], within[1] = max(running.arm_base, 0.0), max(running.arm_arm, 0.0)
+            k, n0, n1 = self_pair_bounds_scan_kernel(
+                Q, k, chain.parents, chain.placement_R, chain.placement_p, chain.subspace,
+                chain.kind, chain.q_index, self._sphere_joint, self._sphere_in_joint,
+                self._sphere_radius, self._object_spheres, self._pair_table, within, self._bounds,
+                self._candidate_rows, True, self._previous_world, self._previous_R,
+                self._last_distance, self._travel)
+            if k == len(Q):
+                return
+            rows = self._candidate_rows
+            running.update(self._closest_of(Q[k], self._bounds.tolist(),
+                                            [rows[0, :n0].tolist(), rows[1, :n1].tolist()]))
+            k += 1
+
+    def _closest_of(self, q: np.ndarray, bounds: list, candidates: list) -> Clearances:
+        """The branch and bound of :meth:`clearances_within` over the candidates at q."""
         pin.updateGeometryPlacements(self.model, self.data, self.geom, self.geom_data, q)
         last, travel = self._last_distance, self._travel
         closest = []

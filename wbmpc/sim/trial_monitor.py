@@ -4,20 +4,33 @@ the scene's obstacles, joint limits, base pitch."""
 from __future__ import annotations
 
 import math
-from operator import sub
 
 import numpy as np
 
 from ..model.lie import pitch_deg
 from ..model.robot import Robot
-from ..model.scene import SceneDistances
-from .collision_checker import CollisionChecker
+from ..model.scene import RunningDistance, SceneDistances
+from .collision_checker import CollisionChecker, RunningClearances
 
 __all__ = ["TrialMonitor"]
 
 
+def _figure(read):
+    """A monitor figure: reading it first runs the pending checks (:meth:`TrialMonitor.flush`)."""
+    def get(monitor):
+        monitor.flush()
+        return read(monitor)
+    return property(get)
+
+
 class TrialMonitor:
     """Watches the true state at every policy step.
+
+    :meth:`check` keeps the configuration, and the checks run in order, in batches of up to
+    :attr:`BATCH` configurations (:meth:`flush`, also on the first read of a figure): the
+    collision checks then take one compiled call per check that needs coal, not one per check
+    (:meth:`CollisionChecker.scan`, :meth:`SceneDistances.scan`). The figures are those of
+    checking each configuration as it comes.
 
     Attributes:
         checker: coal distance queries (None: collisions are not checked, e.g. a robot whose
@@ -31,57 +44,62 @@ class TrialMonitor:
         max_pitch_deg: Largest absolute base pitch [deg].
     """
 
+    #: Configurations kept before the checks run.
+    BATCH = 4096
+
+    min_env_clearance = _figure(lambda m: m._env.distance)
+    env_collision_steps = _figure(lambda m: m._env.contacts)
+    closest_env_pair = _figure(lambda m: m._env.pair)
+    min_arm_base_clearance = _figure(lambda m: m._self.arm_base)
+    closest_arm_base_pair = _figure(lambda m: m._self.arm_base_pair)
+    min_self_clearance = _figure(lambda m: m._self.arm_arm)
+    closest_self_pair = _figure(lambda m: m._self.arm_arm_pair)
+    collision_steps = _figure(lambda m: m._self.contacts)
+    max_violation = _figure(lambda m: m._max_violation)
+    max_pitch_deg = _figure(lambda m: m._max_pitch_deg)
+
     def __init__(self, robot: Robot, checker: CollisionChecker | None = None,
                  scene: SceneDistances | None = None):
         self.checker = checker
         self.scene = scene
-        self.min_env_clearance = float("inf")
-        self.env_collision_steps = 0
-        self.closest_env_pair = ""
+        self._pending: list[np.ndarray] = []
         self.lower, self.upper = robot.arm_q_lower, robot.arm_q_upper
-        self._lower, self._upper = self.lower.tolist(), self.upper.tolist()
-        self.min_arm_base_clearance = float("inf")
-        self.closest_arm_base_pair = ""
-        self.min_self_clearance = float("inf")
-        self.closest_self_pair = ""
-        self.collision_steps = 0
-        self.max_violation = 0.0
-        self.max_pitch_deg = 0.0
+        self._self = RunningClearances()
+        self._env = RunningDistance()
+        self._max_violation = 0.0
+        self._max_pitch_deg = 0.0
 
     def check(self, q: np.ndarray) -> None:
-        """Update every figure with the true configuration q (finite: the closed loop stops at
-        a non-finite state before it is checked)."""
-        arm = q[7:].tolist()
-        self.max_violation = max(self.max_violation, *map(max, map(sub, self._lower, arm),
-                                                          map(sub, arm, self._upper)))
-        x, y = float(q[3]), float(q[4])
-        if x != 0.0 or y != 0.0:  # a yaw-only base quaternion has no pitch
-            # |pitch| is at most the tilt of the base's z axis, 2 asin(|(x, y)|) (unit
-            # quaternion; 1e-9 deg for the rounding): only a tilt above the maximum can raise it
-            tilt_deg = math.degrees(2.0 * math.asin(min(1.0, math.sqrt(x * x + y * y))))
-            if tilt_deg + 1e-9 >= self.max_pitch_deg:
-                self.max_pitch_deg = max(self.max_pitch_deg, abs(pitch_deg(q)))
+        """Check the true configuration q (finite: the closed loop stops at a non-finite state
+        before it is checked); the checks run in order when :attr:`BATCH` are pending."""
+        self._pending.append(q.copy())
+        if len(self._pending) >= self.BATCH:
+            self.flush()
+
+    def flush(self) -> None:
+        """Run the pending checks, in order, into every figure."""
+        if not self._pending:
+            return
+        Q = np.array(self._pending)
+        self._pending = []
+        arm = Q[:, 7:]  # a difference is exact elementwise: the maximum is the per-check one's
+        self._max_violation = max(self._max_violation, float((self.lower - arm).max()),
+                                  float((arm - self.upper).max()))
+        for q in Q:
+            x, y = float(q[3]), float(q[4])
+            if x != 0.0 or y != 0.0:  # a yaw-only base quaternion has no pitch
+                # |pitch| is at most the tilt of the base's z axis, 2 asin(|(x, y)|) (unit
+                # quaternion; 1e-9 deg for the rounding): only a tilt above the maximum can
+                # raise it
+                tilt_deg = math.degrees(2.0 * math.asin(min(1.0, math.sqrt(x * x + y * y))))
+                if tilt_deg + 1e-9 >= self._max_pitch_deg:
+                    self._max_pitch_deg = max(self._max_pitch_deg, abs(pitch_deg(q)))
         if self.checker is not None:
             # only pairs that could lower a running minimum or be in contact are computed
             # (sphere and motion bounds: CollisionChecker.clearances_within)
-            closest = self.checker.clearances_within(q, self.min_arm_base_clearance,
-                                                     self.min_self_clearance)
-            if closest.arm_base < self.min_arm_base_clearance:
-                self.min_arm_base_clearance = closest.arm_base
-                self.closest_arm_base_pair = closest.arm_base_pair
-            if closest.arm_arm < self.min_self_clearance:
-                self.min_self_clearance = closest.arm_arm
-                self.closest_self_pair = closest.arm_arm_pair
-            self.collision_steps += closest.overall <= 0.0
+            self.checker.scan(Q, self._self)
         if self.scene is not None:
-            # only pairs that could lower the running minimum or be in contact are computed
-            closest = self.scene.closest(q, within=max(self.min_env_clearance, 0.0),
-                                         witness_points=False, motion_bound=True)
-            if closest is not None:
-                if closest.distance < self.min_env_clearance:
-                    self.min_env_clearance = closest.distance
-                    self.closest_env_pair = f"{closest.robot_object} / {closest.obstacle}"
-                self.env_collision_steps += closest.distance <= 0.0
+            self.scene.scan(Q, self._env)
 
     @property
     def collided(self) -> bool:
