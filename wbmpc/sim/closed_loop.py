@@ -12,7 +12,8 @@ At each tick ``t``, in order:
    all three (a real estimator publishes one state per instant);
 3. MPC tick: replan from the measurement (the plan is used at once, or, with
    ``apply_after_compute``, after its measured compute time rounded up to whole ticks);
-4. policy tick: the affine policy's input is commanded and the monitor checks the true state;
+4. policy tick: the affine policy's input is commanded and the monitor checks the true state
+   (it keeps it, and runs its checks in order in batches, the last at the end of the loop);
 5. every requested record time up to ``t`` is sampled from the plant (the last step's motion);
 6. the plant advances one physics step.
 
