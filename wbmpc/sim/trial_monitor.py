@@ -83,8 +83,9 @@ class TrialMonitor:
         Q = np.array(self._pending)
         self._pending = []
         arm = Q[:, 7:]  # a difference is exact elementwise: the maximum is the per-check one's
-        self._max_violation = max(self._max_violation, float((self.lower - arm).max()),
-                                  float((arm - self.upper).max()))
+        self._max_violation = max(self._max_violation,
+                                  float((self.lower - arm).max(initial=-np.inf)),
+                                  float((arm - self.upper).max(initial=-np.inf)))
         for q in Q:
             x, y = float(q[3]), float(q[4])
             if x != 0.0 or y != 0.0:  # a yaw-only base quaternion has no pitch
