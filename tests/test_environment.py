@@ -20,8 +20,8 @@ from wbmpc.evaluation.trial import run_trial
 from wbmpc.model.robot import load_robot
 from wbmpc.model.distance_field import DistanceField
 from wbmpc.model.node_kinematics import KinematicChain
-from wbmpc.model.scene import (Obstacle, RunningDistance, Scene, SceneDistances, _point_to_shape, chain_placements,
-                               convex_decomposition, normal_velocity_rows)
+from wbmpc.model.scene import (Obstacle, RunningDistance, Scene, SceneDistances, _point_to_shape,
+                               chain_placements, convex_decomposition, normal_velocity_rows)
 from wbmpc.model.scene_kernels import normal_velocity_rows_kernel
 
 from helpers import arch_obj, box_stl

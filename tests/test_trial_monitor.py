@@ -149,7 +149,8 @@ def test_the_monitor_checks_in_batches_as_it_would_one_by_one():
     figures as one batch at the end."""
     robot = load_robot("mabi_mobile")
     Q = list(_walk(robot, np.random.default_rng(8), 60, 0.05))
-    whole, small = TrialMonitor(robot, CollisionChecker(robot)), TrialMonitor(robot, CollisionChecker(robot))
+    whole = TrialMonitor(robot, CollisionChecker(robot))
+    small = TrialMonitor(robot, CollisionChecker(robot))
     small.BATCH = 7
     for k, q in enumerate(Q):
         whole.check(q)

@@ -41,7 +41,8 @@ from .scene_kernels import (OBSTACLE_CODES, closest_candidates_kernel,
                             sphere_bounds_kernel)
 
 __all__ = ["Obstacle", "Scene", "SceneDistances", "PairDistance", "RunningDistance",
-           "load_mesh_hull", "convex_decomposition", "MISSING_DECOMPOSITION", "voxel_centres", "MAX_ENGINE_VOXELS"]
+           "load_mesh_hull", "convex_decomposition", "MISSING_DECOMPOSITION", "voxel_centres",
+           "MAX_ENGINE_VOXELS"]
 
 #: What to install for ``convex: decomposition`` (CoACD).
 MISSING_DECOMPOSITION = ("a convex decomposition needs CoACD: pip install 'wbmpc[decomposition]' "
@@ -707,9 +708,9 @@ class SceneDistances:
         that usually one or two of the pairs are queried; the result is the exact minimum over
         all pairs (ties: the lower pair index, as in :meth:`distances` order). A caller
         tracking a running minimum m passes ``within=m``: a pair whose bound exceeds m cannot
-        lower it, and a configuration away from the minimum then needs no exact query at all. ``witness_points=False``: the result's
-        points are None (what a caller that only needs the distance saves: their copies out of
-        coal's result).
+        lower it, and a configuration away from the minimum then needs no exact query at all.
+        ``witness_points=False``: the result's points are None (what a caller that only needs
+        the distance saves: their copies out of coal's result).
 
         ``motion_bound`` (compiled, no field obstacles; for a caller that follows one motion,
         like the trial monitor): the bounds are also the motion bounds of
