@@ -172,10 +172,12 @@ def test_bad_sizes_and_degenerate_geometry_are_refused_naming_the_field(tmp_path
 
 # --------------------------------------------------------------------------- interrupts, busy, failing folder
 LONGER = dict(TINY, trajectories=[dict(t, approach_time=5.0) for t in TINY["trajectories"]])
+# a run that outlasts another's start-up (a kinematic trial runs at 20x real time: 1.5 s each)
+LONGEST = dict(TINY, trajectories=[dict(t, approach_time=30.0) for t in TINY["trajectories"]])
 
 
-def _start(tmp_path, *extra):
-    path = _write(tmp_path, LONGER)
+def _start(tmp_path, *extra, data=LONGER):
+    path = _write(tmp_path, data)
     return subprocess.Popen([sys.executable, "-m", "wbmpc.cli", "evaluate", str(path), "--out",
                              str(tmp_path / "out"), "--no-plots", *map(str, extra)],
                             env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -212,7 +214,7 @@ def test_an_interrupted_run_keeps_its_trials_reports_them_and_resumes(tmp_path, 
 
 
 def test_a_second_run_on_the_same_folder_is_refused_while_the_first_runs(tmp_path):
-    first = _start(tmp_path)
+    first = _start(tmp_path, data=LONGEST)
     try:
         deadline = time.monotonic() + 60
         while not (tmp_path / "out" / ".wbmpc.lock").exists():
@@ -220,6 +222,7 @@ def test_a_second_run_on_the_same_folder_is_refused_while_the_first_runs(tmp_pat
             time.sleep(0.05)
         time.sleep(0.5)
         second = _cli("evaluate", tmp_path / "cfg.yaml", "--out", tmp_path / "out", "--no-plots")
+        assert first.poll() is None, "the first run ended before the second started"
         assert second.returncode == 2
         assert f"another wbmpc run (pid {first.pid}) is writing to this folder" in second.stderr
     finally:
