@@ -20,7 +20,7 @@ from wbmpc.model import KinematicModel, NodeKinematics, load_robot
 from wbmpc.model import lie_kernels as lk
 from wbmpc.resources import bundled_robot_names
 from wbmpc.solvers import RiccatiSolver, SLQSolver, SolverSettings, make_solver
-from wbmpc.tasks import CircleSegment, LineSegment, Trajectory
+from wbmpc.tasks import CircleSegment, GoalSegment, LineSegment, Trajectory
 
 from helpers import random_configuration
 
@@ -108,6 +108,31 @@ def test_compiled_reference_sampling_matches_the_python_sampler():
     p, Rs = trajectory.sample_compiled(times)
     np.testing.assert_allclose(p, p_ref, atol=1e-13)
     np.testing.assert_allclose(Rs, R_ref, atol=0)
+
+
+def test_compiled_goal_sampling_matches_the_python_sampler():
+    """Goals (a jump, ramps the short and the long way round, a turn below the small-angle
+    series' 1e-3 rad) sampled by the kernel as by scipy's rotations."""
+    R0 = pin.exp3(np.array([0.1, -0.2, 0.3]))
+    Rg = R0 @ pin.exp3(np.array([0.0, 0.4, -1.2]))
+    tiny = R0 @ pin.exp3(np.array([2e-4, -3e-4, 1e-4]))
+    segments = [GoalSegment([0, 0, 0], R0, [0.3, -0.2, 0.1], Rg, 4.0, "ramp", 2.5, label="short"),
+                GoalSegment([0.3, -0.2, 0.1], Rg, [0.3, -0.2, 0.4], R0, 3.0, "ramp", 3.0,
+                            turn_axis=[0, 0, -1]),
+                GoalSegment([0.3, -0.2, 0.4], R0, [0.1, 0.1, 0.4], tiny, 2.0, "ramp", 1.5),
+                GoalSegment([0.1, 0.1, 0.4], tiny, [0.0, 0.1, 0.4], Rg, 1.0),  # a jump
+                LineSegment([0.0, 0.1, 0.4], [0.0, 0.1, 0.4], Rg, profile="min_jerk", duration=0.5)]
+    trajectory = Trajectory(segments, t_start=0.2)
+    assert trajectory._table is not None
+    times = np.linspace(-1.0, trajectory.t_end + 1.0, 3001)
+    p_ref, R_ref = trajectory.sample(times)
+    p, Rs = trajectory.sample_compiled(times)
+    np.testing.assert_allclose(p, p_ref, atol=1e-14)
+    np.testing.assert_allclose(Rs, R_ref, atol=1e-14)
+    positions, rotations = np.empty((len(times), 3)), np.empty((len(times), 3, 3))
+    trajectory.sample_into(times, positions, rotations)
+    np.testing.assert_array_equal(positions, p)
+    np.testing.assert_array_equal(rotations, Rs)
 
 
 @pytest.mark.parametrize("twist_frame", ["world", "base"])

@@ -4,7 +4,7 @@
 
 One row per (run, solver): the update median at each N without the obstacle term (the wall
 of configs/airbrush.yaml; "bare"), its ratio to the pinocchio floor measured in the same run,
-t(80) / t(20), the update with the wall's term at N = 20, and the kernels' load time.
+t(80) / t(20), the update with the wall's term at N = 20 (– for a config without obstacles), and the kernels' load time.
 """
 
 import json
@@ -22,9 +22,12 @@ for pattern in sys.argv[1:] or ["fused_kinematic_run*.jsonl"]:
         rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
         for solver in dict.fromkeys(r["solver"] for r in rows):
             by_n = {r["N"]: r for r in rows if r["solver"] == solver}
-            bare = {n: by_n[n]["update_ms_median_without_obstacles"] for n in STEPS if n in by_n}
+            # a config without obstacles: its update is the bare one
+            bare = {n: by_n[n].get("update_ms_median_without_obstacles", by_n[n]["update_ms_median"])
+                    for n in STEPS if n in by_n}
             r20 = by_n[20]
             cells = [f"{bare[n]:.3f}" if n in bare else "–" for n in STEPS]
             print(f"| {path.stem} | {solver} | " + " | ".join(cells)
                   + f" | {bare[20] / r20['floor_ms']:.2f} | {bare[80] / bare[20]:.2f}"
-                  + f" | {r20['update_ms_median']:.3f} | {r20['floor_ms']:.3f} | {r20['compile_s']:.1f} |")
+                  + (f" | {r20['update_ms_median']:.3f}" if "obstacles" in r20 else " | –")
+                  + f" | {r20['floor_ms']:.3f} | {r20['compile_s']:.1f} |")

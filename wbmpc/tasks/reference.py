@@ -366,8 +366,8 @@ class GoalSegment(Segment):
 
 
 # ------------------------------------------------------------------ compiled sampling
-# Every line, hold and circle of a trajectory as one row of a table, sampled by one kernel.
-_CRUISE, _MIN_JERK, _HOLD, _CIRCLE = 0.0, 1.0, 2.0, 3.0
+# Every line, hold, circle and goal of a trajectory as one row of a table, sampled by one kernel.
+_CRUISE, _MIN_JERK, _HOLD, _CIRCLE, _GOAL = 0.0, 1.0, 2.0, 3.0, 4.0
 _ROW = 24  # kind, duration, a (3), b (3), c (3), length, speed, ramp, radius, rotation (9)
 
 
@@ -387,6 +387,14 @@ def _segment_row(segment: Segment) -> np.ndarray | None:
         row[2:5], row[5:8], row[8:11] = segment.center, segment.axis_1, segment.axis_2
         row[11:15] = segment.length, segment.speed, segment.ramp_time, segment.radius
         rotation = segment.rotation
+    elif isinstance(segment, GoalSegment):
+        # a: start, b: goal, c: the turn (rotation vector, start frame), ramp time (0: a jump);
+        # rotation: the start's (a ramp) or the goal's (a jump)
+        row[0] = _GOAL
+        row[2:5], row[5:8], row[8:11] = segment.start, segment.goal, segment.turn
+        ramp = segment.ramp_time if segment.transition == "ramp" else 0.0
+        row[13] = ramp
+        rotation = segment.start_rotation if ramp > 0 else segment.goal_rotation
     else:
         return None
     row[1] = segment.duration
@@ -410,6 +418,31 @@ def _cruise_arc(t, length, v, ramp):
     return length - v * (0.5 * tt - ramp / (2 * math.pi) * math.sin(math.pi * tt / ramp))
 
 
+@helper
+def _turn_rotation_into(rotation, v0, v1, v2, R, k):
+    """``R[k] = rotation @ exp([v]x)`` for the rotation vector v [rad] (``rotation``: the
+    table row's 9 entries, row-major), as scipy's ``Rotation.from_rotvec(v).as_matrix()``
+    computes the exponential: through the unit quaternion ``(s v, cos(|v| / 2))``,
+    ``s = sin(|v| / 2) / |v|`` (its Taylor series up to |v|^4 below 1e-3 rad)."""
+    angle = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    if angle <= 1e-3:
+        angle2 = angle * angle
+        scale = 0.5 - angle2 / 48.0 + angle2 * angle2 / 3840.0
+    else:
+        scale = math.sin(angle / 2.0) / angle
+    x, y, z, w = scale * v0, scale * v1, scale * v2, math.cos(angle / 2.0)
+    xx, yy, zz, ww = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    m00, m01, m02 = xx - yy - zz + ww, 2.0 * (xy - zw), 2.0 * (xz + yw)
+    m10, m11, m12 = 2.0 * (xy + zw), -xx + yy - zz + ww, 2.0 * (yz - xw)
+    m20, m21, m22 = 2.0 * (xz - yw), 2.0 * (yz + xw), -xx - yy + zz + ww
+    for a in range(3):
+        r0, r1, r2 = rotation[3 * a], rotation[3 * a + 1], rotation[3 * a + 2]
+        R[k, a, 0] = r0 * m00 + r1 * m10 + r2 * m20
+        R[k, a, 1] = r0 * m01 + r1 * m11 + r2 * m21
+        R[k, a, 2] = r0 * m02 + r1 * m12 + r2 * m22
+
+
 @kernel
 def _sample_table(table, boundaries, times, positions, rotations):
     n_seg = table.shape[0]
@@ -424,6 +457,18 @@ def _sample_table(table, boundaries, times, positions, rotations):
         if kind == _HOLD:
             for a in range(3):
                 positions[k, a] = row[2 + a]
+        elif kind == _GOAL:
+            ramp = row[13]
+            s = 1.0  # a jump: at the goal at once
+            if ramp > 0:
+                x = min(max(tau / ramp, 0.0), 1.0)
+                s = x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x)
+            for a in range(3):
+                positions[k, a] = row[2 + a] + s * (row[5 + a] - row[2 + a])
+            if ramp > 0:
+                s = min(max(s, 0.0), 1.0)
+                _turn_rotation_into(row[15:24], s * row[8], s * row[9], s * row[10], rotations, k)
+                continue
         elif kind == _CIRCLE:
             phi = _cruise_arc(tau, row[11], row[12], row[13]) / row[14]
             c, s = math.cos(phi), math.sin(phi)
@@ -514,8 +559,8 @@ class Trajectory(Reference):
         _sample_table(self._table, self.boundaries, times, positions, rotations)
 
     def sample_compiled(self, times) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`sample` by a compiled kernel when every segment is a line, hold or circle
-        (other segments: :meth:`sample`)."""
+        """:meth:`sample` by a compiled kernel when every segment is a line, hold, circle or
+        goal (waypoints and splines: :meth:`sample`)."""
         if self._table is None:
             return self.sample(times)
         times = np.atleast_1d(np.asarray(times, dtype=float))
