@@ -364,6 +364,7 @@ def test_reports_name_files_relative_to_the_working_directory(tmp_path):
     provenance = json.loads((tmp_path / "out" / "provenance.json").read_text())
     assert provenance["command"] == "wbmpc evaluate cfgs/cfg.yaml --out out --no-plots"
     assert "| tiny | cfgs/cfg.yaml |" in report
+    assert "- BLAS: " in report and provenance["blas"]
     assert str(tmp_path) not in report and str(tmp_path) not in json.dumps(provenance)
 
 

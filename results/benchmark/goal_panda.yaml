@@ -1,6 +1,8 @@
 # The OCS2 goal test of configs/goal_ocs2_ur5.yaml for the Panda (7 joints) on a differential-drive
 # base, kinematic plant: what `wbmpc bench` times for a robot with another number of arm joints
-# (docs/benchmarks.md). Only the robot, its input weights and the names differ.
+# (docs/benchmarks.md). Only the robot, its input weights and the names differ. On the way the
+# arm grazes its base (by 3 mm at the paper's base-collision weight: status collision); the
+# update's timing is what this config is for.
 name: goal_panda
 description: the OCS2 goal for the Panda on a diff-drive base (bench only).
 robot: panda_diffdrive

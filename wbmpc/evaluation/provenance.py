@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ..solvers.qp.backends import BACKEND_INFO
 
-__all__ = ["provenance", "machine_description", "display_path"]
+__all__ = ["provenance", "machine_description", "blas_description", "display_path"]
 
 _PACKAGES = ["wbmpc", "pin", "coal", "pybullet", "mujoco", "example-robot-data", "qpsolvers", "numpy", "scipy",
              "pandas", "pydantic"]
@@ -59,6 +59,7 @@ def provenance(command: list[str] | None = None) -> dict:
         "backends": backends,
         "python": platform.python_version(),
         "machine": machine_description(),
+        "blas": blas_description(),
         "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC"),
         "command": _command_line(command if command is not None else sys.argv),
     }
@@ -66,17 +67,61 @@ def provenance(command: list[str] | None = None) -> dict:
 
 
 def machine_description() -> str:
-    """CPU model, logical cores, Python version and OS of this machine."""
+    """CPU model (with its family, model and widest vector extension where Linux tells them),
+    logical cores, Python version and OS of this machine.
+
+    Two VMs that both call themselves "AMD EPYC" can differ by 2x in speed and, through the
+    BLAS kernels chosen for them (:func:`blas_description`), in the last bits of a result.
+    """
     cpu = platform.processor() or platform.machine()
+    fields: dict[str, str] = {}
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
+                if not line.strip():
+                    break  # the first processor's block is enough
+                key, _, value = line.partition(":")
+                fields[key.strip()] = value.strip()
     except OSError:
         pass
+    cpu = fields.get("model name", cpu)
+    details = []
+    if "cpu family" in fields and "model" in fields:
+        details.append(f"family {fields['cpu family']} model {fields['model']}")
+    flags = set(fields.get("flags", "").split())
+    vector = next((name for flag, name in (("avx512f", "AVX-512"), ("avx2", "AVX2"), ("avx", "AVX"))
+                   if flag in flags), None)
+    if vector:
+        details.append(vector)
+    if details:
+        cpu += f" ({', '.join(details)})"
     return f"{cpu}, {os.cpu_count()} logical cores, Python {platform.python_version()}, {platform.system()}"
+
+
+def blas_description() -> list[str]:
+    """The BLAS libraries numpy and scipy loaded, each with the kernels it chose for this CPU,
+    e.g. ``openblas 0.3.31, SkylakeX kernels (numpy)``.
+
+    OpenBLAS picks its kernels when it loads: on a CPU with AVX-512 (SkylakeX kernels) its
+    small products sum in another order than with AVX2 (Haswell kernels), and a closed loop
+    with a noisy estimate amplifies that last bit (docs/benchmarks.md). ``OPENBLAS_CORETYPE``
+    set before Python starts chooses them instead.
+    """
+    import numpy  # noqa: F401  (both libraries loaded, so both are listed)
+    import scipy.linalg  # noqa: F401
+    from threadpoolctl import threadpool_info
+
+    out = []
+    for pool in threadpool_info():
+        if pool.get("user_api") != "blas":
+            continue
+        path = pool.get("filepath") or ""
+        owner = next((name for name in ("numpy", "scipy") if f"{os.sep}{name}.libs{os.sep}" in path), None)
+        text = f"{pool.get('internal_api', 'blas')} {pool.get('version') or ''}".strip()
+        if pool.get("architecture"):
+            text += f", {pool['architecture']} kernels"
+        out.append(text + (f" ({owner})" if owner else ""))
+    return sorted(out)
 
 
 def _command_line(argv: list[str]) -> str:

@@ -255,6 +255,7 @@ def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failure
             "- " + ", ".join(f"{k} {v}" for k, v in prov["versions"].items() if v),
             "- QP backends: " + (", ".join(f"{k} ({v})" for k, v in prov["backends"].items()) or "none"),
             f"- Python {prov['python']}; machine: {prov['machine']}",
+            *([f"- BLAS: {'; '.join(prov['blas'])}"] if prov.get("blas") else []),
             f"- date: {prov['date']}",
             f"- command: `{prov['command']}`", ""]
     out += ["| config | file | config hash | seeds | solvers | plant |", "|---|---|---|---|---|---|"]
