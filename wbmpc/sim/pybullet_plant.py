@@ -115,6 +115,10 @@ class PyBulletPlant(SteppedPhysicsPlant):
         self._com_in_base = (inertial[3], inertial[4])  # base COM frame in the URDF base frame
         self._base_in_com = pybullet.invertTransform(*self._com_in_base)
         self._state: np.ndarray | None = None  # the true state at the current step, read once
+        # the arm's and the castors' joints, read in one call with the true state; the castors'
+        # (position, velocity) are what the next step's springs act on
+        self._read_joints = self.arm + self.castors
+        self._castor_states: tuple = ()
         for j in self.wheels:
             pybullet.changeDynamics(self.body, j, lateralFriction=wheel_friction, rollingFriction=0.0,
                                     spinningFriction=0.0, physicsClientId=c)
@@ -161,9 +165,11 @@ class PyBulletPlant(SteppedPhysicsPlant):
             pos, orn = pybullet.multiplyTransforms(com_pos, com_orn, *self._base_in_com,
                                                    physicsClientId=c)
             norm = math.sqrt(orn[0] * orn[0] + orn[1] * orn[1] + orn[2] * orn[2] + orn[3] * orn[3])
-            arm = [s[0] for s in pybullet.getJointStates(self.body, self.arm, physicsClientId=c)]
+            joints = pybullet.getJointStates(self.body, self._read_joints, physicsClientId=c)
+            n_arm = len(self.arm)
+            self._castor_states = joints[n_arm:]
             self._state = np.array([*pos, orn[0] / norm, orn[1] / norm, orn[2] / norm,
-                                    orn[3] / norm, *arm])
+                                    orn[3] / norm, *[s[0] for s in joints[:n_arm]]])
         return self._state
 
     def set_scene(self, scene: Scene) -> None:
@@ -241,8 +247,9 @@ class PyBulletPlant(SteppedPhysicsPlant):
         if self._wheel_rate is not None and np.any(self._wheel_target != self._wheel_goal):
             delta = np.clip(self._wheel_goal - self._wheel_target, -self._wheel_rate, self._wheel_rate)
             self._set_wheels(self._wheel_target + delta)
-        states = pybullet.getJointStates(self.body, self.castors, physicsClientId=c)
-        forces = [-self.stiffness * s[0] - self.damping * s[1] for s in states]
+        if self._state is None:
+            self.true_state()  # the castors' states come with it
+        forces = [-self.stiffness * s[0] - self.damping * s[1] for s in self._castor_states]
         pybullet.setJointMotorControlArray(self.body, self.castors, pybullet.TORQUE_CONTROL,
                                            forces=forces, physicsClientId=c)
         pybullet.stepSimulation(physicsClientId=c)
