@@ -123,7 +123,11 @@ def test_the_horizon_pass_equals_the_per_node_reference(robot_name):
             compared += 1
     errors = np.array(errors)
     assert compared > 100 and errors.max() < 1e-4 and np.mean(errors < 1e-9) > 0.9
-    assert distances.horizon(Q, gradients=False)[1] == pytest.approx(d, abs=0)
+    # a cost evaluation (no gradients, no witness points) finds the same pairs, to the last bit
+    node_only, d_only, g_only = distances.horizon(Q, gradients=False)
+    np.testing.assert_array_equal(node_only, node)
+    np.testing.assert_array_equal(d_only, d)
+    assert g_only is None
 
 
 def _compiled_and_reference(robot, scene, cutoff):

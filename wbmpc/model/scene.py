@@ -901,7 +901,8 @@ class SceneDistances:
         object_t = (joint_R @ self._object_t[pair_a][:, :, None])[:, :, 0] + op[pair_k, pair_joint]
         P = len(pair_k)
         distance, witness, normal_out = np.empty(P), [], np.empty((P, 3))
-        # the exact distances: coal, one functor per pair, the loop kept lean (it is the cost)
+        # the exact distances: coal, one functor per pair, the loop kept lean (it is the cost);
+        # the witness points and normals only for gradients (a cost evaluation needs neither)
         functors, tf, request, result = self._functors, self._robot_tf, self._request, self._result
         obstacle_tf, set_transform = self._tf, tf.setTransform
         centres = None  # the objects' bounding-sphere centres, only for a deep penetration
@@ -916,14 +917,14 @@ class SceneDistances:
                 d, p_robot, _, normal = self._deep(a, b, centres[pair_k[i], a])
                 witness.append(p_robot)
                 normal_out[i] = normal
-            else:
+            elif gradients:
                 witness.append(result.getNearestPoint1())  # a copy
                 normal_out[i] = result.normal  # a view into the result: copied here
             distance[i] = d
         close = distance < self.cutoff
         nodes, values, objects = [pair_k[close]], [distance[close]], [pair_a[close]]
         normals = [normal_out[close]]
-        points = [np.array(witness).reshape(-1, 3)[close]]
+        points = [np.array(witness).reshape(-1, 3)[close]] if gradients else []
         if self._has_fields:
             spheres = (np.einsum("knab,nb->kna", oR[:, self._sphere_joint], self._sphere_in_joint)
                        + op[:, self._sphere_joint])
