@@ -18,6 +18,7 @@ import yaml
 from click.testing import CliRunner
 
 from wbmpc.cli import main
+from wbmpc.evaluation.trial_tasks import robot_files_hash
 from wbmpc.resources import robots_dir
 
 from test_cli import TINY, _cli, _env, _free_port, _write
@@ -112,6 +113,21 @@ def _robot_config(tmp_path) -> Path:
     robot = tmp_path / "robot"
     shutil.copytree(robots_dir() / "mabi_mobile", robot)
     return _write(tmp_path, dict(TWO, robot=str(robot / "robot.yaml")))
+
+
+def test_the_robot_hash_follows_the_files_contents_not_their_folder(tmp_path):
+    """A copy of the robot elsewhere (another clone, another venv) keeps the hash, so --resume
+    there reuses what was recorded; an edit changes it."""
+    bundled = robot_files_hash("mabi_mobile")
+    copies = []
+    for where in ("a", "b/c"):
+        shutil.copytree(robots_dir() / "mabi_mobile", tmp_path / where)
+        copies.append(robot_files_hash(str(tmp_path / where / "robot.yaml")))
+    assert copies == [bundled, bundled] and bundled != "unreadable"
+    urdf = tmp_path / "a" / "mabi_mobile.urdf"
+    urdf.write_text(urdf.read_text() + "\n<!-- edited -->\n")
+    assert robot_files_hash(str(tmp_path / "a" / "robot.yaml")) not in (bundled, "unreadable")
+    assert robot_files_hash(str(tmp_path / "b" / "c" / "robot.yaml")) == bundled
 
 
 def test_resume_reuses_everything_when_nothing_changed_and_reruns_after_a_urdf_edit(tmp_path):

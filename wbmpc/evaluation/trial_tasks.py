@@ -84,17 +84,26 @@ def source_hash() -> str:
 
 @functools.lru_cache(maxsize=64)
 def _files_hash(files: tuple[tuple[str, float, int], ...]) -> str:
+    """Hash of the files' names (not their folders) and contents, in the order given. The
+    (path, modification time, size) stamps are the cache's key: a file is read again only
+    when its stamp changes."""
     digest = hashlib.sha256()
     for name, _, _ in files:
-        digest.update(name.encode())
-        digest.update(Path(name).read_bytes())
+        path = Path(name)
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
 
 def robot_files_hash(robot: str) -> str:
-    """Hash of the path, modification time and size of every file the robot is read from
-    (spec, URDFs, meshes; see :func:`~wbmpc.model.robot.robot_description_files`), a stamp
-    rather than the contents (meshes are large); ``unreadable`` if they cannot be read."""
+    """Hash of the contents, and the file names, of every file the robot is read from (spec,
+    URDFs, meshes; see :func:`~wbmpc.model.robot.robot_description_files`), in their sorted
+    order; ``unreadable`` if they cannot be read.
+
+    Not their folders: the same robot in another clone or virtual environment (a bundled
+    robot, or meshes from an installed package) has the same hash, so ``--resume`` there
+    reuses what was recorded here. Each file is read once per process while its modification
+    time and size stay the same."""
     try:
         files = robot_description_files(robot)
         stamps = tuple((str(p), p.stat().st_mtime, p.stat().st_size) for p in files)
