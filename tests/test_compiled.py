@@ -111,8 +111,9 @@ def test_compiled_reference_sampling_matches_the_python_sampler():
 
 
 def test_compiled_goal_sampling_matches_the_python_sampler():
-    """Goals (a jump, ramps the short and the long way round, a turn below the small-angle
-    series' 1e-3 rad) sampled by the kernel as by scipy's rotations."""
+    """Goals (a jump, ramps the short and the long way round, a 4e-4 rad turn, where both
+    scipy and pinocchio's exponential take their small-angle series) sampled by the kernel as
+    by scipy's rotations."""
     R0 = pin.exp3(np.array([0.1, -0.2, 0.3]))
     Rg = R0 @ pin.exp3(np.array([0.0, 0.4, -1.2]))
     tiny = R0 @ pin.exp3(np.array([2e-4, -3e-4, 1e-4]))

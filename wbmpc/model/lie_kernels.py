@@ -27,7 +27,7 @@ import numpy as np
 from ..jit import helper, kernel
 
 __all__ = [
-    "quat_to_rot", "log3", "jlog3", "jexp3", "jexp6",
+    "quat_to_rot", "quat_exp3", "log3", "jlog3", "jexp3", "jexp6",
     "config_integrate", "config_difference", "config_interpolate", "config_dintegrate",
     "config_ddifference_q1", "normalize_quaternion", "retract_kernel",
 ]
@@ -69,6 +69,10 @@ def _qexp3(wx, wy, wz):
     t2_2 = 0.25 * t2
     s = 0.5 * (1.0 - t2_2 / 6.0 + t2_2 * t2_2 / 120.0)
     return s * wx, s * wy, s * wz, 1.0 - 0.5 * t2_2 + t2_2 * t2_2 / 24.0
+
+
+#: :func:`_qexp3` for the kernels of other modules.
+quat_exp3 = _qexp3
 
 
 @helper

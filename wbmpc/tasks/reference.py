@@ -17,6 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from ..jit import helper, kernel
+from ..model.lie_kernels import quat_exp3, quat_to_rot
 
 __all__ = [
     "Reference",
@@ -420,27 +421,20 @@ def _cruise_arc(t, length, v, ramp):
 
 @helper
 def _turn_rotation_into(rotation, v0, v1, v2, R, k):
-    """``R[k] = rotation @ exp([v]x)`` for the rotation vector v [rad] (``rotation``: the
-    table row's 9 entries, row-major), as scipy's ``Rotation.from_rotvec(v).as_matrix()``
-    computes the exponential: through the unit quaternion ``(s v, cos(|v| / 2))``,
-    ``s = sin(|v| / 2) / |v|`` (its Taylor series up to |v|^4 below 1e-3 rad)."""
-    angle = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-    if angle <= 1e-3:
-        angle2 = angle * angle
-        scale = 0.5 - angle2 / 48.0 + angle2 * angle2 / 3840.0
-    else:
-        scale = math.sin(angle / 2.0) / angle
-    x, y, z, w = scale * v0, scale * v1, scale * v2, math.cos(angle / 2.0)
-    xx, yy, zz, ww = x * x, y * y, z * z, w * w
-    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
-    m00, m01, m02 = xx - yy - zz + ww, 2.0 * (xy - zw), 2.0 * (xz + yw)
-    m10, m11, m12 = 2.0 * (xy + zw), -xx + yy - zz + ww, 2.0 * (yz - xw)
-    m20, m21, m22 = 2.0 * (xz - yw), 2.0 * (yz + xw), -xx - yy + zz + ww
+    """``R[k] = rotation @ Exp(v)`` for the rotation vector v [rad] (``rotation``: the table
+    row's 9 entries, row-major): pinocchio's quaternion exponential, its matrix written into
+    ``R[k]`` and multiplied there."""
+    x, y, z, w = quat_exp3(v0, v1, v2)
+    turn = R[k]
+    quat_to_rot(x, y, z, w, turn)
+    m00, m01, m02 = turn[0, 0], turn[0, 1], turn[0, 2]
+    m10, m11, m12 = turn[1, 0], turn[1, 1], turn[1, 2]
+    m20, m21, m22 = turn[2, 0], turn[2, 1], turn[2, 2]
     for a in range(3):
         r0, r1, r2 = rotation[3 * a], rotation[3 * a + 1], rotation[3 * a + 2]
-        R[k, a, 0] = r0 * m00 + r1 * m10 + r2 * m20
-        R[k, a, 1] = r0 * m01 + r1 * m11 + r2 * m21
-        R[k, a, 2] = r0 * m02 + r1 * m12 + r2 * m22
+        turn[a, 0] = r0 * m00 + r1 * m10 + r2 * m20
+        turn[a, 1] = r0 * m01 + r1 * m11 + r2 * m21
+        turn[a, 2] = r0 * m02 + r1 * m12 + r2 * m22
 
 
 @kernel
