@@ -4,7 +4,8 @@
 
 One row per (run, solver): the update median at each N without the obstacle term (the wall
 of configs/airbrush.yaml; "bare"), its ratio to the pinocchio floor measured in the same run,
-t(80) / t(20), the update with the wall's term at N = 20 (– for a config without obstacles), and the kernels' load time.
+t(80) / t(20), the update with the wall's term at N = 20 (– for a config without obstacles),
+and the kernels' load time.
 """
 
 import json

@@ -117,7 +117,7 @@ class PyBulletPlant(SteppedPhysicsPlant):
         self._state: np.ndarray | None = None  # the true state at the current step, read once
         # the arm's and the castors' joints, read in one call with the true state; the castors'
         # (position, velocity) are what the next step's springs act on
-        self._read_joints = self.arm + self.castors
+        self._read_joints, self._n_arm = self.arm + self.castors, len(self.arm)
         self._castor_states: tuple = ()
         for j in self.wheels:
             pybullet.changeDynamics(self.body, j, lateralFriction=wheel_friction, rollingFriction=0.0,
@@ -166,7 +166,7 @@ class PyBulletPlant(SteppedPhysicsPlant):
                                                    physicsClientId=c)
             norm = math.sqrt(orn[0] * orn[0] + orn[1] * orn[1] + orn[2] * orn[2] + orn[3] * orn[3])
             joints = pybullet.getJointStates(self.body, self._read_joints, physicsClientId=c)
-            n_arm = len(self.arm)
+            n_arm = self._n_arm
             self._castor_states = joints[n_arm:]
             self._state = np.array([*pos, orn[0] / norm, orn[1] / norm, orn[2] / norm,
                                     orn[3] / norm, *[s[0] for s in joints[:n_arm]]])
