@@ -1,5 +1,3 @@
-import numpy as np
-import pinocchio as pin
 import pytest
 
 from wbmpc.model.robot import load_robot

@@ -64,3 +64,49 @@ def arch_obj(path: Path, width=1.0, height=1.0, depth=0.4, leg=0.2, top=0.2) -> 
     lines = [f"v {x} {y} {z}" for x, y, z in vertices]
     lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
     Path(path).write_text("\n".join(lines) + "\n")
+
+
+# --------------------------------------------------------------------------- a user's cost term
+from wbmpc.costs import StateCost  # noqa: E402
+from wbmpc.jit import kernel  # noqa: E402
+
+
+@kernel
+def arm_quadratic_kernel(K, X, ee_position, ee_rotation, J_local, J_position, base_position,
+                         base_rotation, data, derivatives, grad, hess, values):
+    """``data[0] |q_arm|^2`` and its derivatives, in the fixed signature of wbmpc.costs.cost."""
+    n = X.shape[1] - 7
+    w = data[0]
+    for k in range(K):
+        acc = 0.0
+        for i in range(n):
+            q = X[k, 7 + i]
+            acc += q * q
+            if derivatives:
+                col = grad.shape[1] - n + i
+                grad[k, col] += 2.0 * w * q
+                hess[k, col, col] += 2.0 * w
+        values[k] = w * acc
+
+
+class ArmQuadratic(StateCost):
+    """A user's own state term, ``w |q_arm|^2``, without a kernel (numpy only)."""
+
+    name = "arm_quadratic"
+
+    def evaluate(self, Q, kin, times, grad=None, hess=None):
+        n = Q.shape[1] - 7
+        arm = Q[:len(times), 7:]
+        if grad is not None:
+            grad[:, -n:] += 2.0 * self.weight * arm
+            hess[:, -n:, -n:] += 2.0 * self.weight * np.eye(n)
+        return self.weight * np.einsum("ki,ki->k", arm, arm)
+
+
+class CompiledArmQuadratic(ArmQuadratic):
+    """The same term with its own compiled kernel, which a cost sum composes with the others."""
+
+    kernel = arm_quadratic_kernel
+
+    def kernel_data(self, size):
+        return np.array([self.weight])

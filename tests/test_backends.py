@@ -15,11 +15,19 @@ from click.testing import CliRunner
 from wbmpc.cli import main
 from wbmpc.evaluation.config import ExperimentConfig
 from wbmpc.errors import SolverNotFoundError, SolverUnavailableError
-from wbmpc.evaluation.builders import build_ocp, build_reference, solver_settings
+from wbmpc.evaluation.builders import build_ocp, build_reference
 from wbmpc.solvers import (RiccatiSolver, QPSettings, SolverSettings,
                            check_solver, make_solver, registered_solvers)
+from wbmpc.solvers.active_set import active_set_kernels
 from wbmpc.solvers.qp.transcription import QPData, SparseTranscription, validate_qp
 from wbmpc.evaluation.trial import run_trial
+from wbmpc.jit import use_implementation
+
+
+def built(which, build):
+    """``build()`` with the objects it constructs on the ``which`` path."""
+    with use_implementation(which):
+        return build()
 
 QP_BACKENDS = [e.name for e in registered_solvers() if e.usable and e.inequalities]
 
@@ -65,7 +73,7 @@ def test_backend_matches_riccati_on_the_lq_subproblem(mabi, backend):
     reference = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu).solve(lq.copy())
     dU0, dX_ref = reference.dU[0].copy(), reference.dX.copy()
     solver = make_solver(backend, ocp, SolverSettings())
-    solution = solver._solve_lq(lq)
+    solution = solver.solve_lq(lq)
     tol = TOLERANCE.get(backend, 1e-6)
     assert np.abs(dU0).max() > 1e-3  # a non-trivial step
     np.testing.assert_allclose(solution.dU[0], dU0, atol=tol, rtol=0)
@@ -82,7 +90,7 @@ def test_forced_qp_form_gives_the_same_step(mabi, form):
     settings = SolverSettings(qp=QPSettings(form=form))
     solver = make_solver("proxqp", ocp, settings)
     assert solver.transcription.form == form
-    np.testing.assert_allclose(solver._solve_lq(lq).dU, reference.dU, atol=1e-6)
+    np.testing.assert_allclose(solver.solve_lq(lq).dU, reference.dU, atol=1e-6)
 
 
 def _hard_config():
@@ -116,7 +124,7 @@ def test_hard_limits_are_active_and_all_inequality_backends_agree(mabi):
     solutions = {}
     for backend in QP_BACKENDS:
         solver = make_solver(backend, ocp, SolverSettings())
-        sol = solver._solve_lq(lq)
+        sol = solver.solve_lq(lq)
         solutions[backend] = (sol.dU.copy(), sol.dX.copy())
     dU_ref, dX_ref = solutions["clarabel"]
     active_u = np.isclose(dU_ref, hb.input_upper, atol=1e-6) | np.isclose(dU_ref, hb.input_lower, atol=1e-6)
@@ -325,7 +333,7 @@ def test_active_set_gains_are_the_qp_solutions_sensitivity(mabi, backend):
     gains where bounds are active. Without active bounds the gains are Riccati's (above)."""
     ocp, lq = _hard_lq(mabi)
     solver = make_solver(backend, ocp, SolverSettings(qp=QPSettings(eps_abs=1e-11)))
-    solution = solver._solve_lq(lq.copy())
+    solution = solver.solve_lq(lq.copy())
     K = solution.K.copy()
     assert solver.diagnostics.active_inputs + solver.diagnostics.active_joints >= 4
     unconstrained = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu).solve(lq.copy()).K.copy()
@@ -337,7 +345,7 @@ def test_active_set_gains_are_the_qp_solutions_sensitivity(mabi, backend):
         for sign in (1.0, -1.0):
             perturbed = lq.copy()
             perturbed.dx0 = lq.dx0 + sign * eps * np.eye(ocp.nx)[i]
-            s = solver._solve_lq(perturbed)
+            s = solver.solve_lq(perturbed)
             steps.append((s.dU.copy(), s.dX.copy()))
         dU_dx.append((steps[0][0] - steps[1][0]) / (2 * eps))
         dX_dx.append((steps[0][1] - steps[1][1]) / (2 * eps))
@@ -355,10 +363,10 @@ def test_compiled_active_set_gains_equal_the_reference(mabi):
     principal submatrix of Quu; otherwise SVD) against the numpy reference (SVD at every
     stage) on the hard-limit LQ at clarabel's active set, and on the same LQ with the joint
     rows of B made dense, which takes the kernel's SVD path."""
-    from wbmpc.solvers.active_set import active_bounds, active_set_gains
+    from wbmpc.solvers.active_set import active_bounds
 
     ocp, lq = _hard_lq(mabi)
-    solution = make_solver("clarabel", ocp, SolverSettings())._solve_lq(lq.copy())
+    solution = make_solver("clarabel", ocp, SolverSettings()).solve_lq(lq.copy())
     inputs, joints = active_bounds(lq, solution.dX, solution.dU, 6)
     assert inputs.sum() >= 3 and joints.sum() >= 1
     joints[4, :2] = True  # two joints held together with an input bound at one stage
@@ -368,8 +376,9 @@ def test_compiled_active_set_gains_equal_the_reference(mabi):
             problem.B[:, -6:, :] += 0.01 * np.arange(1, 9)  # every joint row drives every input
         riccati = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu)
         riccati.backward(problem)
-        fast = active_set_gains(problem, riccati.P, riccati.K, inputs, joints, compiled=True)
-        reference = active_set_gains(problem, riccati.P, riccati.K, inputs, joints, compiled=False)
+        fast = built("compiled", active_set_kernels).gains(problem, riccati.P, riccati.K, inputs, joints)
+        reference = built("reference", active_set_kernels).gains(problem, riccati.P, riccati.K,
+                                                                 inputs, joints)
         np.testing.assert_allclose(fast, reference, atol=1e-9 * np.abs(reference).max(), err_msg=label)
         assert np.abs(fast - riccati.K).max() > 1e-2, label
 
@@ -483,12 +492,12 @@ def test_hpipm_c_api_multipliers_solve_the_sparse_qps_kkt_system(mabi):
     """HPIPM on the stage-wise LQ, its multipliers mapped to the sparse form: stationarity
     ``P z + q + A^T y + z_box = 0`` and complementarity hold on the sparse QP built from the
     same LQ, and the stage-wise residual and duality gap equal the sparse form's."""
-    from wbmpc.solvers.qp.backends import duality_gap, primal_residual
+    from wbmpc.solvers.qp import duality_gap, primal_residual
 
     ocp, lq = _hard_lq(mabi)
     solver = make_solver("hpipm", ocp, SolverSettings())
     assert solver.transcription.form == "stagewise"
-    solution = solver._solve_lq(lq)
+    solution = solver.solve_lq(lq)
     result = solver.last_result
     sparse = SparseTranscription(ocp.horizon_steps, ocp.nx, ocp.nu, True, 6, bounds_as_box=True)
     qp = sparse.update(lq)
@@ -505,9 +514,10 @@ def test_hpipm_c_api_multipliers_solve_the_sparse_qps_kkt_system(mabi):
     assert diag.duality_gap < 1e-6
     # the compiled checks and diagnostics against their numpy reference
     from wbmpc.solvers.qp.transcription import StagewiseTranscription
-    reference = StagewiseTranscription(ocp.horizon_steps, ocp.nx, ocp.nu, True, 6, compiled=False)
+    reference = built("reference", lambda: StagewiseTranscription(ocp.horizon_steps, ocp.nx,
+                                                                  ocp.nu, True, 6))
     reference.update(lq)
-    assert solver.transcription.compiled
+    assert solver.transcription.implementation == "compiled"
     assert diag.primal_residual == pytest.approx(reference.primal_residual(result.x), rel=1e-9, abs=1e-15)
     # (the gap is a sum of O(100) terms cancelling to ~1e-12: equal to the sums' rounding)
     assert diag.duality_gap == pytest.approx(reference.duality_gap(result.x, result.y, result.z_box),
@@ -518,9 +528,10 @@ def test_hpipm_c_api_multipliers_solve_the_sparse_qps_kkt_system(mabi):
     assert (diag.active_inputs, diag.active_joints) == (inputs.sum(), joints.sum())
     np.testing.assert_array_equal(solver._active_inputs, inputs)
     np.testing.assert_array_equal(solver._active_joints, joints)
-    assert diag.bound_violation == solver._bound_violation(lq, solution.dX, solution.dU)
+    from wbmpc.solvers.active_set import bound_violation
+    assert diag.bound_violation == bound_violation(lq, solution.dX, solution.dU, 6)
     # the same solution as HPIPM through CasADi (same engine, different interface)
-    other = make_solver("hpipm-casadi", ocp, SolverSettings())._solve_lq(lq)
+    other = make_solver("hpipm-casadi", ocp, SolverSettings()).solve_lq(lq)
     np.testing.assert_allclose(solution.dU, other.dU, atol=1e-6)
 
 
@@ -534,7 +545,7 @@ def test_hpipm_c_api_errors_name_the_library_and_the_argument(mabi, monkeypatch,
     with pytest.raises(ValueError, match="unknown mode 'fast'.*speed_abs, speed, balance, robust"):
         make_solver("hpipm", ocp, SolverSettings(qp=QPSettings(options={"mode": "fast"})))
     tuned = make_solver("hpipm", ocp, SolverSettings(qp=QPSettings(options={"pred_corr": 1, "mode": "robust"})))
-    assert tuned._solve_lq(lq).dU.shape == (ocp.horizon_steps, ocp.nu)
+    assert tuned.solve_lq(lq).dU.shape == (ocp.horizon_steps, ocp.nu)
     missing = tmp_path / "libhpipm.so"
     monkeypatch.setenv("WBMPC_HPIPM_LIB", str(missing))
     with pytest.raises(HpipmUnavailable, match=str(missing)) as info:
@@ -545,7 +556,7 @@ def test_hpipm_c_api_errors_name_the_library_and_the_argument(mabi, monkeypatch,
 def test_stagewise_validation_names_the_field():
     from wbmpc.control.lq_problem import LQProblem
     from wbmpc.errors import NoSolutionError
-    from wbmpc.solvers.qp.transcription import validate_lq
+    from wbmpc.solvers.qp.transcription import _compiled_validate_lq, validate_lq
 
     N, nx, nu = 3, 2, 1
     good = dict(A=np.zeros((N, nx, nx)), B=np.zeros((N, nx, nu)), c=np.zeros((N, nx)),
@@ -559,11 +570,11 @@ def test_stagewise_validation_names_the_field():
     upper[2, 0] = -2.0
     for message, data in {"LQ field A is not finite": dict(good, A=A),
                           r"du_lower > du_upper at stage 2, entry 0": dict(good, du_upper=upper)}.items():
-        for compiled in (False, True):
+        for check in (validate_lq, _compiled_validate_lq):
             with pytest.raises(NoSolutionError, match=message) as info:
-                validate_lq(LQProblem(**data), compiled=compiled)
+                check(LQProblem(**data))
             assert info.value.status == "qp_invalid"
-    validate_lq(LQProblem(**dict(good, du_upper=np.full((N, nu), np.inf))), compiled=True)
+    _compiled_validate_lq(LQProblem(**dict(good, du_upper=np.full((N, nu), np.inf))))
 
 
 @pytest.mark.skipif(not _usable("hpipm"), reason="needs casadi's libhpipm (wbmpc[hpipm])")

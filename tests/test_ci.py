@@ -14,7 +14,6 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import xmlschema
-import yaml
 from click.testing import CliRunner
 
 from wbmpc.cli import main

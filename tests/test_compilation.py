@@ -3,12 +3,10 @@ path (:mod:`wbmpc.evaluation.compilation`)."""
 
 import multiprocessing as mp
 
-import pytest
-
 from wbmpc.evaluation import ExperimentConfig
 from wbmpc.evaluation import compilation
-from wbmpc.evaluation.builders import (build_controller, build_reference, build_robot,
-                                       reference_parts, use_compiled)
+from wbmpc.evaluation.builders import build_controller, build_reference, build_robot
+from wbmpc.jit import implementation, use_implementation
 
 
 def _config():
@@ -19,29 +17,22 @@ def _config():
                                                      "speed": 0.05}}]})
 
 
-def test_reference_parts_switch_only_the_named_part_and_only_inside_the_block(monkeypatch):
-    monkeypatch.setenv("WBMPC_COMPILED", "1")
-    assert use_compiled("ocp_evaluation")
-    with reference_parts("ocp_evaluation"):
-        assert not use_compiled("ocp_evaluation") and use_compiled()
-    assert use_compiled("ocp_evaluation")
-    with pytest.raises(ValueError, match="valid: \\['ocp_evaluation'\\]"):
-        with reference_parts("linearise"):
-            pass
-
-
 def test_the_helpers_controller_evaluates_by_reference_and_solves_compiled(monkeypatch):
+    """The warm-up's helper builds its controller with the OCP's evaluation (cost and
+    linearisation) on the reference path and everything else compiled, which it is there to
+    compile; outside the block everything is compiled again."""
     monkeypatch.setenv("WBMPC_COMPILED", "1")
     config = _config()
     robot = build_robot(config)
     reference = build_reference(config.trajectories[0], robot, robot.initial_configuration())
-    with reference_parts("ocp_evaluation"):
+    with use_implementation("reference", parts=["ocp_evaluation"]):
+        assert implementation("ocp_evaluation") == "reference" and implementation() == "compiled"
         helper = build_controller(config, robot, reference, "riccati")
     main = build_controller(config, robot, reference, "riccati")
-    assert helper.ocp.reference_evaluation and not helper.ocp.kinematics.compiled
-    assert not helper.ocp._reference_model.compiled and helper.ocp.model.compiled
+    assert helper.ocp.implementation == "reference" and not helper.ocp.kinematics.compiled
+    assert helper.ocp.model.compiled
     assert helper.solver.riccati.compiled  # the kernels the helper is there to compile
-    assert not main.ocp.reference_evaluation and main.ocp.kinematics.compiled
+    assert main.ocp.implementation == "compiled" and main.ocp.kinematics.compiled
 
 
 def test_the_warm_up_stops_its_helper(monkeypatch):

@@ -1,9 +1,11 @@
 """The compiled kernels against the reference implementation (numpy and pinocchio).
 
-Random problems for every bundled robot; the compiled path must agree to 1e-10 (relative to the
-size of each quantity) in everything the MPC computes: the Lie-group operations, the node
-kinematics, the LQ subproblem (A, B, c, Q, q, R, r, S, dx0, cost), the Riccati gains and steps,
-the warm-start shift, the affine policy, the plant step, the SLQ rollout and a closed loop.
+Random problems for every bundled robot; objects built under
+``wbmpc.use_implementation("compiled")`` must agree with those built under ``"reference"`` to
+1e-10 (relative to the size of each quantity) in everything the MPC computes: the Lie-group
+operations, the node kinematics, the LQ subproblem (A, B, c, Q, q, R, r, S, dx0, cost), the
+Riccati gains and steps, the warm-start shift, the affine policy, the plant step, the SLQ
+rollout and a closed loop.
 """
 
 import numpy as np
@@ -11,21 +13,33 @@ import pinocchio as pin
 import pytest
 
 from wbmpc.control import OptimalControlProblem
-from wbmpc.costs import CostSum, EndEffectorTracking, StateCost
+from wbmpc.costs import CostSum, EndEffectorTracking
 from wbmpc.errors import NoSolutionError
 from wbmpc.evaluation import ExperimentConfig
 from wbmpc.evaluation.builders import build_costs, build_reference
 from wbmpc.evaluation.trial import run_trial
+from wbmpc.jit import implementation, use_implementation
 from wbmpc.model import KinematicModel, NodeKinematics, load_robot
 from wbmpc.model import lie_kernels as lk
 from wbmpc.resources import bundled_robot_names
 from wbmpc.solvers import RiccatiSolver, SLQSolver, SolverSettings, make_solver
 from wbmpc.tasks import CircleSegment, GoalSegment, LineSegment, Trajectory
 
-from helpers import random_configuration
+from helpers import ArmQuadratic, CompiledArmQuadratic, random_configuration
 
 TOL = 1e-10
 ROBOTS = bundled_robot_names()
+
+
+def built(which, build):
+    """``build()`` with the objects it constructs on the ``which`` path."""
+    with use_implementation(which):
+        return build()
+
+
+def both(build):
+    """``(reference, compiled)``: ``build()`` on each path."""
+    return built("reference", build), built("compiled", build)
 
 
 def _rel(a, b):
@@ -87,13 +101,13 @@ def test_log3_and_jlog3_match_pinocchio_down_to_zero_and_up_to_pi(angle):
 def test_node_kinematics_match_pinocchio(robot):
     rng = np.random.default_rng(2)
     Q = np.array([random_configuration(robot, rng) for _ in range(30)])
-    reference = NodeKinematics(robot, 30).compute(Q)
-    compiled = NodeKinematics(robot, 30, compiled=True).compute(Q)
+    reference, compiled = (kin.compute(Q) for kin in both(lambda: NodeKinematics(robot, 30)))
+    assert (reference.implementation, compiled.implementation) == ("reference", "compiled")
     for name in ("ee_position", "ee_rotation", "base_position", "base_rotation",
                  "ee_jacobian_local", "ee_position_jacobian"):
         assert _rel(getattr(compiled, name), getattr(reference, name)) < TOL, name
     with pytest.raises(ValueError, match="configurations for 30 nodes"):
-        NodeKinematics(robot, 30, compiled=True).compute(Q[:20])
+        NodeKinematics(robot, 30).compute(Q[:20])
 
 
 def test_compiled_reference_sampling_matches_the_python_sampler():
@@ -105,9 +119,15 @@ def test_compiled_reference_sampling_matches_the_python_sampler():
     trajectory = Trajectory(segments, t_start=0.3)
     times = np.linspace(-1.0, trajectory.t_end + 1.0, 2001)
     p_ref, R_ref = trajectory.sample(times)
-    p, Rs = trajectory.sample_compiled(times)
+    p, Rs = _sampled_into(trajectory, times)
     np.testing.assert_allclose(p, p_ref, atol=1e-13)
     np.testing.assert_allclose(Rs, R_ref, atol=0)
+
+
+def _sampled_into(trajectory, times):
+    positions, rotations = np.empty((len(times), 3)), np.empty((len(times), 3, 3))
+    trajectory.sample_into(times, positions, rotations)
+    return positions, rotations
 
 
 def test_compiled_goal_sampling_matches_the_python_sampler():
@@ -127,13 +147,13 @@ def test_compiled_goal_sampling_matches_the_python_sampler():
     assert trajectory._table is not None
     times = np.linspace(-1.0, trajectory.t_end + 1.0, 3001)
     p_ref, R_ref = trajectory.sample(times)
-    p, Rs = trajectory.sample_compiled(times)
+    p, Rs = _sampled_into(trajectory, times)
     np.testing.assert_allclose(p, p_ref, atol=1e-14)
     np.testing.assert_allclose(Rs, R_ref, atol=1e-14)
-    positions, rotations = np.empty((len(times), 3)), np.empty((len(times), 3, 3))
-    trajectory.sample_into(times, positions, rotations)
-    np.testing.assert_array_equal(positions, p)
-    np.testing.assert_array_equal(rotations, Rs)
+    # the reference path samples through the segments themselves, bit for bit
+    p_np, R_np = _sampled_into(built("reference", lambda: Trajectory(segments, t_start=0.2)), times)
+    np.testing.assert_array_equal(p_np, p_ref)
+    np.testing.assert_array_equal(R_np, R_ref)
 
 
 @pytest.mark.parametrize("twist_frame", ["world", "base"])
@@ -143,20 +163,26 @@ def test_the_lq_subproblem_gains_and_steps_match_the_reference(robot, twist_fram
     rng = np.random.default_rng(3)
     for trajectory in cfg.trajectories:
         reference = build_reference(trajectory, robot, x0)
-        ocps = [OptimalControlProblem(KinematicModel(robot, twist_frame, compiled=c),
-                                      build_costs(cfg, robot, reference), 20, 0.1, 50.0,
-                                      reference_evaluation=mixed)
-                for c, mixed in ((False, False), (True, False), (True, True))]
+
+        def ocp():
+            return OptimalControlProblem(KinematicModel(robot, twist_frame),
+                                         build_costs(cfg, robot, reference), 20, 0.1, 50.0)
+
+        with use_implementation("reference", parts=["ocp_evaluation"]):
+            mixed_ocp = ocp()  # the compiled solvers' path, the OCP evaluated by reference
+        ocps = [*both(ocp), mixed_ocp]
+        assert [o.implementation for o in ocps] == ["reference", "compiled", "reference"]
+        assert mixed_ocp.model.implementation == "compiled"
         for _ in range(4):
             X = np.array([random_configuration(robot, rng) for _ in range(21)])
             U = rng.normal(size=(20, robot.nu)) * 0.3
             x_start = random_configuration(robot, rng)
             t0 = rng.uniform(0, reference.t_end)
             lqs = []
-            for ocp in ocps:
-                ocp.set_time(t0)
-                lqs.append(ocp.linearize(X, U, x_start).copy())
-            ref, fast, mixed = lqs  # mixed: compiled solvers, the OCP evaluated by reference
+            for o in ocps:
+                o.set_time(t0)
+                lqs.append(o.linearize(X, U, x_start).copy())
+            ref, fast, mixed = lqs
             for name in ("A", "B", "c", "Q", "q", "R", "r", "S", "dx0"):
                 assert _rel(getattr(fast, name), getattr(ref, name)) < TOL, name
                 assert _rel(getattr(mixed, name), getattr(ref, name)) < TOL, name
@@ -166,8 +192,8 @@ def test_the_lq_subproblem_gains_and_steps_match_the_reference(robot, twist_fram
             assert _rel(ocps[2].cost(X, U), ocps[0].cost(X, U)) < TOL
             assert _rel(ocps[1].defects(X, U), ocps[0].defects(X, U)) < TOL
             assert _rel(ocps[1].rollout(x_start, U), ocps[0].rollout(x_start, U)) < TOL
-            solutions = [RiccatiSolver(20, robot.nv, robot.nu, compiled=c).solve(lq)
-                         for c, lq in ((False, ref), (True, fast))]
+            solvers = both(lambda: RiccatiSolver(20, robot.nv, robot.nu))
+            solutions = [solver.solve(lq) for solver, lq in zip(solvers, (ref, fast))]
             for name in ("dX", "dU", "K", "k"):
                 assert _rel(getattr(solutions[1], name), getattr(solutions[0], name)) < TOL, name
 
@@ -184,8 +210,7 @@ def test_the_dense_riccati_kernel_solves_any_lq(robot):
     lq.B += rng.normal(size=lq.B.shape) * 0.1
     lq.S += rng.normal(size=lq.S.shape) * 1e-3
     lq.base_dims = None
-    ref = RiccatiSolver(10, robot.nv, robot.nu).solve(lq)
-    fast = RiccatiSolver(10, robot.nv, robot.nu, compiled=True).solve(lq)
+    ref, fast = (solver.solve(lq) for solver in both(lambda: RiccatiSolver(10, robot.nv, robot.nu)))
     for name in ("dX", "dU", "K", "k"):
         assert _rel(getattr(fast, name), getattr(ref, name)) < TOL, name
 
@@ -200,14 +225,14 @@ def test_an_indefinite_lq_is_regularised_the_same_way(robot):
                    R=np.tile(-1e-7 * np.eye(nu), (N, 1, 1)), r=np.zeros((N, nu)), S=np.zeros((N, nu, nx)),
                    dx0=rng.normal(size=nx))
     lq.B[:, :, 0] = 0.0  # the first input does nothing: Quu = R is indefinite in that direction
-    ref = RiccatiSolver(N, nx, nu).solve(lq)
-    fast = RiccatiSolver(N, nx, nu, compiled=True).solve(lq)
+    solvers = both(lambda: RiccatiSolver(N, nx, nu))
+    ref, fast = (solver.solve(lq) for solver in solvers)
     assert _rel(fast.K, ref.K) < 1e-8 and _rel(fast.dU, ref.dU) < 1e-8
     lq.B[:] = 0.0
     lq.R[:] = -1e4 * np.eye(nu)  # beyond the regularisation limit (1e3)
-    for compiled in (False, True):
+    for solver in solvers:
         with pytest.raises(NoSolutionError, match="not positive definite"):
-            RiccatiSolver(N, nx, nu, compiled=compiled).solve(lq)
+            solver.solve(lq)
 
 
 def test_the_warm_start_policy_and_plant_match_the_reference(robot):
@@ -222,19 +247,24 @@ def test_the_warm_start_policy_and_plant_match_the_reference(robot):
     plan = Plan(t0=1.0, dt=0.1, states=states, inputs=inputs, gains=gains)
     cfg = _config(robot)
     reference = build_reference(cfg.trajectories[0], robot, robot.initial_configuration())
+
+    def controller():
+        ocp = OptimalControlProblem(KinematicModel(robot), build_costs(cfg, robot, reference), N, 0.1)
+        mpc = ModelPredictiveController(ocp, make_solver("riccati", ocp))
+        mpc.plan = plan
+        return mpc
+
+    controllers = both(controller)
+    policies = both(lambda: AffinePolicy(KinematicModel(robot), plan, -np.ones(robot.nu),
+                                         np.ones(robot.nu)))
     for t in (0.95, 1.0, 1.234, 1.79, 2.5):
-        shifted = []
-        for compiled in (False, True):
-            model = KinematicModel(robot, compiled=compiled)
-            mpc = ModelPredictiveController(OptimalControlProblem(model, build_costs(cfg, robot, reference), N, 0.1), None)
-            mpc.plan = plan
-            shifted.append(mpc.shifted_guess(t))
+        shifted = [mpc.shifted_guess(t) for mpc in controllers]
         assert _rel(shifted[1][0], shifted[0][0]) < TOL and _rel(shifted[1][1], shifted[0][1]) < TOL
         x = random_configuration(robot, rng)
-        outputs = [AffinePolicy(KinematicModel(robot, compiled=c), plan, -np.ones(robot.nu),
-                                np.ones(robot.nu))(t, x) for c in (False, True)]
+        outputs = [policy(t, x) for policy in policies]
         assert _rel(outputs[1], outputs[0]) < TOL
-    plants = [KinematicPlant(KinematicModel(robot, compiled=c), 2000) for c in (False, True)]
+    plants = both(lambda: KinematicPlant(robot))
+    assert [p.model.implementation for p in plants] == ["reference", "compiled"]
     for plant in plants:
         plant.reset(states[0])
         plant.command(inputs[0])
@@ -247,20 +277,23 @@ def test_slq_iterations_match_the_reference(robot):
     cfg = _config(robot)
     x0 = robot.initial_configuration()
     reference = build_reference(cfg.trajectories[1], robot, x0)
-    plans = []
-    for compiled in (False, True):
-        ocp = OptimalControlProblem(KinematicModel(robot, compiled=compiled),
-                                    build_costs(cfg, robot, reference), 10, 0.1, 50.0)
+
+    def plan():
+        ocp = OptimalControlProblem(KinematicModel(robot), build_costs(cfg, robot, reference), 10,
+                                    0.1, 50.0)
         ocp.set_time(2.0)
         solver = SLQSolver(ocp, SolverSettings(max_iterations=5))
         U = np.full((10, robot.nu), 0.05)
-        plans.append(solver.solve(x0, np.repeat(x0[None], 11, 0), U))
-    ref, fast = plans
+        return solver.solve(x0, np.repeat(x0[None], 11, 0), U)
+
+    ref, fast = both(plan)
     assert ref.iterations == fast.iterations
     assert _rel(fast.inputs, ref.inputs) < 1e-9 and _rel(fast.gains, ref.gains) < 1e-9
 
 
 def test_a_closed_loop_reproduces_the_reference_to_a_nanometre(monkeypatch):
+    """The whole trial on each path; the reference one chosen by the environment variable the
+    batch tool documents (WBMPC_COMPILED=0)."""
     cfg = ExperimentConfig.model_validate({
         "name": "closed", "mpc": {"terminal_weight": 50.0}, "recording": {"poses": 30},
         "trajectories": [{"name": "stroke", "approach_time": 1.0, "settle_time": 0.3, "tail_time": 0.2,
@@ -269,6 +302,7 @@ def test_a_closed_loop_reproduces_the_reference_to_a_nanometre(monkeypatch):
     trials = {}
     for flag in ("0", "1"):
         monkeypatch.setenv("WBMPC_COMPILED", flag)
+        assert implementation() == ("reference" if flag == "0" else "compiled")
         trials[flag] = run_trial(cfg, cfg.trajectories[0], "riccati")
     ref, fast = trials["0"], trials["1"]
     assert ref.status == fast.status == "ok"
@@ -276,44 +310,44 @@ def test_a_closed_loop_reproduces_the_reference_to_a_nanometre(monkeypatch):
     assert np.abs(fast.position_errors - ref.position_errors).max() < 1e-9
 
 
-def test_the_registry_builds_compiled_solvers_from_a_compiled_model(robot):
+def test_every_solver_of_the_registry_takes_the_implementation_of_its_construction(robot):
     cfg = _config(robot)
     reference = build_reference(cfg.trajectories[0], robot, robot.initial_configuration())
-    ocp = OptimalControlProblem(KinematicModel(robot, compiled=True), build_costs(cfg, robot, reference), 5, 0.1)
-    for name in ("riccati", "slq", "piqp-native"):
-        solver = make_solver(name, ocp)
-        assert solver.riccati.compiled
+    for which in ("compiled", "reference"):
+        with use_implementation(which):
+            ocp = OptimalControlProblem(KinematicModel(robot), build_costs(cfg, robot, reference), 5, 0.1)
+            for name in ("riccati", "slq", "piqp-native"):
+                assert make_solver(name, ocp).riccati.implementation == which
+        assert ocp.implementation == ocp.model.implementation == which
+    with pytest.raises(ValueError, match="valid: compiled, reference"):
+        with use_implementation("fast"):
+            pass
+    with pytest.raises(ValueError, match="valid: ocp_evaluation"):
+        with use_implementation("reference", parts=["linearise"]):
+            pass
 
 
-class _ArmQuadratic(StateCost):
-    """A user's own state term (not one the fused program knows): w |q_arm|^2."""
-
-    name = "arm_quadratic"
-
-    def evaluate(self, Q, kin, times, grad=None, hess=None):
-        n = Q.shape[1] - 7
-        arm = Q[:len(times), 7:]
-        if grad is not None:
-            grad[:, -n:] += 2.0 * self.weight * arm
-            hess[:, -n:, -n:] += 2.0 * self.weight * np.eye(n)
-        return self.weight * np.einsum("ki,ki->k", arm, arm)
-
-
-@pytest.mark.parametrize("layout", ["built-in", "own term first", "own term last", "two trackings"])
-def test_the_fused_cost_evaluation_is_the_term_by_term_one_bit_for_bit(robot, layout):
-    """The compiled linearisation evaluates the built-in terms in one kernel call
-    (wbmpc.costs.fused): the same q, Q, r, R, values as adding the terms one by one, with the
-    terms it does not know kept in their place in the order of the sum."""
+@pytest.mark.parametrize("layout", ["built-in", "own term first", "own term last",
+                                    "own compiled term between", "two trackings"])
+def test_the_composed_cost_kernels_are_the_term_by_term_kernels_bit_for_bit(robot, layout):
+    """A cost sum's compiled evaluation (wbmpc.costs.composition: the terms' kernels composed
+    into one generated call) gives the same q, Q, r, R and values as calling each term's kernel
+    on its own and adding in the sum's order -- terms without a kernel after the composed ones,
+    a user's term with a kernel composed with the built-in ones -- and agrees with the
+    reference (each term's numpy evaluate) to rounding."""
     cfg = _config(robot)
     x0 = robot.initial_configuration()
     reference = build_reference(cfg.trajectories[0], robot, x0)
-    built = build_costs(cfg, robot, reference)
-    terms = {name: built[name] for name in built}
-    own = _ArmQuadratic(0.3)
+    built_costs = build_costs(cfg, robot, reference)
+    terms = {name: built_costs[name] for name in built_costs}
     if layout == "own term first":
-        terms = {"own": own, **terms}
+        terms = {"own": ArmQuadratic(0.3), **terms}
     elif layout == "own term last":
-        terms["own"] = own
+        terms["own"] = ArmQuadratic(0.3)
+    elif layout == "own compiled term between":
+        names = list(terms)
+        terms = {**{n: terms[n] for n in names[:2]}, "own": CompiledArmQuadratic(0.3),
+                 **{n: terms[n] for n in names[2:]}}
     elif layout == "two trackings":
         terms["second_tracking"] = EndEffectorTracking(2.0, build_reference(cfg.trajectories[1], robot, x0))
     costs = CostSum(terms)
@@ -322,42 +356,79 @@ def test_the_fused_cost_evaluation_is_the_term_by_term_one_bit_for_bit(robot, la
     X = np.array([random_configuration(robot, rng) for _ in range(N + 1)])
     U = rng.normal(size=(N, robot.nu)) * 0.3
     times = np.linspace(0.0, 2.0, N + 1) + rng.uniform(0, reference.t_end)
-    kin = NodeKinematics(robot, N + 1, compiled=True).compute(X, jacobians=True)
+    kin = NodeKinematics(robot, N + 1).compute(X, jacobians=True)
+    composed = costs.compose(N + 1, N)
+    fq, fQ, fr, fR = (np.full(shape, np.nan) for shape in ((N + 1, robot.nv),
+                                                           (N + 1, robot.nv, robot.nv),
+                                                           (N, robot.nu), (N, robot.nu, robot.nu)))
+    f_node, f_stage = np.full(N + 1, np.nan), np.full(N, np.nan)  # the kernels zero them
+    composed.evaluate(X, U, kin, times, fq, fQ, fr, fR, f_node, f_stage)
+    # term by term: each kernel on its own, in the composition's order
     q, Q = np.zeros((N + 1, robot.nv)), np.zeros((N + 1, robot.nv, robot.nv))
     r, R = np.zeros((N, robot.nu)), np.zeros((N, robot.nu, robot.nu))
-    node = costs.evaluate_state(X, kin, times, q, Q, compiled=True)
-    stage = costs.evaluate_input(U, r, R, compiled=True)
-    fused = costs.fused(robot.nq, robot.nv, N + 1)
-    fq, fQ, fr, fR = (np.full_like(a, np.nan) for a in (q, Q, r, R))  # the kernel zeroes them
-    f_node, f_stage = np.full(N + 1, np.nan), np.full(N, np.nan)
-    fused.evaluate(X, U, kin, times, fq, fQ, fr, fR, f_node, f_stage)
+    node, stage, values = np.zeros(N + 1), np.zeros(N), np.empty(N + 1)
+    for term in composed.state_terms:
+        data = term.kernel_data(N + 1)
+        term.update_kernel_data(data, times)
+        type(term).kernel(N + 1, X, kin.ee_position, kin.ee_rotation, kin.ee_jacobian_local,
+                          kin.ee_position_jacobian, kin.base_position, kin.base_rotation, data,
+                          True, q, Q, values)
+        node += values
+    for term in composed.other_state_terms:
+        node += term.evaluate(X, kin, times, q, Q)
+    for term in composed.input_terms:
+        type(term).kernel(U, term.kernel_data(N), True, r, R, values[:N])
+        stage += values[:N]
     for a, b in ((q, fq), (Q, fQ), (r, fr), (R, fR), (node, f_node), (stage, f_stage)):
         assert np.array_equal(a, b)
+    # against the reference: every term's own numpy evaluate
+    ref_q, ref_Q = np.zeros_like(q), np.zeros_like(Q)
+    ref_node = costs.evaluate_state(X, kin, times, ref_q, ref_Q)
+    for a, b in ((ref_q, fq), (ref_Q, fQ), (ref_node, f_node)):
+        assert _rel(b, a) < TOL
     # the values alone (the line searches' cost), from kinematics without Jacobians
-    kin = NodeKinematics(robot, N + 1, compiled=True).compute(X, jacobians=False)
-    fused.values(X, U, kin, times, f_node, f_stage)
-    assert np.array_equal(f_node, costs.evaluate_state(X, kin, times, compiled=True))
-    assert np.array_equal(f_stage, costs.evaluate_input(U, compiled=True))
-    expected_fused = {"built-in": 5, "own term first": 2, "own term last": 5, "two trackings": 5}
-    assert len(fused.program) == expected_fused[layout]
-    assert len(fused.state_terms) + len(fused.other_state_terms) == len(costs.state_terms)
+    kin = NodeKinematics(robot, N + 1).compute(X, jacobians=False)
+    composed.values(X, U, kin, times, f_node, f_stage)
+    assert np.array_equal(f_node, node) and np.array_equal(f_stage, stage)
+    expected = {"built-in": 3, "own term first": 3, "own term last": 3,
+                "own compiled term between": 4, "two trackings": 4}
+    assert len(composed.state_terms) == expected[layout]
+    assert len(composed.state_terms) + len(composed.other_state_terms) == len(costs.state_terms)
+
+
+def test_a_weight_set_after_composition_is_used_at_the_next_evaluation(robot):
+    cfg = _config(robot)
+    reference = build_reference(cfg.trajectories[0], robot, robot.initial_configuration())
+    costs = build_costs(cfg, robot, reference)
+    rng = np.random.default_rng(2)
+    X = np.array([random_configuration(robot, rng) for _ in range(6)])
+    U = rng.normal(size=(5, robot.nu))
+    kin = NodeKinematics(robot, 6).compute(X, jacobians=False)
+    times = np.linspace(0, 0.5, 6)
+    composed = costs.compose(6, 5)
+    node, stage = np.empty(6), np.empty(5)
+    composed.values(X, U, kin, times, node, stage)
+    before = node.copy()
+    costs["end_effector"].weight *= 2.0
+    composed.values(X, U, kin, times, node, stage)
+    assert _rel(node, costs.evaluate_state(X, kin, times)) < TOL
+    assert not np.allclose(node, before)
 
 
 def test_the_one_call_linearisation_is_the_call_by_call_one_bit_for_bit(robot):
-    """A cost sum the fused program covers is linearised by one kernel call; with a term it does
-    not cover (here one of weight 0, which adds exact zeros) the OCP calls the kernels one by
-    one. Both give the same LQ subproblem to the last bit."""
+    """A cost sum whose terms all have kernels is linearised by one generated kernel call; with
+    a term without one (here of weight 0, which adds exact zeros) the OCP calls the kernels one
+    by one. Both give the same LQ subproblem to the last bit."""
     cfg = _config(robot)
     x0 = robot.initial_configuration()
     reference = build_reference(cfg.trajectories[0], robot, x0)
-    rng = np.random.default_rng(5)
     lqs = []
     for extra in (False, True):
         costs = build_costs(cfg, robot, reference)
         if extra:
-            costs.add("own", _ArmQuadratic(0.0))
-        ocp = OptimalControlProblem(KinematicModel(robot, compiled=True), costs, 20, 0.1, 50.0)
-        assert bool(costs.fused(robot.nq, robot.nv, 21).other_state_terms) == extra
+            costs.add("own", ArmQuadratic(0.0))
+        ocp = OptimalControlProblem(KinematicModel(robot), costs, 20, 0.1, 50.0)
+        assert bool(costs.compose(21, 20).other_state_terms) == extra
         ocp.set_time(1.3)
         rng = np.random.default_rng(5)
         X = np.array([random_configuration(robot, rng) for _ in range(21)])

@@ -35,7 +35,7 @@ def test_jacobians_match_finite_differences(mabi, twist_frame, seed):
     u = rng.normal(size=mabi.nu)
     x_next, A, B = model.linearize(q, u, 0.1)
     A_fd, B_fd = _fd_jacobians(model, q, u, 0.1)
-    np.testing.assert_array_equal(x_next, model.step(q, u, 0.1))
+    np.testing.assert_allclose(x_next, model.step(q, u, 0.1), rtol=0, atol=1e-14)
     assert_close_relative(A, A_fd, 1e-6, "A")
     assert_close_relative(B, B_fd, 1e-6, "B")
 

@@ -20,8 +20,11 @@ from wbmpc.evaluation.trial import run_trial
 from wbmpc.model.robot import load_robot
 from wbmpc.model.distance_field import DistanceField
 from wbmpc.model.node_kinematics import KinematicChain
-from wbmpc.model.scene import (Obstacle, RunningDistance, Scene, SceneDistances, _point_to_shape,
-                               chain_placements, convex_decomposition, normal_velocity_rows)
+from wbmpc.jit import use_implementation
+from wbmpc.model.covering import (compiled_chain_placements, covering_spheres, normal_velocity_rows,
+                                  reference_chain_placements)
+from wbmpc.model.distances import RunningDistance, SceneDistances
+from wbmpc.model.obstacles import Obstacle, Scene, convex_decomposition, point_to_shape
 from wbmpc.model.scene_kernels import normal_velocity_rows_kernel
 
 from helpers import arch_obj, box_stl
@@ -51,7 +54,7 @@ def test_the_broad_phase_point_distance_matches_coal(kind, size):
     obstacle = Obstacle("o", kind, size, pin.SE3(pin.rpy.rpyToMatrix(*rng.uniform(-1, 1, 3)),
                                                  rng.uniform(-1, 1, 3)))
     points = rng.uniform(-2, 2, (300, 3))
-    closed_form = _point_to_shape(obstacle, obstacle.placement.rotation,
+    closed_form = point_to_shape(obstacle, obstacle.placement.rotation,
                                   obstacle.placement.translation, points)
     request, checked = coal.DistanceRequest(), 0
     for p, d in zip(points, closed_form):
@@ -132,8 +135,11 @@ def test_the_horizon_pass_equals_the_per_node_reference(robot_name):
 
 def _compiled_and_reference(robot, scene, cutoff):
     """The same distance queries compiled (numba kernels) and as the numpy reference."""
-    return (SceneDistances(robot, scene, cutoff=cutoff),
-            SceneDistances(robot, scene, cutoff=cutoff, compiled=False))
+    compiled = SceneDistances(robot, scene, cutoff=cutoff)
+    with use_implementation("reference"):
+        reference = SceneDistances(robot, scene, cutoff=cutoff)
+    assert compiled.compiled and not reference.compiled
+    return compiled, reference
 
 
 @pytest.mark.parametrize("robot_name", ["mabi_mobile", "ur5_diffdrive", "panda_diffdrive"])
@@ -161,7 +167,7 @@ def test_the_compiled_broad_phase_rows_and_cost_equal_the_numpy_reference(robot_
     pairs = closest = 0
     for _ in range(5):
         Q = np.array([pin.integrate(robot.model, q0, rng.normal(0, 0.3, robot.nv)) for _ in range(21)])
-        oR, op = chain_placements(compiled._chain, Q)
+        oR, op = compiled_chain_placements(compiled._chain, Q)
         fast, slow = compiled._horizon_bounds(oR, op), reference._horizon_bounds(oR, op)
         near = slow < cutoff
         np.testing.assert_allclose(fast[near], slow[near], atol=1e-12)
@@ -217,7 +223,6 @@ def test_the_compiled_broad_phase_rows_and_cost_equal_the_numpy_reference(robot_
 def test_the_covering_spheres_contain_their_shape(shape):
     """Every point of the shape (sampled inside it: coal's signed distance from a 1e-9 m sphere
     is negative) lies in one of its covering spheres: the broad phase's bound is a bound."""
-    from wbmpc.model.scene import covering_spheres
 
     centres, radii = covering_spheres(shape)
     shape.computeLocalAABB()
@@ -241,7 +246,7 @@ def test_chain_placements_compiled_and_numpy_equal_pinocchio(robot_name):
     q0 = robot.initial_configuration()
     Q = np.array([pin.integrate(robot.model, q0, rng.normal(0, 1.0, robot.nv)) for _ in range(7)])
     chain = KinematicChain.from_robot(robot)
-    compiled, reference = chain_placements(chain, Q), chain_placements(chain, Q, compiled=False)
+    compiled, reference = compiled_chain_placements(chain, Q), reference_chain_placements(chain, Q)
     data = robot.model.createData()
     for k, q in enumerate(Q):
         pin.forwardKinematics(robot.model, data, q)

@@ -1,7 +1,6 @@
 """Every bundled robot in every plant: one URDF for the engines, mesh collision geometry as
 convex hulls, package:// meshes through package_dirs, a 7-DOF arm."""
 
-import os
 import shutil
 import subprocess
 import sys
@@ -18,9 +17,9 @@ from wbmpc.evaluation.config import ExperimentConfig
 from wbmpc.evaluation.trial import run_trial
 from wbmpc.model.robot import load_robot, robot_description_files
 from wbmpc.resources import bundled_robot_names, robots_dir
-from wbmpc.sim.collision_checker import CollisionChecker
+from wbmpc.model.distances import SelfDistances
 from wbmpc.sim.physical_robot import castor_joints
-from wbmpc.sim.pybullet_plant import PyBulletPlant, check_castor_damping
+from wbmpc.sim.pybullet_plant import check_castor_damping
 
 from helpers import box_stl as _box_stl, random_configuration
 
@@ -76,7 +75,7 @@ def test_mesh_collision_geometry_is_checked_as_convex_hulls(name):
     hull pair is never farther apart than the meshes, and on these convex-ish links within a
     few centimetres of them."""
     robot = load_robot(name)
-    checker = CollisionChecker(robot)
+    checker = SelfDistances(robot)
     objects = checker.geom.geometryObjects
     hulls = [o.name for o in objects if isinstance(o.geometry, coal.ConvexBase)]
     assert len(hulls) >= robot.n_arm
@@ -111,7 +110,7 @@ def test_mesh_collision_geometry_is_checked_as_convex_hulls(name):
 def test_an_attached_arms_own_base_link_is_adjacent_to_its_first_link():
     """The UR5's base_link (renamed arm/base_link) rides on the mobile base but is what the
     shoulder turns against: that pair is skipped like any adjacent pair, the rest is checked."""
-    checker = CollisionChecker(load_robot("ur5_diffdrive"))
+    checker = SelfDistances(load_robot("ur5_diffdrive"))
     assert ("arm/base_link_0", "shoulder_link_0") not in checker.pairs
     assert ("arm/base_link_0", "upper_arm_link_0") in checker.pairs
     # the mobile base's box and the shoulder are checked, but no joint changes their distance
@@ -156,7 +155,7 @@ def test_package_meshes_resolve_through_package_dirs(package_robot):
     assert robot.description_urdf != robot.urdf_path  # rewritten: PyBullet and MuJoCo need paths
     assert f'filename="{mesh}"' in robot.description_urdf.read_text()
     assert mesh in robot_description_files(package_robot)  # part of the robot's hash
-    checker = CollisionChecker(robot)
+    checker = SelfDistances(robot)
     forearm = [o for o in checker.geom.geometryObjects if o.name == "FOREARM_0"][0]
     assert isinstance(forearm.geometry, coal.ConvexBase)
     assert forearm.geometry.num_points == 8

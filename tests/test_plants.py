@@ -2,7 +2,6 @@
 serves them all (including a plant written here, which needs no loop of its own)."""
 
 import numpy as np
-import pinocchio as pin
 import pytest
 
 from wbmpc.evaluation import ExperimentConfig
@@ -172,9 +171,9 @@ def test_a_new_plant_runs_in_the_same_loop(mabi, tau):
     assert isinstance(plant, Plant)
     x0 = plant.reset(mabi.initial_configuration())
     reference = build_reference(CONFIG.trajectories[0], mabi, x0)
-    result = run_closed_loop(build_controller(CONFIG, mabi, reference, "riccati"), plant, reference,
-                             build_recorder(CONFIG, reference, mabi), build_monitor(CONFIG, mabi),
-                             CONFIG.mpc.rate_hz, CONFIG.mpc.policy_rate_hz)
+    result = run_closed_loop(build_controller(CONFIG, mabi, reference, "riccati"), plant,
+                             reference.t_end, recorder=build_recorder(CONFIG, reference, mabi),
+                             monitor=build_monitor(CONFIG, mabi))
     assert result.status == "ok" and result.recorder.complete
     laggy = _mean_error(mabi, reference, result.recorder)
     exact = run_trial(CONFIG, CONFIG.trajectories[0], "riccati", robot=mabi, sim="kinematic")
@@ -189,6 +188,8 @@ def test_rates_that_do_not_fit_the_physics_step_are_refused(mabi):
     x0 = plant.reset(mabi.initial_configuration())
     reference = build_reference(CONFIG.trajectories[0], mabi, x0)
     controller = build_controller(CONFIG, mabi, reference, "riccati")
+    controller.policy_rate_hz = 400.0
     with pytest.raises(ValueError, match="multiples of the kinematic plant's physics step"):
-        run_closed_loop(controller, plant, reference, build_recorder(CONFIG, reference, mabi),
-                        build_monitor(CONFIG, mabi), 100.0, 400.0)
+        run_closed_loop(controller, plant, reference.t_end,
+                        recorder=build_recorder(CONFIG, reference, mabi),
+                        monitor=build_monitor(CONFIG, mabi))

@@ -9,7 +9,7 @@ from click.testing import CliRunner
 from scipy.spatial import cKDTree
 
 from wbmpc.cli import main
-from wbmpc.sim.collision_checker import CollisionChecker
+from wbmpc.model.distances import SelfDistances
 from wbmpc.evaluation.config import ExperimentConfig
 from wbmpc.sim.estimator import PROFILES, NoiseProfile, StateEstimator
 from wbmpc.sim.pybullet_plant import PyBulletPlant
@@ -27,7 +27,7 @@ def plant(mabi):
 
 @pytest.fixture(scope="module")
 def checker(mabi):
-    return CollisionChecker(mabi)
+    return SelfDistances(mabi)
 
 
 def _configurations(mabi, n=8, seed=0):

@@ -12,43 +12,36 @@ from wbmpc.evaluation.builders import build_robot
 from wbmpc.evaluation.config import ExperimentConfig
 from wbmpc.evaluation.trial import run_trial
 from wbmpc.model.robot import load_robot
-from wbmpc.model.self_distances import SelfDistances, segment_distances
+from wbmpc.jit import use_implementation
+from wbmpc.model.distances import SelfDistances
 from wbmpc.resources import configs_dir
-from wbmpc.sim.collision_checker import CollisionChecker
 
 ROBOTS = ["mabi_mobile", "ur5_diffdrive", "panda_diffdrive"]
 
 
-def test_segment_distances_match_a_sampled_oracle():
-    rng = np.random.default_rng(0)
-    P = rng.normal(size=(120, 4, 3))
-    P[:20, 1] = P[:20, 0]  # first segment a point
-    P[20:40, 3] = P[20:40, 2]  # second segment a point
-    P[40:50, 1], P[40:50, 3] = P[40:50, 0], P[40:50, 2]  # two points
-    P[50:60, 3] = P[50:60, 2] + 0.5 * (P[50:60, 1] - P[50:60, 0])  # parallel segments
-    distances = segment_distances(P[:, 0], P[:, 1], P[:, 2], P[:, 3])
-    u = np.linspace(0, 1, 400)
-    for (p1, q1, p2, q2), d in zip(P, distances):
-        a, b = p1 + np.outer(u, q1 - p1), p2 + np.outer(u, q2 - p2)
-        sampled = np.linalg.norm(a[:, None] - b[None], axis=2).min()
-        assert sampled - 1e-4 <= d <= sampled + 1e-12
-
-
 @pytest.mark.parametrize("robot_name", ROBOTS)
-def test_self_distances_match_the_validation_and_their_gradients_finite_differences(robot_name):
-    """The pairs are the validation's moving pairs at the same distances; each gradient equals
-    central differences along every tangent direction (1e-6 step): the base's six and every
-    arm joint's column, both objects moving."""
+def test_self_distances_on_both_paths_and_their_gradients_finite_differences(robot_name):
+    """The compiled and the reference broad phase find the same pairs at the same distances;
+    the horizon's distances are the checks' (one implementation); each gradient equals central
+    differences along every tangent direction (1e-6 step): the base's six and every arm
+    joint's column, both objects moving."""
     robot = load_robot(robot_name)
-    distances, checker = SelfDistances(robot), CollisionChecker(robot)
+    distances = SelfDistances(robot)
+    with use_implementation("reference"):
+        checker = SelfDistances(robot)
+    assert distances.compiled and not checker.compiled
     assert distances.pairs == checker.pairs
     rng = np.random.default_rng(3)
     q0 = robot.initial_configuration()
     errors, eps = [], 1e-6
     for _ in range(4):
         q = pin.integrate(robot.model, q0, rng.normal(0, 0.5, robot.nv))
-        np.testing.assert_allclose(distances.distances(q), checker.distances(q), atol=5e-6)
+        np.testing.assert_array_equal(distances.distances(q), checker.distances(q))
         node, values, gradients, pair = distances.horizon(q[None])
+        reference = checker.horizon(q[None])
+        np.testing.assert_array_equal(pair, reference[3])
+        np.testing.assert_array_equal(values, distances.distances(q)[pair])
+        assert np.abs(gradients - reference[2]).max() < 1e-12
         # the 20 closest pairs that are not touching (there, EPA's tolerance rules)
         chosen = [i for i in np.argsort(values) if values[i] > 0.005][:20]
         steps = np.vstack([np.eye(robot.nv), -np.eye(robot.nv)]) * eps

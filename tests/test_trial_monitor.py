@@ -5,8 +5,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from wbmpc.jit import use_implementation
 from wbmpc.model.robot import load_robot
-from wbmpc.sim.collision_checker import CollisionChecker, RunningClearances
+from wbmpc.model.distances import RunningClearances, SelfDistances
 from wbmpc.sim.trial_monitor import TrialMonitor
 
 from helpers import random_configuration
@@ -17,7 +18,9 @@ ROBOTS = ["mabi_mobile", "ur5_diffdrive", "panda_diffdrive"]
 @pytest.fixture(scope="module", params=ROBOTS)
 def robot_and_checkers(request):
     robot = load_robot(request.param)
-    return robot, CollisionChecker(robot), CollisionChecker(robot, compiled=False)
+    with use_implementation("reference"):
+        reference = SelfDistances(robot)
+    return robot, SelfDistances(robot), reference
 
 
 def test_the_pair_bounds_kernel_matches_numpy_and_bounds_coals_distances(robot_and_checkers):
@@ -76,7 +79,7 @@ def test_the_pruned_check_keeps_every_figure_of_the_full_check(robot_and_checker
     bounds let most checks skip coal."""
     robot, checker, reference = robot_and_checkers
     queries = []
-    for candidate in (CollisionChecker(robot), reference):  # compiled (motion bounds) and numpy
+    for candidate in (SelfDistances(robot), reference):  # compiled (motion bounds) and numpy
         pruned = TrialMonitor(robot, candidate)
         full = TrialMonitor(robot, _FullQueryChecker(checker))
         queried = []
@@ -110,7 +113,7 @@ def test_the_motion_bounds_stay_below_every_distance(robot_and_checkers, step):
     last coal distance less how far its objects can have moved since) is at most its distance,
     and at most 0 in contact; and the motion bound is often the tighter one."""
     robot, _, _ = robot_and_checkers
-    checker = CollisionChecker(robot)  # its own motion state
+    checker = SelfDistances(robot)  # its own motion state
     minima = [np.inf, np.inf]
     tighter = 0
     for q in _walk(robot, np.random.default_rng(int(step * 1000)), 150, step):
@@ -127,12 +130,12 @@ def test_the_motion_bounds_stay_below_every_distance(robot_and_checkers, step):
 
 @pytest.mark.parametrize("step", [0.01, 0.2])
 def test_a_scan_gives_the_answers_of_checking_each_configuration_in_turn(robot_and_checkers, step):
-    """CollisionChecker.scan (one kernel call per check that needs coal) against
+    """SelfDistances.scan (one kernel call per check that needs coal) against
     clearances_within at each configuration: the same minima, pairs and contacts, and the same
     motion state after."""
     robot, _, _ = robot_and_checkers
     Q = np.array(list(_walk(robot, np.random.default_rng(int(step * 100)), 300, step)))
-    scanned, stepped = CollisionChecker(robot), CollisionChecker(robot)
+    scanned, stepped = SelfDistances(robot), SelfDistances(robot)
     batch, one_by_one = RunningClearances(), RunningClearances()
     scanned.scan(Q[:170], batch)
     scanned.scan(Q[170:], batch)  # resumes where the last scan ended
@@ -149,8 +152,8 @@ def test_the_monitor_checks_in_batches_as_it_would_one_by_one():
     figures as one batch at the end."""
     robot = load_robot("mabi_mobile")
     Q = list(_walk(robot, np.random.default_rng(8), 60, 0.05))
-    whole = TrialMonitor(robot, CollisionChecker(robot))
-    small = TrialMonitor(robot, CollisionChecker(robot))
+    whole = TrialMonitor(robot, SelfDistances(robot))
+    small = TrialMonitor(robot, SelfDistances(robot))
     small.BATCH = 7
     for k, q in enumerate(Q):
         whole.check(q)

@@ -21,17 +21,18 @@ import click
 
 from .errors import ConfigError, OutputBusyError, OutputError, WbmpcError
 from .evaluation.baseline import diff_tables, read_table, tolerances_beside
-from .evaluation.ci_outputs import junit_xml, markdown_summary, timing_json
+from .evaluation.bench import bench_table, run_benchmarks
+from .evaluation.ci_outputs import write_ci_outputs
 from .evaluation.config import RegressionConfig
-from .evaluation.bench import run_benchmarks
 from .evaluation.config_checks import validate_config_file
+from .evaluation.evaluate import SIGNAL_EXIT_CODES
 from .evaluation.evaluate import compare as run_compare
 from .evaluation.evaluate import evaluate as run_evaluation
-from .evaluation.evaluate import (EvaluationResult, failed_rows, on_sigterm, run_notes,
-                                  table_from_records)
+from .evaluation.evaluate import (EvaluationResult, on_sigterm, outcome, run_notes,
+                                  table_from_records, write_compare_outputs)
 from .evaluation.executors import DaskExecutor, LocalExecutor
 from .evaluation.provenance import display_path, machine_description, provenance
-from .evaluation.record_store import OutputFolderLock, write_csv_atomic, write_text_atomic
+from .evaluation.record_store import OutputFolderLock, write_text_atomic
 from .evaluation.report import rebuild_report, write_outputs
 from .evaluation.trial_tasks import make_tasks
 from .evaluation.yaml_loader import load_config_file
@@ -40,7 +41,6 @@ from .sim import PLANT_NAMES
 from .solvers import check_solver, registered_solvers, solver_entry
 
 EXIT_OK, EXIT_GATE, EXIT_INPUT, EXIT_TRIALS, EXIT_OUTPUT = 0, 1, 2, 3, 4
-EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
 
 
 def _fail_input(messages: list[str] | str) -> None:
@@ -232,22 +232,6 @@ def _read_baseline(baseline: Path | None):
         _fail_input([f"--baseline: {loc}: {msg}" for loc, msg in err.issues])
 
 
-def _ci_outputs(result, configs, prov, baseline, junit_file, summary_file, timing_file):
-    """The baseline diff (or None) and the CI files asked for."""
-    diff = None
-    if baseline is not None:
-        base_table, folder = baseline
-        diff = diff_tables(base_table, result.table, {c.name: c.gates.regression for c in configs})
-    if junit_file is not None:
-        write_text_atomic(junit_xml(result.records, result.table, configs, diff), junit_file)
-    if summary_file is not None:
-        write_text_atomic(markdown_summary(result.table, configs, result.gate_failures, diff, prov,
-                                           str(baseline[1]) if baseline else ""), summary_file)
-    if timing_file is not None:
-        write_text_atomic(timing_json(result.records), timing_file)
-    return diff
-
-
 @main.command()
 @click.argument("configs", nargs=-1, type=click.Path(path_type=Path))
 @click.option("--solver", "solvers", multiple=True,
@@ -285,36 +269,20 @@ def evaluate(configs, solvers, sim, out_dir, workers, resume, executor, schedule
             progress.close()
         write_outputs(out_dir, result.records, config_list, plots=plots and not result.interrupted,
                       prov=prov, run_notes=run_notes(result), workers=workers)
-        diff = _ci_outputs(result, config_list, prov, base, junit_file, summary_file, timing_file)
+        diff = write_ci_outputs(result, config_list, prov, base, junit_file, summary_file,
+                                timing_file)
     _finish(result, config_list, out_dir, diff)
 
 
 def _finish(result, configs, out_dir, diff=None):
     """Print the table and what went wrong, and exit with the code that says it."""
-    table = result.table
-    _print_table(table)
+    _print_table(result.table)
     click.echo(f"wrote {out_dir / 'table1.csv'}, {out_dir / 'report.md'}, {out_dir / 'trials.jsonl'}")
-    for note in run_notes(result):
-        click.echo(note, err=True)
-    if diff is not None:
-        for line in diff.summary_lines():
-            click.echo(line, err=True)
-    if result.interrupted:
-        sys.exit(EXIT_SIGNAL.get(result.interrupted, 130))
-    bad = failed_rows(table, configs)
-    if len(bad):
-        # why, in the error's first line (the whole traceback is in trials.jsonl)
-        reasons = {(r.get("config"), r.get("trajectory"), r.get("solver"), r.get("seed")):
-                   str(r["error"]).strip().splitlines()[0] for r in result.records if r.get("error")}
-        for _, row in bad.iterrows():
-            reason = reasons.get((row["config"], row["trajectory"], row["solver"], row["seed"]))
-            click.echo(f"trial {row['status']}: {row['config']}/{row['trajectory']}/{row['solver']}"
-                       f"/seed {row['seed']}" + (f": {reason}" if reason else ""), err=True)
-        sys.exit(EXIT_TRIALS)
-    if result.gate_failures or (diff is not None and diff.failed):
-        for message in result.gate_failures:
-            click.echo(f"gate failed: {message}", err=True)
-        sys.exit(EXIT_GATE)
+    ended = outcome(result, configs, diff)
+    for line in ended.lines:
+        click.echo(line, err=True)
+    if ended.exit_code:
+        sys.exit(ended.exit_code)
 
 
 def _print_table(table) -> None:
@@ -441,31 +409,8 @@ def bench(config, solver_arg, steps_list, updates, sim, fmt, out_file):
     if fmt == "json":
         click.echo(json.dumps(results, indent=2))
         return
-    click.echo(f"machine: {machine_description()}")
-    click.echo(f"{updates} updates per N, horizon {cfg.mpc.horizon} s, {sim} plant; times in ms")
-    with_obstacles = any("obstacle_ms" in r for r in results)
-    with_qp = any("active_share" in r for r in results)
-    click.echo(f"{'solver':>15} {'N':>4} {'update':>8} {'p95':>8} {'linearize':>10} {'solve':>8} "
-               f"{'qp':>8} {'floor':>8} {'/floor':>7}"
-               + (f" {'gains':>7} {'refresh':>7} {'active':>6} {'iters':>5}" if with_qp else "")
-               + (f" {'bare':>7} {'/floor':>6} obstacles" if with_obstacles else ""))
-    for r in results:
-        # "bare": the update without the obstacle term, and its ratio to the floor
-        obstacles = (f" {r['update_ms_median_without_obstacles']:>7.3f} "
-                     f"{r['update_over_floor_without_obstacles']:>6.2f} "
-                     f"{r['obstacle_ms']:>+9.3f} ({r['obstacles']} obstacles)"
-                     if "obstacle_ms" in r else "")
-        qp = (f" {r['gains_ms_median']:>7.3f} {r['transcription_ms_median']:>7.3f} "
-              f"{r['active_share']:>6.0%} {r['qp_iterations_median']:>5.0f}"
-              if "active_share" in r else (" " * 29 if with_qp else ""))
-        click.echo(f"{r['solver']:>15} {r['N']:>4} {r['update_ms_median']:>8.3f} {r['update_ms_p95']:>8.3f} "
-                   f"{r['linearize_ms_median']:>10.3f} {r['solve_ms_median']:>8.3f} {r['qp_ms_median']:>8.3f} "
-                   f"{r.get('floor_ms', float('nan')):>8.3f} {r.get('update_over_floor', float('nan')):>7.2f}"
-                   f"{qp}{obstacles}")
-    compile_s = {r["solver"]: r.get("compile_s") for r in results if r.get("compile_s") is not None}
-    if compile_s:
-        click.echo("kernels compiled or loaded from cache before timing: "
-                   + ", ".join(f"{k} {v:.1f} s" for k, v in compile_s.items()))
+    for line in bench_table(results, machine_description(), updates, cfg.mpc.horizon, sim):
+        click.echo(line)
 
 
 @main.command()
@@ -529,16 +474,8 @@ def compare(configs, solver_list, sim, out_dir, workers, resume, executor, sched
                                           resume=resume, progress=progress)
         finally:
             progress.close()
-        write_csv_atomic(summary, out_dir / "solvers.csv")
-        write_outputs(out_dir, result.records, [c for _, c in pairs],
-                      plots=plots and not result.interrupted, prov=prov, run_notes=run_notes(result),
-                      workers=workers)
-        if plots and not result.interrupted:
-            from .evaluation.evaluate import performance_profile
-            from .evaluation.plots import plot_performance_profile
-            ran = [n for n in names if n in set(summary.loc[summary["usable"].astype(bool), "solver"])]
-            tau, profile = performance_profile(result.records, ran)
-            plot_performance_profile(tau, profile, out_dir / "plots")
+        write_compare_outputs(out_dir, summary, result, [c for _, c in pairs], names, prov,
+                              plots=plots, workers=workers)
     click.echo(summary.drop(columns=["reason"]).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     for _, row in summary[~summary["usable"].astype(bool)].iterrows():
         click.echo(f"{row['solver']}: {row['reason']}", err=True)
@@ -546,7 +483,7 @@ def compare(configs, solver_list, sim, out_dir, workers, resume, executor, sched
     for note in run_notes(result):
         click.echo(note, err=True)
     if result.interrupted:
-        sys.exit(EXIT_SIGNAL.get(result.interrupted, 130))
+        sys.exit(SIGNAL_EXIT_CODES.get(result.interrupted, 130))
     if (~summary["usable"].astype(bool)).any() or (summary["failed_trials"] > 0).any():
         sys.exit(EXIT_TRIALS)
 

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 import pinocchio as pin
 
-from ..jit import kernel
-from ..model.kinematic_model import KinematicModel, tangent_velocity_kernel
+from ..jit import choose, kernel
+from ..model.kinematic_model import KinematicModel, tangent_velocity, tangent_velocity_kernel
 from ..model.lie_kernels import config_difference, config_integrate
 from .plan import Plan
 
@@ -31,6 +33,15 @@ def _policy_kernel(x_k, u_k, K_k, tau, world, x, clip, lower, upper, out):
             acc = min(max(acc, lower[i]), upper[i])
         out[i] = acc
 
+
+def _reference_policy(model: pin.Model, x_k, u_k, K_k, tau, world, x, clip, lower, upper, out):
+    """The reference implementation of :func:`_policy_kernel` (pinocchio)."""
+    x_star = pin.integrate(model, x_k, tau * tangent_velocity(x_k, u_k, world))
+    out[:] = u_k + K_k @ pin.difference(model, x_star, x)
+    if clip:
+        np.clip(out, lower, upper, out=out)
+
+
 __all__ = ["AffinePolicy"]
 
 
@@ -49,8 +60,10 @@ class AffinePolicy:
         self.plan = plan
         self.input_lower = input_lower
         self.input_upper = input_upper
+        self._evaluate = choose(_policy_kernel, partial(_reference_policy, model.robot.model))
 
     def planned_state(self, t: float) -> tuple[int, np.ndarray]:
+        """``(k, x*(t))``: the stage holding t [s] and the planned state within it."""
         plan = self.plan
         k = plan.stage_index(t)
         tau = min(max(t - (plan.t0 + k * plan.dt), 0.0), plan.dt)
@@ -59,18 +72,12 @@ class AffinePolicy:
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """Input [m/s, rad/s, rad/s...] at time t [s] for the (estimated) state x."""
-        if self.model.compiled:
-            plan = self.plan
-            k = plan.stage_index(t)
-            tau = min(max(t - (plan.t0 + k * plan.dt), 0.0), plan.dt)
-            u = np.empty(plan.inputs.shape[1])
-            clip = self.input_lower is not None
-            _policy_kernel(plan.states[k], plan.inputs[k], plan.gains[k], tau, self.model.world,
-                           np.asarray(x, float), clip, self.input_lower if clip else u,
-                           self.input_upper if clip else u, u)
-            return u
-        k, x_star = self.planned_state(t)
-        u = self.plan.inputs[k] + self.plan.gains[k] @ pin.difference(self.model.model, x_star, x)
-        if self.input_lower is not None:
-            np.clip(u, self.input_lower, self.input_upper, out=u)
+        plan = self.plan
+        k = plan.stage_index(t)
+        tau = min(max(t - (plan.t0 + k * plan.dt), 0.0), plan.dt)
+        u = np.empty(plan.inputs.shape[1])
+        clip = self.input_lower is not None
+        self._evaluate(plan.states[k], plan.inputs[k], plan.gains[k], tau, self.model.world,
+                       np.asarray(x, float), clip, self.input_lower if clip else u,
+                       self.input_upper if clip else u, u)
         return u

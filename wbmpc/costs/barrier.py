@@ -10,11 +10,6 @@ from ..jit import helper
 
 __all__ = ["RelaxedBarrier", "barrier_kernel"]
 
-#: An empty gradient / Hessian for kernels called without derivatives.
-NO_ARRAY_1 = np.zeros((0, 0))
-NO_ARRAY_2 = np.zeros((0, 0, 0))
-
-
 @helper
 def barrier_kernel(h, delta, log_delta):
     """``(B(h), B'(h), B''(h))`` of the relaxed barrier at a scalar h (see :class:`RelaxedBarrier`)."""
@@ -38,18 +33,22 @@ class RelaxedBarrier:
 
     Attributes:
         delta: Relaxation threshold (> 0), in the units of ``h``.
+        log_delta: ``ln(delta)``, the kernels' constant.
     """
 
     def __init__(self, delta: float):
-        if not delta > 0:
-            raise ValueError(f"barrier delta must be positive, got {delta}")
+        if not (delta > 0 and math.isfinite(delta)):
+            raise ValueError(f"barrier delta must be positive and finite, got {delta}")
         self.delta = float(delta)
-        self._log_delta = math.log(self.delta)
+        self.log_delta = math.log(self.delta)
+
+    def __repr__(self) -> str:
+        return f"RelaxedBarrier(delta={self.delta:g})"
 
     def value(self, h: np.ndarray) -> np.ndarray:
         d = self.delta
         safe = np.maximum(h, d)
-        return np.where(h > d, -np.log(safe), -self._log_delta + 0.5 * ((h - 2 * d) / d) ** 2 - 0.5)
+        return np.where(h > d, -np.log(safe), -self.log_delta + 0.5 * ((h - 2 * d) / d) ** 2 - 0.5)
 
     def first_derivative(self, h: np.ndarray) -> np.ndarray:
         d = self.delta

@@ -6,15 +6,15 @@ import math
 
 import numpy as np
 
-from ..jit import kernel
-from .barrier import NO_ARRAY_1, NO_ARRAY_2, RelaxedBarrier, barrier_kernel
+from ..jit import helper, kernel
+from .barrier import RelaxedBarrier, barrier_kernel
 from .cost import StateCost
 
-__all__ = ["BaseCollision"]
+__all__ = ["BaseCollision", "base_collision_kernel"]
 
 
-@kernel
-def _base_collision_kernel(K, n_arm, ee_position, base_position, base_rotation, J_position,
+@helper
+def _base_collision(K, n_arm, ee_position, base_position, base_rotation, J_position,
                            a, b, reach, sigma, eps, kappa, delta, log_delta, weight, derivatives,
                            grad, hess, values):
     nv = J_position.shape[2]
@@ -58,6 +58,16 @@ def _base_collision_kernel(K, n_arm, ee_position, base_position, base_rotation, 
                 hess[k, first + i, first + j] += weight * (d2b * gb[i] * gb[j] + d2r * gr[i] * gr[j])
 
 
+@kernel
+def base_collision_kernel(K, X, ee_position, ee_rotation, J_local, J_position, base_position,
+                          base_rotation, data, derivatives, grad, hess, values):
+    """The state kernel of :class:`BaseCollision` (the signature of :mod:`wbmpc.costs.cost`):
+    ``data = [weight, a, b, reach, sigma, eps, kappa, delta, ln delta]``."""
+    _base_collision(K, X.shape[1] - 7, ee_position, base_position, base_rotation, J_position,
+                    data[1], data[2], data[3], data[4], data[5], data[6], data[7], data[8],
+                    data[0], derivatives, grad, hess, values)
+
+
 class BaseCollision(StateCost):
     r"""Relaxed barriers keeping the end effector outside the footprint and within reach.
 
@@ -81,6 +91,7 @@ class BaseCollision(StateCost):
     """
 
     name = "base_collision"
+    kernel = base_collision_kernel
 
     def __init__(self, weight: float, footprint: tuple[float, float], reach: float,
                  barrier: RelaxedBarrier, margin: float = 0.05, sigma: float = 10.0,
@@ -136,14 +147,7 @@ class BaseCollision(StateCost):
             )
         return values
 
-    def evaluate_compiled(self, Q, kin, times, grad=None, hess=None):
-        K = len(times)
-        values = np.empty(K)
-        derivatives = grad is not None
+    def kernel_data(self, size: int) -> np.ndarray:
         (a, b), (eps, kappa), B = self.half_extents, self.smoothing, self.barrier
-        _base_collision_kernel(K, Q.shape[1] - 7, kin.ee_position, kin.base_position,
-                               kin.base_rotation, kin.ee_position_jacobian, a, b, self.reach,
-                               self.sigma, eps, kappa, B.delta, B._log_delta, self.weight,
-                               derivatives, grad if derivatives else NO_ARRAY_1,
-                               hess if derivatives else NO_ARRAY_2, values)
-        return values
+        return np.array([self.weight, a, b, self.reach, self.sigma, eps, kappa, B.delta,
+                         B.log_delta])

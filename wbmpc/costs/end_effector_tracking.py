@@ -5,19 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..jit import kernel
+from ..jit import helper, kernel
 from ..model.lie_kernels import jlog3, log3
 from ..model.node_kinematics import NodeKinematics
-from ..tasks.reference import Reference
-from .barrier import NO_ARRAY_1, NO_ARRAY_2
+from ..tasks.reference import Reference, as_reference
 from .cost import StateCost
 
-__all__ = ["EndEffectorTracking"]
+__all__ = ["EndEffectorTracking", "tracking_kernel"]
 
 
-@kernel
-def _tracking_kernel(K, ee_position, ee_rotation, J_local, J_position, p_ref, R_ref, weight,
-                     position_scale, orientation_scale, derivatives, grad, hess, values):
+@helper
+def _tracking(K, ee_position, ee_rotation, J_local, J_position, p_ref, R_ref, weight,
+              position_scale, orientation_scale, derivatives, grad, hess, values):
     nv = J_local.shape[2]
     E = np.empty((3, 3))
     e = np.empty(6)
@@ -60,6 +59,19 @@ def _tracking_kernel(K, ee_position, ee_rotation, J_local, J_position, p_ref, R_
                     hess[k, c, b] += two_w * h
 
 
+@kernel
+def tracking_kernel(K, X, ee_position, ee_rotation, J_local, J_position, base_position,
+                    base_rotation, data, derivatives, grad, hess, values):
+    """The state kernel of :class:`EndEffectorTracking` (the signature of
+    :mod:`wbmpc.costs.cost`): ``data = [weight, position_scale, orientation_scale,
+    p_ref (n, 3), R_ref (n, 3, 3)]``, the reference sampled at the n nodes."""
+    n = (data.shape[0] - 3) // 12
+    p_ref = data[3:3 + 3 * n].reshape((n, 3))
+    R_ref = data[3 + 3 * n:3 + 12 * n].reshape((n, 3, 3))
+    _tracking(K, ee_position, ee_rotation, J_local, J_position, p_ref, R_ref, data[0], data[1],
+              data[2], derivatives, grad, hess, values)
+
+
 class EndEffectorTracking(StateCost):
     r"""``weight * (|p(x) - p_ref(t)|^2 + |e_O(R(x), R_ref(t))|^2)``.
 
@@ -69,17 +81,20 @@ class EndEffectorTracking(StateCost):
     Gauss-Newton Hessian ``2 w J_e^T J_e``.
 
     Attributes:
-        reference: Time-varying end-effector reference (position [m], orientation).
+        reference: Time-varying end-effector reference (position [m], orientation): a
+            :class:`~wbmpc.tasks.Reference`, or any callable of time [s] returning a pose
+            (see :func:`~wbmpc.tasks.as_reference`).
         position_scale: Extra factor on the position error (1 = paper).
         orientation_scale: Extra factor on the orientation error (1 = paper).
     """
 
     name = "end_effector_tracking"
+    kernel = tracking_kernel
 
     def __init__(self, weight: float, reference: Reference,
                  position_scale: float = 1.0, orientation_scale: float = 1.0):
         super().__init__(weight)
-        self.reference = reference
+        self.reference = as_reference(reference)
         self.position_scale = float(position_scale)
         self.orientation_scale = float(orientation_scale)
 
@@ -114,13 +129,12 @@ class EndEffectorTracking(StateCost):
             hess += (2.0 * self.weight) * np.einsum("kij,kil->kjl", jac, jac)
         return values
 
-    def evaluate_compiled(self, Q, kin, times, grad=None, hess=None):
-        K = len(times)
-        p_ref, R_ref = self.reference.sample_compiled(times)
-        values = np.empty(K)
-        derivatives = grad is not None
-        _tracking_kernel(K, kin.ee_position, kin.ee_rotation, kin.ee_jacobian_local,
-                         kin.ee_position_jacobian, p_ref, R_ref, self.weight, self.position_scale,
-                         self.orientation_scale, derivatives, grad if derivatives else NO_ARRAY_1,
-                         hess if derivatives else NO_ARRAY_2, values)
-        return values
+    def kernel_data(self, size: int) -> np.ndarray:
+        data = np.zeros(3 + 12 * size)
+        data[:3] = self.weight, self.position_scale, self.orientation_scale
+        return data
+
+    def update_kernel_data(self, data: np.ndarray, times: np.ndarray) -> None:
+        n = (len(data) - 3) // 12
+        self.reference.sample_into(times, data[3:3 + 3 * n].reshape(n, 3),
+                                   data[3 + 3 * n:].reshape(n, 3, 3))

@@ -1,7 +1,7 @@
 """Obstacle avoidance: a relaxed barrier on the signed distance from the robot to each obstacle.
 
 For each pair (robot collision object a, obstacle b) with signed distance ``d_ab(q)`` [m]
-(coal, :class:`~wbmpc.model.scene.SceneDistances`) and ``h = d_ab - margin``:
+(coal, :class:`~wbmpc.model.distances.SceneDistances`) and ``h = d_ab - margin``:
 
     c_ab(h) = B(h) - B(h_on) - B'(h_on) (h - h_on)   for h < h_on,   0 otherwise,
 
@@ -12,23 +12,22 @@ convex in h (B lies above its tangent), so it is non-negative and grows as the g
 The cost at a node is ``weight * sum_ab c_ab``; its gradient ``weight * c'(h) grad d``, its
 Gauss-Newton Hessian ``weight * B''(h) grad d grad d^T`` (grad d from the witness points and
 the joint Jacobians there). All nodes are measured in one pass
-(:meth:`~wbmpc.model.scene.SceneDistances.horizon`); pairs whose bounding sphere stays farther
+(:meth:`~wbmpc.model.distances.SceneDistances.horizon`); pairs whose bounding sphere stays farther
 than ``activation`` from the obstacle are not computed (the broad phase).
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from ..jit import kernel
+from ..jit import choose, kernel
 from ..model.node_kinematics import NodeKinematics
-from ..model.scene import SceneDistances
+from ..model.distances import SceneDistances
+from ..model.distances import SelfDistances
 from .barrier import RelaxedBarrier
 from .cost import StateCost
 
-__all__ = ["EnvironmentCollision", "SelfCollision", "barrier_pairs_kernel"]
+__all__ = ["EnvironmentCollision", "SelfCollision", "barrier_pairs_kernel", "barrier_pairs"]
 
 
 @kernel
@@ -64,6 +63,26 @@ def barrier_pairs_kernel(node, h, log_h, delta, log_delta, h_on, b_on, db_on, we
                 hess[k, a, b] += scaled * g[p, b]
 
 
+def _pair_cost(barrier: RelaxedBarrier, h: np.ndarray, h_on: float, b_on: float, db_on: float):
+    """``(c, c', c'')`` of the pair cost at gaps h [m] (zero from ``h_on`` on)."""
+    on = h < h_on
+    c = np.where(on, barrier.value(h) - b_on - db_on * (h - h_on), 0.0)
+    dc = np.where(on, barrier.first_derivative(h) - db_on, 0.0)
+    ddc = np.where(on, barrier.second_derivative(h), 0.0)
+    return c, dc, ddc
+
+
+def barrier_pairs(node, h, log_h, delta, log_delta, h_on, b_on, db_on, weight, g, values, grad,
+                  hess, derivatives):
+    """The reference implementation of :func:`barrier_pairs_kernel`: :func:`_pair_cost` of
+    each pair, summed into its node by ``np.add.at`` (``log_h``, ``log_delta``: unused)."""
+    c, dc, ddc = _pair_cost(RelaxedBarrier(delta), h, h_on, b_on, db_on)
+    np.add.at(values, node, weight * c)
+    if derivatives:
+        np.add.at(grad, node, (weight * dc)[:, None] * g)
+        np.add.at(hess, node, (weight * ddc)[:, None, None] * g[:, :, None] * g[:, None, :])
+
+
 #: Placeholders for the kernel when only values are wanted.
 _NO_GRADIENTS, _NO_GRAD, _NO_HESS = np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 0, 0))
 
@@ -93,17 +112,20 @@ class EnvironmentCollision(StateCost):
         self._h_on = self.activation - self.margin
         self._b_on = float(barrier.value(np.array([self._h_on]))[0])
         self._db_on = float(barrier.first_derivative(np.array([self._h_on]))[0])
-        self._log_delta = math.log(barrier.delta)
+        self._pairs = choose(barrier_pairs_kernel, barrier_pairs)
+
+    @classmethod
+    def for_scene(cls, robot, scene, weight: float = 1e-2, margin: float = 0.05,
+                  activation: float = 0.25, delta: float = 0.01) -> "EnvironmentCollision":
+        """The term keeping ``robot`` (every collision object but the wheels and castors)
+        ``margin`` [m] off the obstacles of ``scene``; pairs enter within ``activation`` [m];
+        ``delta`` [m] is the barrier's threshold."""
+        return cls(weight, SceneDistances(robot, scene), RelaxedBarrier(delta), margin=margin,
+                   activation=activation)
 
     def pair_cost(self, h: np.ndarray):
         """``(c, c', c'')`` of each pair at gaps h [m] (zero beyond ``activation - margin``)."""
-        h = np.asarray(h, float)
-        on = h < self._h_on
-        b = self.barrier
-        c = np.where(on, b.value(h) - self._b_on - self._db_on * (h - self._h_on), 0.0)
-        dc = np.where(on, b.first_derivative(h) - self._db_on, 0.0)
-        ddc = np.where(on, b.second_derivative(h), 0.0)
-        return c, dc, ddc
+        return _pair_cost(self.barrier, np.asarray(h, float), self._h_on, self._b_on, self._db_on)
 
     def evaluate(self, Q: np.ndarray, kin: NodeKinematics, times: np.ndarray,
                  grad: np.ndarray | None = None, hess: np.ndarray | None = None) -> np.ndarray:
@@ -112,30 +134,22 @@ class EnvironmentCollision(StateCost):
         node, d, g = self.distances.horizon(Q, gradients=derivatives)[:3]
         if not len(d):
             return values
-        w = self.weight
-        if self.distances.compiled:
-            h = d - self.margin
-            b = self.barrier
-            log_h = np.log(np.maximum(h, b.delta))
-            if derivatives:
-                barrier_pairs_kernel(node, h, log_h, b.delta, self._log_delta, self._h_on, self._b_on,
-                                     self._db_on, w, g, values, grad, hess, True)
-            else:
-                barrier_pairs_kernel(node, h, log_h, b.delta, self._log_delta, self._h_on, self._b_on,
-                                     self._db_on, w, _NO_GRADIENTS, values, _NO_GRAD, _NO_HESS, False)
-            return values
-        c, dc, ddc = self.pair_cost(d - self.margin)
-        np.add.at(values, node, w * c)
+        h = d - self.margin
+        b = self.barrier
+        log_h = np.log(np.maximum(h, b.delta))
         if derivatives:
-            np.add.at(grad, node, (w * dc)[:, None] * g)
-            np.add.at(hess, node, (w * ddc)[:, None, None] * g[:, :, None] * g[:, None, :])
+            self._pairs(node, h, log_h, b.delta, b.log_delta, self._h_on, self._b_on, self._db_on,
+                        self.weight, g, values, grad, hess, True)
+        else:
+            self._pairs(node, h, log_h, b.delta, b.log_delta, self._h_on, self._b_on, self._db_on,
+                        self.weight, _NO_GRADIENTS, values, _NO_GRAD, _NO_HESS, False)
         return values
 
 
 class SelfCollision(EnvironmentCollision):
     """Relaxed-barrier self-collision avoidance: the same pair cost as
     :class:`EnvironmentCollision` on the signed distances between the robot's own collision
-    objects (:class:`~wbmpc.model.self_distances.SelfDistances`: arm links against the base
+    objects (:class:`~wbmpc.model.distances.SelfDistances`: arm links against the base
     parts and against each other, the non-adjacent pairs some joint moves, as OCS2's
     self-collision constraint takes them), the gradient ``n^T (J_B(p_B) - J_A(p_A))`` from the
     witness points of both objects.
@@ -145,3 +159,12 @@ class SelfCollision(EnvironmentCollision):
     """
 
     name = "self_collision"
+
+    @classmethod
+    def for_robot(cls, robot, weight: float = 1e-2, margin: float = 0.02,
+                  activation: float = 0.06, delta: float = 0.01) -> "SelfCollision":
+        """The term keeping ``robot``'s arm ``margin`` [m] off its base and itself (the pairs
+        whose distance some joint changes by at least the margin); pairs enter within
+        ``activation`` [m]."""
+        return cls(weight, SelfDistances(robot, min_variation=margin), RelaxedBarrier(delta),
+                   margin=margin, activation=activation)

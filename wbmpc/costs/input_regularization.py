@@ -5,14 +5,15 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import kernel
-from .barrier import NO_ARRAY_1, NO_ARRAY_2
 from .cost import InputCost
 
-__all__ = ["InputRegularization"]
+__all__ = ["InputRegularization", "quadratic_kernel"]
 
 
 @kernel
-def _quadratic_kernel(U, wr, derivatives, grad, hess, values):
+def quadratic_kernel(U, wr, derivatives, grad, hess, values):
+    """The input kernel of :class:`InputRegularization` (the signature of
+    :mod:`wbmpc.costs.cost`): ``data = wr = weight * r``, the weighted diagonal of R."""
     for k in range(U.shape[0]):
         acc = 0.0
         for i in range(U.shape[1]):
@@ -27,12 +28,14 @@ class InputRegularization(InputCost):
     """``weight * u^T R u`` with ``R = diag(r)``; r in [1/(m/s)^2, 1/(rad/s)^2]. Paper: R = I."""
 
     name = "input_regularization"
+    kernel = quadratic_kernel
 
     def __init__(self, weight: float, diagonal: np.ndarray):
         super().__init__(weight)
-        self.diagonal = np.asarray(diagonal, dtype=float)
-        if np.any(self.diagonal < 0):
-            raise ValueError("input cost diagonal must be >= 0")
+        self.diagonal = np.asarray(diagonal, dtype=float).ravel()
+        if not np.all(np.isfinite(self.diagonal)) or np.any(self.diagonal < 0):
+            raise ValueError(f"{self.name}: the diagonal of R must be finite and >= 0, got "
+                             f"{self.diagonal.tolist()}")
 
     def evaluate(self, U, grad=None, hess=None):
         wr = self.weight * self.diagonal
@@ -43,10 +46,10 @@ class InputRegularization(InputCost):
             hess[:, idx, idx] += 2.0 * wr
         return values
 
-    def evaluate_compiled(self, U, grad=None, hess=None):
-        values = np.empty(len(U))
-        derivatives = grad is not None
-        _quadratic_kernel(U, self.weight * self.diagonal, derivatives,
-                          grad if derivatives else NO_ARRAY_1, hess if derivatives else NO_ARRAY_2,
-                          values)
-        return values
+    def kernel_data(self, size: int) -> np.ndarray:
+        return self.weight * self.diagonal
+
+    def check_dimensions(self, nu: int) -> None:
+        if len(self.diagonal) != nu:
+            raise ValueError(f"{self.name}: the diagonal of R has {len(self.diagonal)} values "
+                             f"for {nu} inputs [v, omega, qdot_arm ({nu - 2})]")

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..jit import kernel
-from .barrier import NO_ARRAY_1, NO_ARRAY_2, RelaxedBarrier, barrier_kernel
+from ..jit import helper, kernel
+from .barrier import RelaxedBarrier, barrier_kernel
 from .cost import InputCost, StateCost
 
-__all__ = ["JointPositionLimits", "InputLimits"]
+__all__ = ["JointPositionLimits", "InputLimits", "joint_position_kernel", "input_box_kernel"]
 
 
-@kernel
+@helper
 def _box_barrier_kernel(Z, first, K, lower, upper, delta, log_delta, weight, derivatives,
                         grad, hess, offset, values):
     """Compiled :func:`_box_barrier` on ``Z[:K, first:]``, derivatives at columns ``offset..``."""
@@ -27,6 +27,33 @@ def _box_barrier_kernel(Z, first, K, lower, upper, delta, log_delta, weight, der
                 grad[k, offset + i] += weight * (d1_lo - d1_up)
                 hess[k, offset + i, offset + i] += weight * (d2_lo + d2_up)
         values[k] = weight * acc
+
+
+@kernel
+def joint_position_kernel(K, X, ee_position, ee_rotation, J_local, J_position, base_position,
+                          base_rotation, data, derivatives, grad, hess, values):
+    """The state kernel of :class:`JointPositionLimits` (the signature of
+    :mod:`wbmpc.costs.cost`) on the last n configuration and tangent entries:
+    ``data = [weight, delta, ln delta, lower (n), upper (n)]``."""
+    n = (data.shape[0] - 3) // 2
+    offset = grad.shape[1] - n if derivatives else 0
+    _box_barrier_kernel(X, X.shape[1] - n, K, data[3:3 + n], data[3 + n:3 + 2 * n], data[1],
+                        data[2], data[0], derivatives, grad, hess, offset, values)
+
+
+@kernel
+def input_box_kernel(U, data, derivatives, grad, hess, values):
+    """The input kernel of :class:`InputLimits`: ``data = [weight, delta, ln delta, lower (nu),
+    upper (nu)]``."""
+    n = (data.shape[0] - 3) // 2
+    # first and offset are variables, not literals: one specialisation with the state kernel
+    first = 0
+    _box_barrier_kernel(U, first, U.shape[0], data[3:3 + n], data[3 + n:3 + 2 * n], data[1],
+                        data[2], data[0], derivatives, grad, hess, first, values)
+
+
+def _box_data(weight: float, barrier: RelaxedBarrier, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    return np.concatenate([[weight, barrier.delta, barrier.log_delta], lower, upper])
 
 
 def _box_barrier(z, lower, upper, barrier, weight, grad, hess_diag):
@@ -48,12 +75,13 @@ class JointPositionLimits(StateCost):
     """
 
     name = "joint_position_limits"
+    kernel = joint_position_kernel
 
     def __init__(self, weight: float, lower: np.ndarray, upper: np.ndarray,
                  barrier: RelaxedBarrier, margin: float = 0.0):
         super().__init__(weight)
-        self.lower = np.asarray(lower, dtype=float) + margin
-        self.upper = np.asarray(upper, dtype=float) - margin
+        self.lower = np.asarray(lower, dtype=float).ravel() + margin
+        self.upper = np.asarray(upper, dtype=float).ravel() - margin
         if np.any(self.lower >= self.upper):
             raise ValueError("joint limit margin leaves an empty range")
         self.barrier = barrier
@@ -72,27 +100,27 @@ class JointPositionLimits(StateCost):
         hess[:, idx, idx] += h
         return values
 
-    def evaluate_compiled(self, Q, kin, times, grad=None, hess=None):
-        K = len(times)
-        values = np.empty(K)
-        b = self.barrier
-        derivatives = grad is not None
-        offset = grad.shape[1] - self.n if derivatives else 0
-        _box_barrier_kernel(Q, Q.shape[1] - self.n, K, self.lower, self.upper, b.delta, b._log_delta,
-                            self.weight, derivatives, grad if derivatives else NO_ARRAY_1,
-                            hess if derivatives else NO_ARRAY_2, offset, values)
-        return values
+    def kernel_data(self, size: int) -> np.ndarray:
+        return _box_data(self.weight, self.barrier, self.lower, self.upper)
+
+    def check_dimensions(self, nq: int, nx: int) -> None:
+        if self.n != nq - 7:
+            raise ValueError(f"{self.name}: {self.n} joint limits for {nq - 7} arm joints")
 
 
 class InputLimits(InputCost):
     r"""``weight * sum_i B(u_i - u_min_i) + B(u_max_i - u_i)``: velocity limits of base and arm."""
 
     name = "input_limits"
+    kernel = input_box_kernel
 
     def __init__(self, weight: float, lower: np.ndarray, upper: np.ndarray, barrier: RelaxedBarrier):
         super().__init__(weight)
-        self.lower = np.asarray(lower, dtype=float)
-        self.upper = np.asarray(upper, dtype=float)
+        self.lower = np.asarray(lower, dtype=float).ravel()
+        self.upper = np.asarray(upper, dtype=float).ravel()
+        if self.lower.shape != self.upper.shape or not np.all(self.lower < self.upper):
+            raise ValueError(f"{self.name}: lower {self.lower.tolist()} must be below upper "
+                             f"{self.upper.tolist()}, entry by entry")
         self.barrier = barrier
 
     def evaluate(self, U, grad=None, hess=None):
@@ -105,11 +133,10 @@ class InputLimits(InputCost):
         hess[:, idx, idx] += h
         return values
 
-    def evaluate_compiled(self, U, grad=None, hess=None):
-        values = np.empty(len(U))
-        b = self.barrier
-        derivatives = grad is not None
-        _box_barrier_kernel(U, 0, len(U), self.lower, self.upper, b.delta, b._log_delta, self.weight,
-                            derivatives, grad if derivatives else NO_ARRAY_1,
-                            hess if derivatives else NO_ARRAY_2, 0, values)
-        return values
+    def kernel_data(self, size: int) -> np.ndarray:
+        return _box_data(self.weight, self.barrier, self.lower, self.upper)
+
+    def check_dimensions(self, nu: int) -> None:
+        if len(self.lower) != nu:
+            raise ValueError(f"{self.name}: {len(self.lower)} limits for {nu} inputs "
+                             f"[v, omega, qdot_arm ({nu - 2})]")

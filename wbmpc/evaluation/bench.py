@@ -17,7 +17,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..model.robot import Robot
-from .builders import build_robot, use_compiled
+from ..jit import is_compiled
+from .builders import build_robot
 from .compilation import warm_up
 from .config import ExperimentConfig, config_hash
 from .provenance import machine_description
@@ -25,7 +26,7 @@ from .record_store import RecordStore
 from .statistics import median_p95
 from .trial import run_trial
 
-__all__ = ["benchmark", "pinocchio_floor_ms", "result_key", "run_benchmarks"]
+__all__ = ["bench_table", "benchmark", "pinocchio_floor_ms", "result_key", "run_benchmarks"]
 
 
 def pinocchio_floor_ms(robot: Robot, N: int, repeats: int = 30) -> np.ndarray:
@@ -87,7 +88,7 @@ def benchmark(config: ExperimentConfig, steps_list=(10, 20, 40, 80), solver: str
                   ("transcription", trial.transcription_ms))}
         result = {"N": int(N), "solver": solver, "sim": sim, "updates": int(len(timed["update"])),
                   "horizon_s": float(config.mpc.horizon), "config_hash": hash_, "machine": machine,
-                  "compiled": use_compiled()}
+                  "compiled": is_compiled()}
         for name, values in timed.items():
             result[f"{name}_ms_median"], result[f"{name}_ms_p95"] = median_p95(values)
         result.update(floor_ms=floor, update_over_floor=result["update_ms_median"] / floor,
@@ -134,7 +135,7 @@ def run_benchmarks(config: ExperimentConfig, solvers: list[str], steps_list, upd
         store.reset(kept)  # drops a tail truncated by a cut run, so appends start on a fresh line
         done = {result_key(r): r for r in kept}
     wanted = {"config_hash": config_hash(config), "machine": machine_description(),
-              "sim": sim or config.simulation.engine, "updates": updates, "compiled": use_compiled()}
+              "sim": sim or config.simulation.engine, "updates": updates, "compiled": is_compiled()}
     results = []
     for solver in solvers:
         keys = {n: result_key(dict(wanted, solver=solver, N=n)) for n in steps_list}
@@ -148,3 +149,37 @@ def run_benchmarks(config: ExperimentConfig, solvers: list[str], steps_list, upd
             done[keys[result["N"]]] = result
         results += [done[keys[n]] for n in steps_list]
     return results
+
+
+def bench_table(results: list[dict], machine: str, updates: int, horizon_s: float, sim: str) -> list[str]:
+    """The lines of ``wbmpc bench``'s table: per (solver, N) the update's median and p95, its
+    linearisation, solve and QP parts, the floor and the ratio to it [ms]; for QP backends the
+    gains, the QP's refresh, the share of updates with an active bound and the iterations; with
+    obstacles the update without them and what they add."""
+    lines = [f"machine: {machine}",
+             f"{updates} updates per N, horizon {horizon_s} s, {sim} plant; times in ms"]
+    with_obstacles = any("obstacle_ms" in r for r in results)
+    with_qp = any("active_share" in r for r in results)
+    lines.append(f"{'solver':>15} {'N':>4} {'update':>8} {'p95':>8} {'linearize':>10} {'solve':>8} "
+                 f"{'qp':>8} {'floor':>8} {'/floor':>7}"
+                 + (f" {'gains':>7} {'refresh':>7} {'active':>6} {'iters':>5}" if with_qp else "")
+                 + (f" {'bare':>7} {'/floor':>6} obstacles" if with_obstacles else ""))
+    for r in results:
+        # "bare": the update without the obstacle term, and its ratio to the floor
+        obstacles = (f" {r['update_ms_median_without_obstacles']:>7.3f} "
+                     f"{r['update_over_floor_without_obstacles']:>6.2f} "
+                     f"{r['obstacle_ms']:>+9.3f} ({r['obstacles']} obstacles)"
+                     if "obstacle_ms" in r else "")
+        qp = (f" {r['gains_ms_median']:>7.3f} {r['transcription_ms_median']:>7.3f} "
+              f"{r['active_share']:>6.0%} {r['qp_iterations_median']:>5.0f}"
+              if "active_share" in r else (" " * 29 if with_qp else ""))
+        lines.append(f"{r['solver']:>15} {r['N']:>4} {r['update_ms_median']:>8.3f} "
+                     f"{r['update_ms_p95']:>8.3f} {r['linearize_ms_median']:>10.3f} "
+                     f"{r['solve_ms_median']:>8.3f} {r['qp_ms_median']:>8.3f} "
+                     f"{r.get('floor_ms', float('nan')):>8.3f} "
+                     f"{r.get('update_over_floor', float('nan')):>7.2f}{qp}{obstacles}")
+    compile_s = {r["solver"]: r.get("compile_s") for r in results if r.get("compile_s") is not None}
+    if compile_s:
+        lines.append("kernels compiled or loaded from cache before timing: "
+                     + ", ".join(f"{k} {v:.1f} s" for k, v in compile_s.items()))
+    return lines

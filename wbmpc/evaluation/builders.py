@@ -1,19 +1,21 @@
-"""Everything built from a config, in one place: references, cost terms, OCP, solvers,
-controller, plant, monitor and recorder. The layers below never see a config.
+"""Everything built from a config, in one place: the config's keys mapped onto the library's
+public constructors (the same a script calls), so the layers below never see a config.
 
-A cost term is a class of :mod:`wbmpc.costs` plus one entry of :data:`COST_TERMS` (its key, the
-name under which the config weighs it).
+- references: :mod:`wbmpc.tasks.trajectories` (``line``, ``circle``, ``waypoints``, ``path``,
+  ``goal``);
+- cost terms: :data:`COST_TERMS`, the config's ``weights:`` keys to builders of terms of
+  :mod:`wbmpc.costs` (a new term is a class plus one entry);
+- the controller: :func:`~wbmpc.solvers.make_ocp` and :func:`~wbmpc.solvers.make_mpc`;
+- plants, monitor, recorder.
 
-The models are built compiled (numba kernels) unless the environment variable ``WBMPC_COMPILED``
-is ``0``, which selects the reference numpy / pinocchio implementation (:func:`use_compiled`).
+Compiled kernels or the reference implementation: :mod:`wbmpc.jit` chooses for every object
+(``WBMPC_COMPILED=0`` selects the reference).
 """
 
 from __future__ import annotations
 
 import math
-import os
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -25,24 +27,22 @@ from ..costs import (BaseCollision, CostSum, EndEffectorTracking, EnvironmentCol
                      InputLimits, InputRegularization, JointPositionLimits, RelaxedBarrier,
                      SelfCollision, StateCost)
 from ..errors import ConfigError, RobotModelError, WbmpcError
-from ..model.kinematic_model import KinematicModel
 from ..model.lie import heading_rotation
 from ..model.robot import Robot, load_robot
 from ..model.distance_field import DistanceField, load_point_cloud
-from ..model.scene import Obstacle, Scene, SceneDistances, convex_decomposition
-from ..model.self_distances import SelfDistances
+from ..model.distances import SceneDistances, SelfDistances
+from ..model.obstacles import Obstacle, Scene, convex_decomposition
 from ..sim import (PLANT_NAMES, KinematicPlant, MotionLog, Plant, Recorder, TrialMonitor,
                    period_us)
 from ..sim.estimator import PROFILES, StateEstimator
-from ..solvers import QPSettings, SolverSettings, make_solver
-from ..tasks.path_file import read_poses
-from ..tasks.reference import (CircleSegment, GoalSegment, LineSegment, Segment, SplineSegment,
-                               Trajectory, WaypointSegment)
+from ..solvers import QPSettings, SolverSettings, make_mpc, make_ocp
+from ..tasks import trajectories
+from ..tasks.reference import Trajectory
 from .config import ExperimentConfig, TrajectoryConfig
 
-__all__ = ["use_compiled", "reference_parts", "input_limits", "build_robot", "build_reference",
-           "build_motion_log", "CostContext", "COST_TERMS", "build_costs", "build_ocp",
-           "solver_settings", "build_controller", "build_plant", "build_monitor", "build_recorder"]
+__all__ = ["input_limits", "build_robot", "build_reference", "build_motion_log", "CostContext",
+           "COST_TERMS", "build_costs", "build_ocp", "solver_settings", "build_controller",
+           "build_plant", "build_monitor", "build_recorder", "build_scene"]
 
 
 def build_robot(config: ExperimentConfig) -> Robot:
@@ -52,119 +52,35 @@ def build_robot(config: ExperimentConfig) -> Robot:
                       initial_arm_configuration=config.initial_arm_configuration)
 
 
-#: Parts built on the reference path whatever ``WBMPC_COMPILED`` says (:func:`reference_parts`).
-_REFERENCE_PARTS: set[str] = set()
-
-
-def use_compiled(part: str | None = None) -> bool:
-    """Whether models are built with the compiled kernels (``WBMPC_COMPILED`` is not ``0``);
-    with ``part``, whether that part is, which :func:`reference_parts` can switch off
-    (``"ocp_evaluation"``: the OCP's cost and linearisation,
-    :attr:`OptimalControlProblem.reference_evaluation`)."""
-    if part is not None and part in _REFERENCE_PARTS:
-        return False
-    return os.environ.get("WBMPC_COMPILED", "1").strip() != "0"
-
-
-@contextmanager
-def reference_parts(*parts: str) -> Iterator[None]:
-    """Build ``parts`` (see :func:`use_compiled`) on the reference path inside the block. The
-    warm-up's helper process uses it to compile everything but the linearisation, which the
-    main process compiles meanwhile."""
-    unknown = set(parts) - {"ocp_evaluation"}
-    if unknown:
-        raise ValueError(f"unknown parts {sorted(unknown)}; valid: ['ocp_evaluation']")
-    before = set(_REFERENCE_PARTS)
-    _REFERENCE_PARTS.update(parts)
-    try:
-        yield
-    finally:
-        _REFERENCE_PARTS.clear()
-        _REFERENCE_PARTS.update(before)
-
-
 def build_reference(traj: TrajectoryConfig, robot: Robot, q0: np.ndarray) -> Trajectory:
-    """The end-effector reference of one trajectory for a robot starting at q0.
-
-    Approach (minimum jerk, ``approach_time``) from the initial end-effector pose to the start
-    of the path, hold ``settle_time``, the recorded path, hold ``tail_time``. A goal is its own
-    approach: the reference jumps (or ramps) to it at t = 0 and holds it for ``time_limit``,
-    then ``tail_time``.
-    """
-    ee0 = robot.end_effector_placement(q0)
-    p0, R0 = ee0.translation.copy(), ee0.rotation.copy()
-    if traj.frame == "relative":
-        H = heading_rotation(q0)
-        to_world = lambda v: p0 + H @ np.asarray(v, float)  # noqa: E731
-        axis = lambda v: H @ np.asarray(v, float)  # noqa: E731
-    else:
-        to_world = lambda v: np.asarray(v, float)  # noqa: E731
-        axis = lambda v: np.asarray(v, float)  # noqa: E731
-
-    def orientation(quaternion) -> np.ndarray:
-        """World rotation of an (x, y, z, w) quaternion of the config (None: the initial one);
-        relative trajectories apply it on top of the initial end-effector orientation."""
-        if quaternion is None:
-            return R0
-        qv = np.asarray(quaternion, float)
-        norm = np.linalg.norm(qv)
-        if not norm > 0:
-            raise ConfigError(f"trajectory {traj.name!r}: a quaternion is zero")
-        qv = qv / norm
-        R = pin.Quaternion(qv[3], qv[0], qv[1], qv[2]).toRotationMatrix()
-        return R0 @ R if traj.frame == "relative" else R
-
-    def interpolated(times, positions, rotations, label) -> Segment:
-        quats = np.array([pin.Quaternion(R).coeffs() for R in rotations])
-        kind = SplineSegment if traj.interpolation == "smooth" else WaypointSegment
-        return kind(times, positions, quats, recorded=True, label=label)
-
-    segments: list[Segment] = []
-    main: Segment
-    if traj.goal is not None:
-        g = traj.goal
-        main = GoalSegment(p0, R0, to_world(g.position), orientation(g.quaternion),
-                           duration=g.time_limit, transition=g.transition, ramp_time=g.ramp_time,
-                           turn_axis=g.turn_axis, recorded=True, label="goal")
-        segments.append(main)
-    else:
+    """The end-effector reference of one trajectory for a robot starting at q0
+    (:mod:`wbmpc.tasks.trajectories`: approach, settle, the recorded path, tail; a goal is its
+    own approach)."""
+    holds = dict(q0=q0, frame=traj.frame, approach_time=traj.approach_time,
+                 settle_time=traj.settle_time, tail_time=traj.tail_time, name=traj.name)
+    try:
+        if traj.goal is not None:
+            g = traj.goal
+            return trajectories.goal(robot, g.position, g.quaternion, time_limit=g.time_limit,
+                                     transition=g.transition, ramp_time=g.ramp_time,
+                                     turn_axis=g.turn_axis, q0=q0, frame=traj.frame,
+                                     tail_time=traj.tail_time, name=traj.name)
         if traj.line is not None:
-            main = LineSegment(to_world(traj.line.start), to_world(traj.line.end), R0,
-                               speed=traj.line.speed, ramp_time=traj.line.ramp_time,
-                               recorded=True, label="line", run_up=traj.line.run_up)
-        elif traj.circle is not None:
+            line = traj.line
+            return trajectories.line(robot, line.end, line.start, speed=line.speed,
+                                     ramp_time=line.ramp_time, run_up=line.run_up, **holds)
+        if traj.circle is not None:
             c = traj.circle
-            main = CircleSegment(to_world(c.center), c.radius, axis(c.axis_1), axis(c.axis_2), R0,
-                                 speed=c.speed, ramp_time=c.ramp_time, turns=c.turns,
-                                 recorded=True, label="circle")
-        elif traj.path is not None:
-            data = read_poses(traj.path.file)
-            main = interpolated(data.times, [to_world(p) for p in data.positions],
-                                [orientation(q) for q in data.quaternions], "path")
-        else:
-            wps = traj.waypoints
-            main = interpolated([w.time for w in wps], [to_world(w.position) for w in wps],
-                                [orientation(w.quaternion) for w in wps], "waypoint path")
-        start = main.positions(np.zeros(1))[0]
-        start_rotation = main.rotations(np.zeros(1))[0]
-        if traj.approach_time > 0:
-            if np.allclose(start_rotation, R0, atol=1e-12):
-                segments.append(LineSegment(p0, start, R0, profile="min_jerk",
-                                            duration=traj.approach_time, label="approach"))
-            else:  # the path starts in another orientation: turn while approaching it
-                segments.append(GoalSegment(p0, R0, start, start_rotation, traj.approach_time,
-                                            transition="ramp", ramp_time=traj.approach_time,
-                                            label="approach"))
-        if traj.settle_time > 0:
-            segments.append(LineSegment(start, start, start_rotation, profile="min_jerk",
-                                        duration=traj.settle_time, label="settle"))
-        segments.append(main)
-    if traj.tail_time > 0:
-        end_p = main.positions(np.array([main.duration]))[0]
-        end_R = main.rotations(np.array([main.duration]))[0]
-        segments.append(LineSegment(end_p, end_p, end_R, profile="min_jerk",
-                                    duration=traj.tail_time, label="tail"))
-    return Trajectory(segments, name=traj.name)
+            return trajectories.circle(robot, c.center, c.radius, axis_1=c.axis_1, axis_2=c.axis_2,
+                                       speed=c.speed, ramp_time=c.ramp_time, turns=c.turns, **holds)
+        if traj.path is not None:
+            return trajectories.path(robot, traj.path.file, interpolation=traj.interpolation, **holds)
+        wps = traj.waypoints
+        return trajectories.waypoints(robot, [w.time for w in wps], [w.position for w in wps],
+                                      [w.quaternion for w in wps],
+                                      interpolation=traj.interpolation, **holds)
+    except ValueError as err:
+        raise ConfigError([(f"trajectories[{traj.name}]", str(err))]) from err
 
 
 class CostContext(NamedTuple):
@@ -226,19 +142,16 @@ def _environment_collision(c: CostContext) -> StateCost | None:
     env = c.config.environment
     if env is None or not env.cost or not c.scene:
         return None
-    distances = SceneDistances(c.robot, c.scene, compiled=use_compiled())
-    return EnvironmentCollision(env.weight, distances, RelaxedBarrier(env.delta),
-                                margin=env.margin, activation=env.activation)
+    return EnvironmentCollision.for_scene(c.robot, c.scene, env.weight, margin=env.margin,
+                                          activation=env.activation, delta=env.delta)
 
 
 def _self_collision(c: CostContext) -> StateCost | None:
-    settings = c.config.self_collision
-    if settings is None:
+    s = c.config.self_collision
+    if s is None:
         return None
-    distances = SelfDistances(c.robot, compiled=use_compiled(), min_variation=settings.margin)
-    return SelfCollision(settings.weight, distances,
-                         RelaxedBarrier(settings.delta), margin=settings.margin,
-                         activation=settings.activation)
+    return SelfCollision.for_robot(c.robot, s.weight, margin=s.margin, activation=s.activation,
+                                   delta=s.delta)
 
 
 #: The paper's cost terms (eq. 4) by the ``weights:`` key that scales them, in evaluation order,
@@ -268,15 +181,11 @@ def build_costs(config: ExperimentConfig, robot: Robot, reference: Trajectory,
 
 
 def _hard_bounds(config: ExperimentConfig, robot: Robot) -> HardBounds:
-    bounds = {}
-    if config.limits.joint_position == "hard":
-        margin = config.barrier.joint_margin
-        bounds.update(joint_lower=np.asarray(robot.arm_q_lower) + margin,
-                      joint_upper=np.asarray(robot.arm_q_upper) - margin)
-    if config.limits.input == "hard":
-        lower, upper = input_limits(config, robot)
-        bounds.update(input_lower=lower, input_upper=upper)
-    return HardBounds(**bounds)
+    lower, upper = input_limits(config, robot)
+    return HardBounds.of_robot(robot, joint_positions=config.limits.joint_position == "hard",
+                               inputs=config.limits.input == "hard",
+                               joint_margin=config.barrier.joint_margin, input_lower=lower,
+                               input_upper=upper)
 
 
 def input_weights(config: ExperimentConfig, robot: Robot) -> np.ndarray:
@@ -299,11 +208,9 @@ def build_ocp(config: ExperimentConfig, robot: Robot, reference: Trajectory,
     """The paper's OCP (eq. 3-4) with the config's weights, limits and horizon."""
     mpc = config.mpc
     input_weights(config, robot)
-    return OptimalControlProblem(KinematicModel(robot, mpc.twist_frame, compiled=use_compiled()),
-                                 build_costs(config, robot, reference, scene), mpc.steps,
-                                 mpc.horizon / mpc.steps, terminal_weight=mpc.terminal_weight,
-                                 hard_bounds=_hard_bounds(config, robot),
-                                 reference_evaluation=not use_compiled("ocp_evaluation"))
+    return make_ocp(robot, build_costs(config, robot, reference, scene), horizon=mpc.horizon,
+                    steps=mpc.steps, twist_frame=mpc.twist_frame,
+                    terminal_weight=mpc.terminal_weight, hard_bounds=_hard_bounds(config, robot))
 
 
 def solver_settings(config: ExperimentConfig, **overrides) -> SolverSettings:
@@ -320,12 +227,11 @@ def solver_settings(config: ExperimentConfig, **overrides) -> SolverSettings:
 
 def build_controller(config: ExperimentConfig, robot: Robot, reference: Trajectory,
                      solver_name: str, scene: Scene = Scene()) -> ModelPredictiveController:
-    """MPC with the named solver; the first plan is solved to convergence."""
-    ocp = build_ocp(config, robot, reference, scene)
-    solver = make_solver(solver_name, ocp, solver_settings(config))
-    initial = make_solver(solver_name, ocp, solver_settings(
-        config, max_iterations=50, tolerance=1e-8, line_search=True))
-    return ModelPredictiveController(ocp, solver, initial)
+    """MPC with the named solver at the config's rates; the first plan is solved to
+    convergence (:func:`~wbmpc.solvers.make_mpc`)."""
+    return make_mpc(build_ocp(config, robot, reference, scene), solver_name,
+                    solver_settings(config), rate_hz=config.mpc.rate_hz,
+                    policy_rate_hz=config.mpc.policy_rate_hz)
 
 
 # ----------------------------------------------------------------------------- plants
@@ -333,7 +239,7 @@ def _kinematic_plant(config: ExperimentConfig, robot: Robot, seed: int, gui: boo
     # the loop's tick: the gcd of the MPC and policy periods (2 ms for 100 Hz / 250 Hz)
     step = math.gcd(period_us(config.mpc.rate_hz, "mpc.rate_hz"),
                     period_us(config.mpc.policy_rate_hz, "mpc.policy_rate_hz"))
-    return KinematicPlant(KinematicModel(robot, config.mpc.twist_frame, compiled=use_compiled()), step)
+    return KinematicPlant(robot, step, twist_frame=config.mpc.twist_frame)
 
 
 def _estimator(config: ExperimentConfig, robot: Robot, seed: int) -> StateEstimator:
@@ -420,7 +326,7 @@ def build_scene(config: ExperimentConfig, robot: Robot, x0: np.ndarray) -> Scene
 
     Raises:
         ImportError: CoACD is missing for a decomposition
-            (:data:`~wbmpc.model.scene.MISSING_DECOMPOSITION`)."""
+            (:data:`~wbmpc.model.obstacles.MISSING_DECOMPOSITION`)."""
     env = config.environment
     if env is None:
         return Scene()
@@ -464,9 +370,8 @@ def build_monitor(config: ExperimentConfig, robot: Robot, scene: Scene = Scene()
     the robot's clearance to the scene's obstacles."""
     checker = None
     if config.validation.collision:
-        from ..sim.collision_checker import CollisionChecker
         try:
-            checker = CollisionChecker(robot, compiled=use_compiled())
+            checker = SelfDistances(robot)
         except RobotModelError:
             checker = None  # a collision model coal cannot load: not checked
     return TrialMonitor(robot, checker, SceneDistances(robot, scene) if scene else None)

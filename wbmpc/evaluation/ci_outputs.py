@@ -23,7 +23,7 @@ from .baseline import ROW_KEY, TableDiff
 from .config import ExperimentConfig
 from .evaluate import failed_rows, timing_summary
 
-__all__ = ["junit_xml", "markdown_summary", "timing_json"]
+__all__ = ["junit_xml", "markdown_summary", "timing_json", "write_ci_outputs"]
 
 def _row_label(r) -> str:
     return f"{r['trajectory']}/{r['solver']}/seed {r['seed']}/{r['sim']}"
@@ -186,3 +186,25 @@ def timing_json(records: list[dict]) -> str:
                 entries.append({"name": f"{config} {solver}: {label}", "unit": "ms",
                                 "value": round(value, 6)})
     return json.dumps(entries, indent=2) + "\n"
+
+
+def write_ci_outputs(result, configs: list[ExperimentConfig], prov: dict, baseline,
+                     junit_file=None, summary_file=None, timing_file=None):
+    """The diff against ``baseline`` (``(table, folder)`` of :func:`~wbmpc.evaluation.baseline.
+    read_table`, or None) and the CI files asked for (JUnit XML, Markdown summary, timing JSON);
+    returns the diff (None without a baseline)."""
+    from .baseline import diff_tables
+    from .record_store import write_text_atomic
+
+    diff = None
+    if baseline is not None:
+        base_table, _ = baseline
+        diff = diff_tables(base_table, result.table, {c.name: c.gates.regression for c in configs})
+    if junit_file is not None:
+        write_text_atomic(junit_xml(result.records, result.table, configs, diff), junit_file)
+    if summary_file is not None:
+        write_text_atomic(markdown_summary(result.table, configs, result.gate_failures, diff, prov,
+                                           str(baseline[1]) if baseline else ""), summary_file)
+    if timing_file is not None:
+        write_text_atomic(timing_json(result.records), timing_file)
+    return diff

@@ -8,7 +8,7 @@ instead of each compiling or loading it again.
 
 On a machine with a second core, a forked helper process runs the same warm-up meanwhile, with
 the OCP's cost and linearisation on the reference path
-(:func:`~wbmpc.evaluation.builders.reference_parts`). It compiles the Riccati recursion, the
+(``wbmpc.jit.use_implementation("reference", parts=["ocp_evaluation"])``). It compiles the Riccati recursion, the
 policy, the plant and the trial monitor into the disk cache while the main process compiles the
 linearisation, the largest kernel (about half of the time), and the main process then loads
 them from the cache instead of compiling them again. The machine code does not depend on which
@@ -29,7 +29,8 @@ import signal
 import time
 from collections.abc import Iterable
 
-from .builders import build_robot, reference_parts, use_compiled
+from ..jit import is_compiled, use_implementation
+from .builders import build_robot
 from .config import ExperimentConfig
 
 __all__ = ["warm_up"]
@@ -82,7 +83,7 @@ def _helper_main(pairs: list[tuple[ExperimentConfig, str]]) -> None:
 
     try:
         signal.signal(signal.SIGTERM, stop)
-        with reference_parts("ocp_evaluation"):
+        with use_implementation("reference", parts=["ocp_evaluation"]):
             _warm_up_trials(pairs)
     finally:
         os._exit(0)
@@ -122,7 +123,7 @@ def warm_up(pairs: Iterable[tuple[ExperimentConfig, str]], helper: bool = True) 
     ``helper`` and the machine allow (module docstring); returns the wall time it took [s] (0
     when the reference implementation is selected, ``WBMPC_COMPILED=0``).
     """
-    if not use_compiled():
+    if not is_compiled():
         return 0.0
     pairs = list(pairs)
     tic = time.perf_counter()

@@ -412,7 +412,7 @@ class ObstacleConfig(StrictModel):
         if self.shape == "mesh":
             if not self.file:
                 raise ValueError("a mesh obstacle needs a file")
-            from ..model.scene import load_mesh_hull
+            from ..model.obstacles import load_mesh_hull
 
             load_mesh_hull(self.file, self.scale)  # raises ValueError naming the file
         elif self.file is not None and self.shape != "points":

@@ -13,11 +13,11 @@ import numpy as np
 
 from ..errors import ConfigError, WbmpcError
 from ..model.robot import load_robot
-from ..model.scene import SceneDistances, convex_decomposition
-from ..model.self_distances import SelfDistances
+from ..model.distances import SceneDistances
+from ..model.obstacles import convex_decomposition
+from ..model.distances import SelfDistances
 from ..sim import period_us
 from ..solvers import check_solver
-from ..sim.collision_checker import CollisionChecker
 from .builders import build_reference, build_robot, build_scene, check_physics_model
 from .yaml_loader import ConfigFile
 
@@ -126,7 +126,7 @@ def validate_config_file(cf: ConfigFile, solvers: list[str] | None = None,
                        f"{len(config.weights.input)}"))
     if config.validation.collision:
         try:
-            CollisionChecker(robot)
+            SelfDistances(robot)
         except WbmpcError as err:
             issues.append((cf.location(("validation", "collision")), str(err)))
     engine = sim or config.simulation.engine

@@ -29,7 +29,7 @@ from .trial_tasks import make_tasks, rerun_reason
 __all__ = ["TABLE1_COLUMNS", "TIMING_COLUMNS", "SOLVERS_COLUMNS", "EvaluationResult", "evaluate",
            "compare", "solver_summary", "table_from_records", "check_gates", "timing_summary",
            "failed_rows", "run_notes", "Terminated", "on_sigterm", "shifted_geometric_mean",
-           "SGM_SHIFT_MS", "performance_profile"]
+           "SGM_SHIFT_MS", "performance_profile", "Outcome", "outcome", "write_compare_outputs"]
 
 TABLE1_COLUMNS = [
     "config", "robot", "trajectory", "solver", "seed", "sim",
@@ -381,3 +381,64 @@ def performance_profile(records: list[dict], solvers: list[str]) -> tuple[np.nda
         r = np.concatenate(ratios[s]) if ratios[s] else np.zeros(0)
         profile[s] = np.array([(r <= t).mean() if len(r) else np.nan for t in tau])
     return tau, profile
+
+
+@dataclass
+class Outcome:
+    """How a run ended, for the command line: the exit code and what to say.
+
+    Attributes:
+        exit_code: 0 ok, 1 a gate failed or a figure regressed, 3 some trials failed, crashed,
+            collided or degraded, 130 / 143 interrupted (SIGINT / SIGTERM).
+        lines: What went wrong, one line each (for stderr).
+    """
+
+    exit_code: int
+    lines: list[str]
+
+
+#: Exit codes of interrupted runs, by signal.
+SIGNAL_EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
+
+
+def outcome(result: EvaluationResult, configs: list[ExperimentConfig], diff=None) -> Outcome:
+    """The :class:`Outcome` of an evaluation: interrupted, then failed trials (with the first
+    line of each error), then gate misses and regressions against the baseline ``diff``."""
+    lines = list(run_notes(result))
+    if diff is not None:
+        lines += diff.summary_lines()
+    if result.interrupted:
+        return Outcome(SIGNAL_EXIT_CODES.get(result.interrupted, 130), lines)
+    bad = failed_rows(result.table, configs)
+    if len(bad):
+        reasons = {(r.get("config"), r.get("trajectory"), r.get("solver"), r.get("seed")):
+                   str(r["error"]).strip().splitlines()[0] for r in result.records if r.get("error")}
+        for _, row in bad.iterrows():
+            reason = reasons.get((row["config"], row["trajectory"], row["solver"], row["seed"]))
+            lines.append(f"trial {row['status']}: {row['config']}/{row['trajectory']}/"
+                         f"{row['solver']}/seed {row['seed']}" + (f": {reason}" if reason else ""))
+        return Outcome(3, lines)
+    if result.gate_failures or (diff is not None and diff.failed):
+        lines += [f"gate failed: {message}" for message in result.gate_failures]
+        return Outcome(1, lines)
+    return Outcome(0, lines)
+
+
+def write_compare_outputs(out_dir: Path, summary: pd.DataFrame, result: EvaluationResult,
+                          configs: list[ExperimentConfig], solvers: list[str], prov: dict,
+                          plots: bool = True, workers: int = 1) -> None:
+    """What ``wbmpc compare`` writes: ``solvers.csv``, the trials' Table I report and, with
+    ``plots``, the performance profile of the solvers that ran."""
+    from .plots import plot_performance_profile
+    from .record_store import write_csv_atomic
+    from .report import write_outputs
+
+    write_csv_atomic(summary, out_dir / "solvers.csv")
+    plots = plots and not result.interrupted
+    write_outputs(out_dir, result.records, configs, plots=plots, prov=prov,
+                  run_notes=run_notes(result), workers=workers)
+    if plots:
+        usable = set(summary.loc[summary["usable"].astype(bool), "solver"])
+        ran = [n for n in solvers if n in usable]
+        tau, profile = performance_profile(result.records, ran)
+        plot_performance_profile(tau, profile, out_dir / "plots")

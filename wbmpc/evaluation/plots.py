@@ -247,8 +247,7 @@ def plot_clearances(config, records: list[dict], folder: Path) -> Path | None:
     obstacles), the closest arm-base and arm-arm pairs that some joint moves; one line per
     trial, a dashed zero line (contact). None without motion logs or a collision model."""
     from ..errors import WbmpcError
-    from ..model.scene import SceneDistances
-    from ..sim.collision_checker import CollisionChecker
+    from ..model.distances import SceneDistances, SelfDistances
     from .builders import build_robot, build_scene
     from .record_store import decode_motion
 
@@ -257,7 +256,7 @@ def plot_clearances(config, records: list[dict], folder: Path) -> Path | None:
         return None
     robot = build_robot(config)
     try:
-        checker = CollisionChecker(robot)
+        checker = SelfDistances(robot)
     except WbmpcError:
         return None
     scene = None

@@ -10,7 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from ..solvers.qp.backends import BACKEND_INFO
+from ..solvers.qp.qpsolvers_backend import BACKEND_INFO
 
 __all__ = ["provenance", "machine_description", "blas_description", "display_path"]
 

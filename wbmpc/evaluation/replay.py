@@ -25,7 +25,7 @@ import pinocchio as pin
 
 from ..errors import RobotModelError, WbmpcError
 from ..model.robot import Robot
-from ..sim import CollisionChecker
+from ..model.distances import SelfDistances
 from .builders import build_reference, build_robot
 from .config import ExperimentConfig
 from .record_store import RecordStore, decode_motion, write_text_atomic
@@ -129,7 +129,7 @@ def _scene_geometry(robot: Robot):
     validation where the robot has one, else a sphere at every joint and the base footprint as
     a box (a robot assembled from two URDFs)."""
     try:
-        checker = CollisionChecker(robot)
+        checker = SelfDistances(robot)
         return checker.model, checker.geom, checker
     except RobotModelError:
         pass
@@ -145,7 +145,7 @@ def _scene_geometry(robot: Robot):
     return robot.model, geom, None
 
 
-def _closest_pairs(checker: CollisionChecker, states: np.ndarray):
+def _closest_pairs(checker: SelfDistances, states: np.ndarray):
     """Per state: the closest checked pair's index, its distance [m] and nearest points [m]."""
     index = np.zeros(len(states), int)
     distance = np.zeros(len(states))

@@ -108,8 +108,8 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
         controller = build_controller(config, robot, reference, solver, scene)
         monitor = build_monitor(config, robot, scene)
         motion = build_motion_log(config, reference, robot)
-        loop = run_closed_loop(controller, plant, reference, build_recorder(config, reference, robot),
-                               monitor, config.mpc.rate_hz, config.mpc.policy_rate_hz,
+        loop = run_closed_loop(controller, plant, reference.t_end,
+                               recorder=build_recorder(config, reference, robot), monitor=monitor,
                                apply_after_compute=config.simulation.apply_after_compute,
                                until_s=until_s, motion=motion)
     finally:

@@ -238,7 +238,7 @@ def run_task(task: TrialTask) -> dict:
     """
     from threadpoolctl import threadpool_info, threadpool_limits
 
-    from .builders import use_compiled
+    from ..jit import is_compiled
     from .trial import run_trial
 
     try:
@@ -262,7 +262,7 @@ def run_task(task: TrialTask) -> dict:
         **trial.extra_metrics,
         "qp": qp_summary(trial),
         "sim_time_s": trial.sim_time_s, "wall_time_s": trial.wall_time_s,
-        "blas_threads": int(blas_threads), "compiled": use_compiled(),
+        "blas_threads": int(blas_threads), "compiled": is_compiled(),
         "series": {
             "time_s": trial.record_times[:len(trial.position_errors)].tolist(),
             "position_error_m": trial.position_errors.tolist(),

@@ -10,7 +10,7 @@ signed distance at a voxel centre is
 and between centres ``d`` and its gradient are the trilinear interpolant and its exact
 derivative. Outside the grid the field is ``+inf`` (no obstacle within ``padding``). The
 robot is queried as the spheres covering its collision objects
-(:func:`~wbmpc.model.scene.covering_spheres`): a sphere of radius r at c is ``d(c) - r`` from
+(:func:`~wbmpc.model.covering.covering_spheres`): a sphere of radius r at c is ``d(c) - r`` from
 the cloud.
 """
 

@@ -34,21 +34,22 @@ variant, ``d(omega R^T e_z)/d(theta) = omega [R^T e_z]_x`` for a right perturbat
 
 from __future__ import annotations
 
-from typing import Literal
+from collections.abc import Callable
+from typing import Literal, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
-from ..jit import helper, kernel
+from ..jit import choose, helper, implementation, kernel
 from .lie import normalize_base_quaternion, skew, world_z_in_base
 from .lie_kernels import (config_ddifference_q1, config_difference, config_dintegrate,
                           config_integrate, normalize_quaternion)
 from .robot import Robot
 
-__all__ = ["KinematicModel", "TwistFrame"]
+__all__ = ["KinematicModel", "TwistFrame", "ModelKernels", "COMPILED_KERNELS", "reference_kernels",
+           "tangent_velocity"]
 
 TwistFrame = Literal["world", "base"]
-
 
 
 @helper
@@ -179,110 +180,151 @@ def defects_kernel(X, U, dt, world, out):
         config_difference(X[k + 1], x_next, out[k])
 
 
+class ModelKernels(NamedTuple):
+    """Eq. (1)'s discrete model as functions of arrays, one signature per operation for both
+    implementations (``world``: the twist frame, True for ``"world"``):
+
+    - ``step(q, u, dt, world, out)``: ``out`` = the exact zero-order-hold step;
+    - ``linearize_horizon(X, U, dt, world, A, B, c) -> float``: every stage's tangent Jacobians
+      and shooting defect in place (see :func:`linearize_horizon_kernel`), the defects' max-norm;
+    - ``rollout(x0, U, dt, world, X)``: ``X[0] = x0``, ``X[k+1] = step(X[k], U[k])``;
+    - ``defects(X, U, dt, world, out)``: ``out[k] = step(X[k], U[k]) (-) X[k+1]``.
+    """
+
+    step: Callable
+    linearize_horizon: Callable
+    rollout: Callable
+    defects: Callable
+
+
+#: The numba kernels.
+COMPILED_KERNELS = ModelKernels(step_kernel, linearize_horizon_kernel, rollout_kernel, defects_kernel)
+
+
+def tangent_velocity(q: np.ndarray, u: np.ndarray, world: bool) -> np.ndarray:
+    """``nu(q, u)``: the base body twist ``(v e_x, omega_body)`` and the arm rates (numpy)."""
+    nu = np.empty(len(u) + 4)
+    nu[:3] = (u[0], 0.0, 0.0)
+    nu[3:6] = u[1] * world_z_in_base(q) if world else (0.0, 0.0, u[1])
+    nu[6:] = u[2:]
+    return nu
+
+
+def _linearize_step(model: pin.Model, q: np.ndarray, u: np.ndarray, dt: float, world: bool):
+    """``(x_next, A, B)`` of one step by pinocchio: ``A = Jint_x + Jint_nu dt dnu/dx``,
+    ``B = Jint_nu dt dnu/du``. ``dnu/du`` is sparse (forward speed -> e_x, yaw rate -> the yaw
+    axis, arm rates -> I), so ``B`` is assembled from columns of ``Jint_nu``."""
+    dnu = dt * tangent_velocity(q, u, world)
+    q_next = normalize_base_quaternion(pin.integrate(model, q, dnu))
+    A = pin.dIntegrate(model, q, dnu, pin.ArgumentPosition.ARG0)
+    jac_nu = pin.dIntegrate(model, q, dnu, pin.ArgumentPosition.ARG1)
+    B = np.empty((model.nv, len(u)))
+    B[:, 0] = dt * jac_nu[:, 0]
+    if world:
+        z = world_z_in_base(q)
+        rot = jac_nu[:, 3:6]
+        B[:, 1] = dt * (rot @ z)
+        # dnu/dx is non-zero only in its (omega, theta) block: omega [R^T e_z]_x
+        A[:, 3:6] += (dt * u[1]) * (rot @ skew(z))
+    else:
+        B[:, 1] = dt * jac_nu[:, 5]
+    B[:, 2:] = dt * jac_nu[:, 6:]
+    return q_next, A, B
+
+
+def reference_kernels(model: pin.Model) -> ModelKernels:
+    """The reference implementation of :class:`ModelKernels` on pinocchio's ``integrate``,
+    ``dIntegrate``, ``difference`` and ``dDifference`` of ``model`` (free flyer + arm)."""
+
+    def step(q, u, dt, world, out):
+        out[:] = normalize_base_quaternion(pin.integrate(model, q, dt * tangent_velocity(q, u, world)))
+
+    def linearize_horizon(X, U, dt, world, A, B, c):
+        for k in range(U.shape[0]):
+            x_next, Ak, Bk = _linearize_step(model, X[k], U[k], dt, world)
+            defect = pin.difference(model, X[k + 1], x_next)
+            c[k] = defect
+            if np.abs(defect).max() > 1e-12:
+                jac = pin.dDifference(model, X[k + 1], x_next, pin.ArgumentPosition.ARG1)
+                np.matmul(jac, Ak, out=A[k])
+                np.matmul(jac, Bk, out=B[k])
+            else:
+                A[k] = Ak
+                B[k] = Bk
+        return float(np.abs(c).max(initial=0.0))
+
+    def rollout(x0, U, dt, world, X):
+        X[0] = x0
+        for k in range(U.shape[0]):
+            step(X[k], U[k], dt, world, X[k + 1])
+
+    def defects(X, U, dt, world, out):
+        x_next = np.empty(model.nq)
+        for k in range(U.shape[0]):
+            step(X[k], U[k], dt, world, x_next)
+            out[k] = pin.difference(model, X[k + 1], x_next)
+
+    return ModelKernels(step, linearize_horizon, rollout, defects)
+
+
 class KinematicModel:
     """Discrete-time kinematic model of a differential-drive mobile manipulator.
 
     Attributes:
         robot: The robot whose pinocchio model defines the configuration manifold.
         twist_frame: ``"world"`` (paper, default) or ``"base"``; see the module docstring.
-        compiled: Use the compiled kernels (numba) instead of the reference pinocchio calls;
-            the OCP, its solvers, the policy and the kinematic plant follow this choice.
+        implementation: ``"compiled"`` (numba kernels) or ``"reference"`` (pinocchio), chosen
+            at construction by :func:`wbmpc.jit.implementation`.
+        kernels: The :class:`ModelKernels` of that implementation.
         nx: Tangent state dimension (6 + arm joints).
         nu: Input dimension (2 + arm joints).
     """
 
-    def __init__(self, robot: Robot, twist_frame: TwistFrame = "world", compiled: bool = False):
+    def __init__(self, robot: Robot, twist_frame: TwistFrame = "world"):
         if twist_frame not in ("world", "base"):
             raise ValueError(f"twist_frame must be 'world' or 'base', not {twist_frame!r}")
         self.robot = robot
         self.model = robot.model
         self.twist_frame = twist_frame
         self.world = twist_frame == "world"
-        self.compiled = bool(compiled)
+        self.implementation = implementation()
+        self.kernels = choose(COMPILED_KERNELS, reference_kernels(robot.model))
         self.nx = robot.nv
         self.nu = robot.nu
 
+    @property
+    def compiled(self) -> bool:
+        """Whether the kernels are the compiled ones."""
+        return self.implementation == "compiled"
+
     def tangent_velocity(self, q: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Tangent velocity ``nu(x, u)`` (base-frame twist, then joint rates)."""
-        nu = np.empty(self.nx)
-        nu[:3] = (u[0], 0.0, 0.0)
-        if self.twist_frame == "world":
-            nu[3:6] = u[1] * world_z_in_base(q)
-        else:
-            nu[3:6] = (0.0, 0.0, u[1])
-        nu[6:] = u[2:]
-        return nu
+        return tangent_velocity(q, u, self.world)
 
     def step(self, q: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
         """Exact zero-order-hold integration of eq. (1) over ``dt`` [s]; returns a new state."""
-        if self.compiled:
-            out = np.empty(self.robot.nq)
-            step_kernel(q, u, dt, self.world, out)
-            return out
-        q_next = pin.integrate(self.model, q, dt * self.tangent_velocity(q, u))
-        return normalize_base_quaternion(q_next)
+        out = np.empty(self.robot.nq)
+        self.kernels.step(q, u, dt, self.world, out)
+        return out
 
     def linearize(self, q: np.ndarray, u: np.ndarray, dt: float):
-        """Next state and tangent Jacobians ``(x_next, A, B)`` of :meth:`step`.
-
-        ``dnu/du`` is sparse (forward speed -> e_x, yaw rate -> the yaw axis, arm rates -> I),
-        so ``B`` is assembled from columns of ``Jint_nu`` instead of a dense product.
-        """
-        nu = self.tangent_velocity(q, u)
-        dnu = dt * nu
-        q_next = normalize_base_quaternion(pin.integrate(self.model, q, dnu))
-        A = pin.dIntegrate(self.model, q, dnu, pin.ArgumentPosition.ARG0)
-        jac_nu = pin.dIntegrate(self.model, q, dnu, pin.ArgumentPosition.ARG1)
-        B = np.empty((self.nx, self.nu))
-        B[:, 0] = dt * jac_nu[:, 0]
-        if self.twist_frame == "world":
-            z = world_z_in_base(q)
-            rot = jac_nu[:, 3:6]
-            B[:, 1] = dt * (rot @ z)
-            # dnu/dx is non-zero only in its (omega, theta) block: omega [R^T e_z]_x
-            A[:, 3:6] += (dt * u[1]) * (rot @ skew(z))
-        else:
-            B[:, 1] = dt * jac_nu[:, 5]
-        B[:, 2:] = dt * jac_nu[:, 6:]
-        return q_next, A, B
+        """Next state and tangent Jacobians ``(x_next, A, B)`` of :meth:`step`, by pinocchio."""
+        return _linearize_step(self.model, q, u, dt, self.world)
 
     def linearize_horizon(self, X: np.ndarray, U: np.ndarray, dt: float, A: np.ndarray,
                           B: np.ndarray, c: np.ndarray) -> float:
         """Every stage's Jacobians and shooting defect, in place (see
-        :func:`linearize_horizon_kernel`); returns the defects' max-norm. The reference path
-        calls :meth:`linearize` and pinocchio's ``difference`` / ``dDifference`` per stage."""
-        if self.compiled:
-            return linearize_horizon_kernel(X, U, dt, self.world, A, B, c)
-        for k in range(U.shape[0]):
-            x_next, Ak, Bk = self.linearize(X[k], U[k], dt)
-            defect = pin.difference(self.model, X[k + 1], x_next)
-            c[k] = defect
-            if np.abs(defect).max() > 1e-12:
-                jac = pin.dDifference(self.model, X[k + 1], x_next, pin.ArgumentPosition.ARG1)
-                np.matmul(jac, Ak, out=A[k])
-                np.matmul(jac, Bk, out=B[k])
-            else:
-                A[k] = Ak
-                B[k] = Bk
-        return float(np.abs(c).max())
+        :func:`linearize_horizon_kernel`); returns the defects' max-norm."""
+        return self.kernels.linearize_horizon(X, U, dt, self.world, A, B, c)
 
     def rollout(self, x0: np.ndarray, U: np.ndarray, dt: float, out: np.ndarray | None = None) -> np.ndarray:
         """States (N+1, nq) of the model driven by U from x0."""
         X = np.empty((U.shape[0] + 1, self.robot.nq)) if out is None else out
-        if self.compiled:
-            rollout_kernel(x0, U, dt, self.world, X)
-            return X
-        X[0] = x0
-        for k in range(U.shape[0]):
-            X[k + 1] = self.step(X[k], U[k], dt)
+        self.kernels.rollout(np.asarray(x0, float), U, dt, self.world, X)
         return X
 
     def defects(self, X: np.ndarray, U: np.ndarray, dt: float) -> np.ndarray:
         """Shooting defects ``F(X_k, U_k) (-) X_{k+1}`` (N, nx)."""
         out = np.empty((U.shape[0], self.nx))
-        if self.compiled:
-            defects_kernel(X, U, dt, self.world, out)
-            return out
-        for k in range(U.shape[0]):
-            out[k] = pin.difference(self.model, X[k + 1], self.step(X[k], U[k], dt))
+        self.kernels.defects(X, U, dt, self.world, out)
         return out

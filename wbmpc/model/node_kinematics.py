@@ -5,7 +5,7 @@ once and no kinematics is computed twice. Two implementations fill the same arra
 
 - the reference: one pinocchio pass per node (``computeJointJacobians``,
   ``updateFramePlacement``, ``getFrameJacobian``);
-- the compiled one (``compiled=True``): a numba kernel over all nodes on a
+- the compiled one (the default, see :mod:`wbmpc.jit`): a numba kernel over all nodes on a
   :class:`KinematicChain` read from the same pinocchio model, for any number of 1-DOF revolute
   or prismatic arm joints about any axis. With ``oMi`` the joint placements,
 
@@ -19,12 +19,13 @@ once and no kinematics is computed twice. Two implementations fill the same arra
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import pinocchio as pin
 
 from ..errors import RobotModelError
-from ..jit import helper, kernel
+from ..jit import helper, implementation, kernel
 from .lie_kernels import quat_to_rot
 from .robot import Robot
 
@@ -235,6 +236,41 @@ def chain_kinematics_kernel(Q, n_nodes, jacobians, parents, placement_R, placeme
                 J_position[k, a, b] = Rf[a, 0] * J[0, b] + Rf[a, 1] * J[1, b] + Rf[a, 2] * J[2, b]
 
 
+def _reference_node_kinematics(robot: Robot, kin: "NodeKinematics", Q: np.ndarray,
+                               jacobians: bool) -> None:
+    """:meth:`NodeKinematics.compute` by pinocchio: one pass per node (``computeJointJacobians``
+    or ``forwardKinematics``, ``updateFramePlacement``, ``getFrameJacobian`` in LOCAL)."""
+    model, data, fid = robot.model, robot.data, robot.ee_frame_id
+    local = pin.ReferenceFrame.LOCAL
+    for k in range(kin.n_nodes):
+        q = Q[k]
+        if jacobians:
+            pin.computeJointJacobians(model, data, q)  # also the joint placements oMi
+        else:
+            pin.forwardKinematics(model, data, q)
+        placement = pin.updateFramePlacement(model, data, fid)
+        if jacobians:
+            kin.ee_jacobian_local[k] = pin.getFrameJacobian(model, data, fid, local)
+        kin.ee_position[k] = placement.translation
+        kin.ee_rotation[k] = placement.rotation
+        base = data.oMi[1]
+        kin.base_position[k] = base.translation
+        kin.base_rotation[k] = base.rotation
+    if jacobians:
+        np.matmul(kin.ee_rotation, kin.ee_jacobian_local[:, :3, :], out=kin.ee_position_jacobian)
+
+
+def _compiled_node_kinematics(chain: KinematicChain, kin: "NodeKinematics", Q: np.ndarray,
+                              jacobians: bool) -> None:
+    """:meth:`NodeKinematics.compute` by :func:`chain_kinematics_kernel`."""
+    c = chain
+    chain_kinematics_kernel(Q, kin.n_nodes, jacobians, c.parents, c.placement_R, c.placement_p,
+                            c.subspace, c.kind, c.q_index, c.v_index, c.supports, c.frame_joint,
+                            c.frame_R, c.frame_p, kin.ee_position, kin.ee_rotation,
+                            kin.base_position, kin.base_rotation, kin.ee_jacobian_local,
+                            kin.ee_position_jacobian)
+
+
 class NodeKinematics:
     """End-effector and base placements (and Jacobians) at ``n_nodes`` configurations.
 
@@ -246,12 +282,21 @@ class NodeKinematics:
         ee_jacobian_local: (K, 6, nv) end-effector frame Jacobian in the LOCAL frame, i.e.
             ``[R^T dp/dx ; dtheta/dx]`` with respect to the tangent perturbation ``x (+) dx``.
         ee_position_jacobian: (K, 3, nv) ``dp/dx`` in world axes [m per tangent unit].
+        implementation: ``"compiled"`` or ``"reference"`` (:func:`wbmpc.jit.implementation` at
+            construction).
+        chain: The :class:`KinematicChain` of the compiled kernel (None on the reference path).
     """
 
-    def __init__(self, robot: Robot, n_nodes: int, compiled: bool = False):
+    def __init__(self, robot: Robot, n_nodes: int):
         self.robot = robot
         self.n_nodes = n_nodes
-        self.chain = KinematicChain.from_robot(robot) if compiled else None
+        self.implementation = implementation()
+        if self.implementation == "compiled":
+            self.chain = KinematicChain.from_robot(robot)
+            self._compute = partial(_compiled_node_kinematics, self.chain)
+        else:
+            self.chain = None
+            self._compute = partial(_reference_node_kinematics, robot)
         nv = robot.nv
         self.ee_position = np.zeros((n_nodes, 3))
         self.ee_rotation = np.zeros((n_nodes, 3, 3))
@@ -262,37 +307,11 @@ class NodeKinematics:
 
     @property
     def compiled(self) -> bool:
-        return self.chain is not None
+        return self.implementation == "compiled"
 
     def compute(self, Q: np.ndarray, jacobians: bool = True) -> "NodeKinematics":
         """Fill the arrays for configurations ``Q`` (K x nq)."""
         if Q.shape[0] < self.n_nodes:
             raise ValueError(f"{Q.shape[0]} configurations for {self.n_nodes} nodes")
-        c = self.chain
-        if c is not None:
-            chain_kinematics_kernel(Q, self.n_nodes, jacobians, c.parents, c.placement_R,
-                                    c.placement_p, c.subspace, c.kind, c.q_index, c.v_index,
-                                    c.supports, c.frame_joint, c.frame_R, c.frame_p,
-                                    self.ee_position, self.ee_rotation, self.base_position,
-                                    self.base_rotation, self.ee_jacobian_local,
-                                    self.ee_position_jacobian)
-            return self
-        model, data, fid = self.robot.model, self.robot.data, self.robot.ee_frame_id
-        local = pin.ReferenceFrame.LOCAL
-        for k in range(self.n_nodes):
-            q = Q[k]
-            if jacobians:
-                pin.computeJointJacobians(model, data, q)  # also the joint placements oMi
-            else:
-                pin.forwardKinematics(model, data, q)
-            placement = pin.updateFramePlacement(model, data, fid)
-            if jacobians:
-                self.ee_jacobian_local[k] = pin.getFrameJacobian(model, data, fid, local)
-            self.ee_position[k] = placement.translation
-            self.ee_rotation[k] = placement.rotation
-            base = data.oMi[1]
-            self.base_position[k] = base.translation
-            self.base_rotation[k] = base.rotation
-        if jacobians:
-            np.matmul(self.ee_rotation, self.ee_jacobian_local[:, :3, :], out=self.ee_position_jacobian)
+        self._compute(self, Q, jacobians)
         return self

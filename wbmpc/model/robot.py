@@ -16,17 +16,20 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pinocchio as pin
 import yaml
-from pydantic import ValidationError
 
 from ..errors import RobotModelError
 from ..resources import bundled_robot_names, robots_dir
 from .lie import yaw_quaternion
-from .robot_spec import PackageFile, RobotSpec
 from .urdf_assembly import (arm_urdf_path, assemble_urdf, package_search_dirs, resolve_mesh,
                             urdf_mesh_files)
+
+if TYPE_CHECKING:  # pydantic is imported when a spec file is read, not with the package
+    from .robot_spec import RobotSpec
 
 __all__ = ["Robot", "load_robot", "resolve_robot_spec_path", "robot_description_files"]
 
@@ -50,6 +53,10 @@ def resolve_robot_spec_path(robot: str | Path, relative_to: Path | None = None) 
 
 
 def _read_spec(path: Path) -> RobotSpec:
+    from pydantic import ValidationError
+
+    from .robot_spec import RobotSpec
+
     try:
         raw = yaml.safe_load(path.read_text())
     except yaml.YAMLError as err:
@@ -293,7 +300,7 @@ def _description_urdf(spec: RobotSpec, spec_path: Path, urdf_path: Path) -> Path
 def _attach_arm(base_model: pin.Model, spec: RobotSpec, spec_path: Path) -> pin.Model:
     arm = spec.arm
     assert arm is not None
-    arm_urdf = arm.urdf.resolve() if isinstance(arm.urdf, PackageFile) else (spec_path.parent / arm.urdf)
+    arm_urdf = (spec_path.parent / arm.urdf) if isinstance(arm.urdf, str) else arm.urdf.resolve()
     arm_model = _build_urdf_model(Path(arm_urdf), None)
     if not base_model.existFrame(arm.mount_frame):
         names = ", ".join(f.name for f in base_model.frames)
@@ -324,7 +331,7 @@ def robot_description_files(robot: str | Path, relative_to: Path | None = None) 
     urdfs = [(spec_path.parent / spec.urdf).resolve()]
     if spec.arm is not None:
         arm = spec.arm.urdf
-        urdfs.append(arm.resolve() if isinstance(arm, PackageFile) else (spec_path.parent / arm).resolve())
+        urdfs.append((spec_path.parent / arm).resolve() if isinstance(arm, str) else arm.resolve())
     files = {spec_path.resolve(), *urdfs}
     search = package_search_dirs(spec, spec_path)
     for urdf in urdfs:

@@ -1,7 +1,7 @@
-"""Compiled (numba) kernels of the robot-scene distance queries (:mod:`~wbmpc.model.scene`).
+"""Compiled (numba) kernels of the distance queries (:mod:`~wbmpc.model.distances`).
 
-Two loops of :meth:`~wbmpc.model.scene.SceneDistances.horizon` run here, over every node of a
-horizon at once; the numpy versions in :mod:`~wbmpc.model.scene` stay as their reference
+Two loops of :meth:`~wbmpc.model.distances.SceneDistances.horizon` run here, over every node of a
+horizon at once; the numpy versions in :mod:`~wbmpc.model.distances` stay as their reference
 (tests compare the two):
 
 - the broad phase (:func:`sphere_bounds_kernel`): the world centres of the spheres covering
@@ -12,7 +12,7 @@ horizon at once; the numpy versions in :mod:`~wbmpc.model.scene` stay as their r
   unit normal n of a point p fixed to a joint's body per unit of tangent velocity.
 
 A third serves the trial monitor's self-collision check
-(:class:`~wbmpc.sim.collision_checker.CollisionChecker`): the same kind of lower bound for the
+(:class:`~wbmpc.model.distances.SelfDistances`): the same kind of lower bound for the
 robot's own collision pairs, sphere against sphere (:func:`self_pair_bounds_kernel`).
 
 The exact distances of the pairs that pass stay coal's (called from Python).
@@ -37,7 +37,7 @@ OBSTACLE_CODES = {"plane": 0, "sphere": 1, "mesh": 2, "convex": 2, "capsule": 3,
 @inline_helper
 def _point_to_obstacle(code, s0, s1, s2, bx, by, bz, bound_radius, x, y, z):
     """Signed distance [m] from the point (x, y, z), in an obstacle's frame, to its surface
-    (negative inside), the obstacle's sizes (s0, s1, s2) as :class:`~wbmpc.model.scene.Obstacle`
+    (negative inside), the obstacle's sizes (s0, s1, s2) as :class:`~wbmpc.model.obstacles.Obstacle`
     has them; a mesh or convex obstacle (code 2): to its bounding sphere (centre (bx, by, bz),
     radius ``bound_radius``)."""
     if code == 0:  # half-space z <= 0
@@ -138,7 +138,7 @@ def sphere_bounds_kernel(oR, op, object_joint, object_centre, object_reach, sphe
 
 @kernel
 def normal_velocity_rows_kernel(kind, subspace, v_index, moved_by, oR, op, node, joint, p, n, rows):
-    """Rows ``n_p^T J_p`` (see :func:`~wbmpc.model.scene.normal_velocity_rows`) into ``rows``
+    """Rows ``n_p^T J_p`` (see :func:`~wbmpc.model.covering.normal_velocity_rows`) into ``rows``
     (P, nv): the base's columns ``n^T R_b`` and ``(R_b^T (p - o_b)) x (R_b^T n)``, an arm joint i
     that moves the point's body ``n . (a_i x (p - o_i))`` (revolute) or ``n . a_i`` (prismatic),
     with ``a_i`` the joint's axis in the world. The sums run in the reference's order (the same
@@ -200,7 +200,7 @@ def self_pair_bounds_kernel(q, parents, placement_R, placement_p, subspace, kind
     bounds (ties: the lower index first).
 
     The sphere bound, from the spheres covering each collision object
-    (:func:`~wbmpc.model.scene.covering_spheres`): ``min_{s in A, t in B} |c_s - c_t| - r_s -
+    (:func:`~wbmpc.model.covering.covering_spheres`): ``min_{s in A, t in B} |c_s - c_t| - r_s -
     r_t`` for pair p = (A, B), with the sphere centres ``c_s = oR[j_s] c_s^j + op[j_s]`` at the
     joint placements of q. The union of an object's spheres contains it, so two objects are at
     least that far apart whenever the bound is positive (it says nothing finer about a

@@ -28,8 +28,12 @@ import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 from ..errors import RobotModelError
-from .robot_spec import PackageFile, RobotSpec
+
+if TYPE_CHECKING:
+    from .robot_spec import RobotSpec
 
 __all__ = ["package_search_dirs", "resolve_mesh", "arm_urdf_path", "assemble_urdf",
            "urdf_mesh_files", "MOUNT_JOINT", "ARM_PREFIX"]
@@ -45,7 +49,7 @@ def arm_urdf_path(spec: RobotSpec, spec_path: Path) -> Path | None:
     if spec.arm is None:
         return None
     urdf = spec.arm.urdf
-    return urdf.resolve() if isinstance(urdf, PackageFile) else (spec_path.parent / urdf).resolve()
+    return (spec_path.parent / urdf).resolve() if isinstance(urdf, str) else urdf.resolve()
 
 
 def package_search_dirs(spec: RobotSpec, spec_path: Path) -> list[Path]:
@@ -60,7 +64,7 @@ def package_search_dirs(spec: RobotSpec, spec_path: Path) -> list[Path]:
     dirs += [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
     files = [spec.arm.urdf] if spec.arm is not None else []
     for file in files:
-        if isinstance(file, PackageFile):
+        if not isinstance(file, str):  # a PackageFile
             resolved = file.resolve()
             share = _share_dir(resolved, file.path)
             if share is not None:

@@ -17,8 +17,8 @@ At each tick ``t``, in order:
 5. every requested record time up to ``t`` is sampled from the plant (the last step's motion);
 6. the plant advances one physics step.
 
-The loop takes built objects (controller, plant, reference, recorder, monitor); building them
-from a config is the job of :mod:`wbmpc.evaluation.builders`.
+The loop takes built objects (controller, plant, recorder, monitor); :func:`simulate` is the
+short form a script uses, and :mod:`wbmpc.evaluation.trial` builds them from a config.
 """
 
 from __future__ import annotations
@@ -30,12 +30,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.mpc import ModelPredictiveController
-from ..tasks.reference import Trajectory
 from .plant import Plant, period_us
-from .recorder import MotionLog, Recorder
+from .recorder import MotionLog, Recorder, tracking_errors
 from .trial_monitor import TrialMonitor
 
-__all__ = ["ClosedLoopResult", "run_closed_loop"]
+__all__ = ["ClosedLoopResult", "run_closed_loop", "simulate", "SimulationLog", "QP_STATS"]
 
 
 @dataclass
@@ -74,30 +73,36 @@ QP_STATS = ("solved", "qp_iterations", "primal_residual", "duality_gap", "bound_
             "active_inputs", "active_joints")
 
 
-def run_closed_loop(controller: ModelPredictiveController, plant: Plant, reference: Trajectory,
-                    recorder: Recorder, monitor: TrialMonitor, mpc_rate_hz: float,
-                    policy_rate_hz: float, apply_after_compute: bool = False,
-                    until_s: float | None = None,
+def run_closed_loop(controller: ModelPredictiveController, plant: Plant, duration: float, *,
+                    recorder: Recorder | None = None, monitor: TrialMonitor | None = None,
+                    apply_after_compute: bool = False, until_s: float | None = None,
                     motion: MotionLog | None = None) -> ClosedLoopResult:
-    """Run ``controller`` against ``plant`` from time 0 to the end of ``reference``.
+    """Run ``controller`` against ``plant`` from time 0 for ``duration`` [s] of simulated time,
+    the MPC at ``controller.rate_hz`` and the affine policy at ``controller.policy_rate_hz``.
 
-    The plant must be reset (its state at time 0 is where the loop starts). ``until_s``: stop
-    after this much simulated time [s] (benchmarks). ``motion``: a log of the true
-    configuration over the whole trial (replays), fed at the physics step where each sample is
-    due.
+    The plant must be reset (its state at time 0 is where the loop starts). ``recorder``: the
+    poses to log at their requested times (None: none); ``monitor``: checks of the true state
+    at every policy step (None: none). ``until_s``: stop after this much simulated time [s]
+    (benchmarks; the run is then ``truncated``). ``motion``: a log of the true configuration
+    over the whole run (replays), fed at the physics step where each sample is due.
 
     Raises:
-        ValueError: a rate without a whole-microsecond period, or one whose period is not a
-            multiple of the plant's physics step.
+        ValueError: a duration that is not positive and finite, a rate without a
+            whole-microsecond period, or one whose period is not a multiple of the plant's
+            physics step.
+        RuntimeError: the plant was not reset.
     """
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"duration must be a positive, finite time [s], got {duration!r}")
     wall0 = time.perf_counter()
+    recorder = recorder if recorder is not None else Recorder(np.zeros(0), controller.ocp.robot.nq)
     step_us = plant.step_us
-    mpc_us = period_us(mpc_rate_hz, "mpc.rate_hz")
-    policy_us = period_us(policy_rate_hz, "mpc.policy_rate_hz")
+    mpc_us = period_us(controller.rate_hz, "mpc.rate_hz")
+    policy_us = period_us(controller.policy_rate_hz, "mpc.policy_rate_hz")
     if mpc_us % step_us or policy_us % step_us:
         raise ValueError(f"the MPC and policy periods ({mpc_us}, {policy_us} µs) must be multiples "
                          f"of the {plant.name} plant's physics step ({step_us} µs)")
-    t_end = reference.t_end if until_s is None else min(reference.t_end, until_s)
+    t_end = duration if until_s is None else min(duration, until_s)
     n_ticks = int(math.ceil(t_end * 1e6 / step_us))
 
     x0 = plant.true_state().copy()
@@ -135,21 +140,88 @@ def run_closed_loop(controller: ModelPredictiveController, plant: Plant, referen
             policy.plan = pending.pop(0)[1]
         if policy_tick:
             plant.command(policy(t, x_measured))
-            monitor.check(x_true)
+            if monitor is not None:
+                monitor.check(x_true)
         while recorder.due(t):
             recorder.record(plant.sample(recorder.next_target))
         while motion is not None and motion.due(t):
             motion.record(t, x_true)  # the state at this step (nothing advanced it yet)
         plant.advance_to(t_us + step_us)
-    monitor.flush()  # the checks still pending, inside the loop's wall time
+    if monitor is not None:
+        monitor.flush()  # the checks still pending, inside the loop's wall time
     if status == "ok" and not (recorder.finite and np.all(np.isfinite(plant.true_state()))):
         status = "diverged"
     if status == "ok" and not recorder.complete:
-        status = "truncated" if t_end < reference.t_end else "diverged"
-    if status == "ok" and monitor.collided:
+        status = "truncated" if t_end < duration else "diverged"
+    if status == "ok" and monitor is not None and monitor.collided:
         status = "collision"
     timings = np.array(updates) * 1e3 if updates else np.zeros((0, 6))
     return ClosedLoopResult(status=status, x0=x0, recorder=recorder, timings_ms=timings,
                             qp_stats=np.array(qp_stats, dtype=float).reshape(-1, len(QP_STATS)),
                             qp_failures=controller.failures, sim_time_s=n_ticks * step_us * 1e-6,
                             wall_time_s=time.perf_counter() - wall0)
+
+
+def simulate(controller: ModelPredictiveController, plant: Plant, duration: float | None = None,
+             *, x0: np.ndarray | None = None, record_hz: float = 50.0,
+             monitor: TrialMonitor | None = None, apply_after_compute: bool = False) -> SimulationLog:
+    """Reset ``plant`` at ``x0`` (default: the robot's initial configuration), run the closed
+    loop for ``duration`` [s] (default: the end of the controller's reference) and record the
+    true and measured states at ``record_hz`` [Hz] from 0 to the end.
+
+    Raises:
+        ValueError: no duration and a reference without an end (a function of time), or a
+            bad x0 (the message says why).
+    """
+    robot = controller.ocp.robot
+    reference = controller.reference
+    if duration is None:
+        duration = reference.t_end if reference is not None else math.inf
+        if not math.isfinite(duration):
+            raise ValueError("simulate: the reference has no end (t_end is inf): give a duration [s]")
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"simulate: duration must be a positive, finite time [s], got {duration!r}")
+    if not record_hz > 0:
+        raise ValueError(f"simulate: record_hz must be positive, got {record_hz}")
+    plant.reset(robot.initial_configuration() if x0 is None else x0)
+    targets = np.arange(int(math.floor(duration * record_hz + 1e-9)) + 1) / record_hz
+    recorder = Recorder(targets, robot.nq)
+    result = run_closed_loop(controller, plant, duration, recorder=recorder, monitor=monitor,
+                             apply_after_compute=apply_after_compute)
+    return SimulationLog(result, robot, reference)
+
+
+class SimulationLog:
+    """What :func:`simulate` recorded, with the tracking errors against the reference.
+
+    Attributes:
+        result: The :class:`ClosedLoopResult` (status, timings, the recorder).
+        times: (M,) record times [s]; true_states, measured_states: (M, nq).
+        ee_positions: (M, 3) end-effector positions of the true states [m].
+        position_errors: (M,) [m] and rotation_errors (M,) [deg] against the reference (empty
+            without one).
+    """
+
+    def __init__(self, result: ClosedLoopResult, robot, reference):
+        self.result, self.robot, self.reference = result, robot, reference
+        rec = result.recorder
+        self.times = rec.times[:rec.count].copy()
+        self.true_states = rec.true_states[:rec.count].copy()
+        self.measured_states = rec.measured_states[:rec.count].copy()
+        if reference is not None and len(self.times):
+            self.position_errors, self.rotation_errors, self.ee_positions, _ = tracking_errors(
+                robot, reference, self.times, self.true_states)
+        else:
+            self.position_errors = self.rotation_errors = np.zeros(0)
+            self.ee_positions = np.array([robot.end_effector_placement(q).translation
+                                          for q in self.true_states]).reshape(-1, 3)
+
+    @property
+    def status(self) -> str:
+        return self.result.status
+
+    def __repr__(self) -> str:
+        errors = (f", mean position error {self.position_errors.mean() * 1e3:.2f} mm"
+                  if len(self.position_errors) else "")
+        return (f"SimulationLog({self.status}, {self.result.sim_time_s:g} s simulated in "
+                f"{self.result.wall_time_s:.2f} s{errors})")

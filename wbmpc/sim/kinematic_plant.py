@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.kinematic_model import KinematicModel
+from ..control.mpc import check_state
+from ..model.kinematic_model import KinematicModel, TwistFrame
+from ..model.robot import Robot
 from .estimator import StateEstimator
 from .plant import PlantSample
 
@@ -21,28 +23,31 @@ class KinematicPlant:
 
     Attributes:
         model: The discrete kinematic model.
-        step_us: Physics period [µs] (the loop's tick: by default the gcd of the MPC and policy
-            periods, 2000 µs for 100 Hz / 250 Hz).
+        step_us: Physics period [µs] (the loop's tick: by default 2000 µs, the gcd of the
+            paper's MPC and policy periods for 100 Hz / 250 Hz).
         estimator: Optional measurement model; None: measurements are the true state.
-        state: Current configuration (nq,).
+        state: Current configuration (nq,); None before :meth:`reset`.
     """
 
     name = "kinematic"
 
-    def __init__(self, model: KinematicModel, step_us: int, estimator: StateEstimator | None = None):
-        if step_us < 1:
-            raise ValueError("the physics step must be at least 1 µs")
+    def __init__(self, robot_or_model: Robot | KinematicModel, step_us: int = 2000,
+                 estimator: StateEstimator | None = None, twist_frame: TwistFrame = "world"):
+        if not (isinstance(step_us, (int, np.integer)) and step_us >= 1):
+            raise ValueError(f"step_us must be a whole number of microseconds >= 1, got {step_us!r}")
+        model = robot_or_model if isinstance(robot_or_model, KinematicModel) else \
+            KinematicModel(robot_or_model, twist_frame)
         self.model = model
         self.step_us = int(step_us)
         self.estimator = estimator
-        self.state = np.zeros(model.robot.nq)
+        self.state: np.ndarray | None = None
         self.time_us = 0
         self._u = np.zeros(model.nu)
         self._previous: tuple[np.ndarray, np.ndarray] | None = None  # (state, input) of the last step
         self._last_measurement: np.ndarray | None = None
 
     def reset(self, q: np.ndarray) -> np.ndarray:
-        self.state = np.array(q, dtype=float)
+        self.state = np.array(check_state(q, self.model.robot.nq, f"{self.name} plant: reset"))
         self.time_us = 0
         self._u = np.zeros(self.model.nu)
         self._previous = None
@@ -50,10 +55,20 @@ class KinematicPlant:
             self.estimator.observe(self.state)
         return self.state.copy()
 
+    def _require_reset(self) -> np.ndarray:
+        if self.state is None:
+            raise RuntimeError(f"the {self.name} plant has no state yet: call reset(q) first")
+        return self.state
+
     def command(self, u: np.ndarray) -> None:
-        self._u = np.asarray(u, dtype=float)
+        u = np.asarray(u, dtype=float)
+        if u.shape != (self.model.nu,):
+            raise ValueError(f"{self.name} plant: a command has {self.model.nu} values [v, omega, "
+                             f"qdot_arm], got shape {u.shape}")
+        self._u = u
 
     def advance_to(self, t_us: int) -> None:
+        self._require_reset()
         dt = self.step_us * 1e-6
         while self.time_us < t_us:
             self._previous = (self.state, self._u)
@@ -63,11 +78,12 @@ class KinematicPlant:
                 self.estimator.observe(self.state)
 
     def true_state(self) -> np.ndarray:
-        return self.state
+        return self._require_reset()
 
     def measured_state(self) -> np.ndarray:
+        state = self._require_reset()
         if self.estimator is None:
-            measurement = self.state.copy()
+            measurement = state.copy()
         else:
             measurement = self.estimator.estimate()
         self._last_measurement = measurement
@@ -75,6 +91,7 @@ class KinematicPlant:
 
     def sample(self, t: float) -> PlantSample:
         """The exact state at t [s] (the last step's start state moved under its held input)."""
+        self._require_reset()
         t_now = self.time_us * 1e-6
         if t >= t_now or self._previous is None:
             state = self.model.step(self.state, self._u, max(t - t_now, 0.0))

@@ -42,7 +42,7 @@ from ..errors import WbmpcError
 import pinocchio as pin
 
 from ..model.robot import Robot
-from ..model.scene import Scene, voxel_centres
+from ..model.obstacles import Scene, voxel_centres
 from ..model.urdf_assembly import assemble_urdf
 from .estimator import StateEstimator
 from .physical_robot import SteppedPhysicsPlant, castor_joints, joint_efforts

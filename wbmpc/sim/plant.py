@@ -6,7 +6,7 @@ told about the state (``measured_state``: a new measurement, with the plant's es
 Three plants implement it: :class:`~wbmpc.sim.kinematic_plant.KinematicPlant` (exact integration
 of the MPC's own model), :class:`~wbmpc.sim.pybullet_plant.PyBulletPlant` and
 :class:`~wbmpc.sim.mujoco_plant.MuJoCoPlant` (physics). A physics plant also has
-``set_scene(scene)``, which adds a :class:`~wbmpc.model.scene.Scene`'s obstacles as static
+``set_scene(scene)``, which adds a :class:`~wbmpc.model.obstacles.Scene`'s obstacles as static
 bodies the robot can hit (the kinematic plant has no contact: the trial monitor finds it).
 """
 

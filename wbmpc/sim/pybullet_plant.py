@@ -31,7 +31,7 @@ import pybullet
 
 from ..errors import WbmpcError
 from ..model.robot import Robot
-from ..model.scene import Scene, voxel_centres
+from ..model.obstacles import Scene, voxel_centres
 from .estimator import StateEstimator
 from .physical_robot import SteppedPhysicsPlant, castor_joints
 

@@ -4,9 +4,32 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..model.lie import rotation_angle_deg
+from ..model.robot import Robot
+from ..tasks.reference import Reference
 from .plant import PlantSample
 
-__all__ = ["Recorder", "MotionLog"]
+__all__ = ["Recorder", "MotionLog", "tracking_errors"]
+
+
+def tracking_errors(robot: Robot, reference: Reference, times: np.ndarray, states: np.ndarray):
+    """Position [m] and rotation [deg] errors of the end effector at ``states`` vs ``reference``.
+
+    Returns ``(position_errors (M,), rotation_errors (M,), ee_positions (M, 3), reference (M, 3))``
+    for the first M = len(states) times; the rotation error is the geodesic angle of
+    ``R_ref^T R``.
+    """
+    M = len(states)
+    p_ref, R_ref = reference.sample(times[:M])
+    pos_err = np.empty(M)
+    rot_err = np.empty(M)
+    ee = np.empty((M, 3))
+    for i, q in enumerate(states):
+        placement = robot.end_effector_placement(q)
+        ee[i] = placement.translation
+        pos_err[i] = np.linalg.norm(placement.translation - p_ref[i])
+        rot_err[i] = rotation_angle_deg(R_ref[i], placement.rotation)
+    return pos_err, rot_err, ee, p_ref
 
 
 class Recorder:

@@ -9,8 +9,9 @@ import numpy as np
 
 from ..model.lie import pitch_deg
 from ..model.robot import Robot
-from ..model.scene import RunningDistance, SceneDistances
-from .collision_checker import CollisionChecker, RunningClearances
+from ..model.distances import (RunningClearances, RunningDistance, SceneDistances,
+                               SelfDistances)
+from ..model.obstacles import Scene
 
 __all__ = ["TrialMonitor"]
 
@@ -29,14 +30,14 @@ class TrialMonitor:
     :meth:`check` keeps the configuration, and the checks run in order, in batches of up to
     :attr:`BATCH` configurations (:meth:`flush`, also on the first read of a figure): the
     collision checks then take one compiled call per check that needs coal, not one per check
-    (:meth:`CollisionChecker.scan`, :meth:`SceneDistances.scan`). The figures are those of
+    (:meth:`SelfDistances.scan`, :meth:`SceneDistances.scan`). The figures are those of
     checking each configuration as it comes.
 
     Attributes:
         checker: coal distance queries (None: collisions are not checked, e.g. a robot whose
             collision model is not supported; the collision figures are then NaN / -1).
         min_arm_base_clearance: Smallest signed distance [m] so far over the arm-base pairs that
-            some joint moves (see :class:`CollisionChecker`), with the closest pair's names in
+            some joint moves (see :class:`SelfDistances`), with the closest pair's names in
             ``closest_arm_base_pair``.
         min_self_clearance: The same over the arm-arm pairs [m] (``closest_self_pair``).
         collision_steps: Checks with a clearance <= 0 (contact or penetration).
@@ -58,7 +59,7 @@ class TrialMonitor:
     max_violation = _figure(lambda m: m._max_violation)
     max_pitch_deg = _figure(lambda m: m._max_pitch_deg)
 
-    def __init__(self, robot: Robot, checker: CollisionChecker | None = None,
+    def __init__(self, robot: Robot, checker: SelfDistances | None = None,
                  scene: SceneDistances | None = None):
         self.checker = checker
         self.scene = scene
@@ -68,6 +69,14 @@ class TrialMonitor:
         self._env = RunningDistance()
         self._max_violation = 0.0
         self._max_pitch_deg = 0.0
+
+    @classmethod
+    def for_robot(cls, robot: Robot, scene: Scene | None = None,
+                  self_collision: bool = True) -> "TrialMonitor":
+        """A monitor of ``robot``: its arm-base and arm-arm clearances (``self_collision``) and,
+        with a ``scene``, its clearance to the obstacles."""
+        return cls(robot, SelfDistances(robot) if self_collision else None,
+                   SceneDistances(robot, scene) if scene else None)
 
     def check(self, q: np.ndarray) -> None:
         """Check the true configuration q (finite: the closed loop stops at a non-finite state
@@ -97,7 +106,7 @@ class TrialMonitor:
                     self._max_pitch_deg = max(self._max_pitch_deg, abs(pitch_deg(q)))
         if self.checker is not None:
             # only pairs that could lower a running minimum or be in contact are computed
-            # (sphere and motion bounds: CollisionChecker.clearances_within)
+            # (sphere and motion bounds: SelfDistances.clearances_within)
             self.checker.scan(Q, self._self)
         if self.scene is not None:
             self.scene.scan(Q, self._env)

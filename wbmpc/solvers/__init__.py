@@ -8,6 +8,7 @@ from .qp import QPBackend, QPResult, QPSettings
 from .qp_sqp import QPSQPSolver
 from .registry import (ENTRY_POINT_GROUP, SolverEntry, check_solver, make_solver,
                        registered_solvers, solver_entry, solver_names)
+from .mpc_factory import INITIAL_SOLVE, make_mpc, make_ocp, paper_mpc
 from .riccati import LQSolution, RiccatiSolver
 from .slq import SLQSolver
 from .sqp import SQPSolver
@@ -16,5 +17,5 @@ __all__ = [
     "OCPSolver", "SolverSettings", "SolveTimes", "SQPSolver", "SLQSolver", "QPSQPSolver",
     "RiccatiSolver", "LQSolution", "QPBackend", "QPResult", "QPSettings", "SolverEntry",
     "ENTRY_POINT_GROUP", "registered_solvers", "solver_entry", "solver_names", "check_solver",
-    "make_solver",
+    "make_solver", "make_mpc", "make_ocp", "paper_mpc", "INITIAL_SOLVE",
 ]

@@ -28,13 +28,17 @@ there.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import NamedTuple
+
 import numpy as np
 
 from ..control.lq_problem import LQProblem
-from ..jit import kernel
+from ..jit import choose, kernel
 from .riccati import _cholesky_solve, stage_hessians
 
-__all__ = ["active_bounds", "active_bounds_kernel", "active_set_gains", "active_set_gains_kernel"]
+__all__ = ["active_bounds", "active_bounds_kernel", "active_set_gains", "active_set_gains_kernel",
+           "bound_violation", "ActiveSetKernels", "active_set_kernels", "ACTIVE_TOLERANCE"]
 
 #: A bound is active when the solution lies within this of it [input / tangent units]; the QP
 #: backends solve to 1e-9 (first-order ones to about their tolerance).
@@ -83,9 +87,68 @@ def active_bounds_kernel(dX, dU, du_lower, du_upper, dq_lower, dq_upper, toleran
     return excess
 
 
+def bound_violation(lq: LQProblem, dX: np.ndarray, dU: np.ndarray, n_bounded_joints: int) -> float:
+    """Largest excess of the steps over their hard bounds (0 inside them)."""
+    excess = 0.0
+    if lq.du_lower is not None:
+        excess = max(excess, float(np.max(dU - lq.du_upper)), float(np.max(lq.du_lower - dU)))
+    nb = n_bounded_joints
+    if nb and lq.dq_lower is not None:
+        dq = dX[1:, -nb:]
+        excess = max(excess, float(np.max(dq - lq.dq_upper[1:])), float(np.max(lq.dq_lower[1:] - dq)))
+    return max(excess, 0.0)
+
+
+_EMPTY = np.zeros((0, 0))
+
+
+def _reference_active_bounds(lq, dX, dU, n_bounded_joints, inputs, joints) -> float:
+    """:func:`active_bounds` into ``inputs``, ``joints``; returns :func:`bound_violation`."""
+    inputs[:], joints[:] = active_bounds(lq, dX, dU, n_bounded_joints)
+    return bound_violation(lq, dX, dU, n_bounded_joints)
+
+
+def _compiled_active_bounds(lq, dX, dU, n_bounded_joints, inputs, joints) -> float:
+    """The same by :func:`active_bounds_kernel` (one pass)."""
+    return active_bounds_kernel(
+        dX, dU, _EMPTY if lq.du_lower is None else lq.du_lower,
+        _EMPTY if lq.du_lower is None else lq.du_upper,
+        lq.dq_lower if n_bounded_joints else _EMPTY, lq.dq_upper if n_bounded_joints else _EMPTY,
+        ACTIVE_TOLERANCE, inputs, joints)
+
+
+def _compiled_active_set_gains(lq: LQProblem, P: np.ndarray, K: np.ndarray,
+                               active_inputs: np.ndarray, active_joints: np.ndarray,
+                               rcond: float = 1e-10) -> np.ndarray:
+    """:func:`active_set_gains` by :func:`active_set_gains_kernel`."""
+    stages = np.flatnonzero(active_inputs.any(axis=1) | active_joints.any(axis=1))
+    gains = K.copy()
+    if len(stages):
+        active_set_gains_kernel(lq.A, lq.B, lq.Q, lq.R, lq.S, P[stages[-1] + 1],
+                                np.ascontiguousarray(active_inputs),
+                                np.ascontiguousarray(active_joints), int(stages[-1]), rcond, gains)
+    return gains
+
+
+class ActiveSetKernels(NamedTuple):
+    """The active-set operations, one signature for both implementations:
+    ``bounds(lq, dX, dU, n_bounded_joints, inputs, joints) -> bound violation`` (the active
+    bounds into the boolean arrays) and ``gains(lq, P, K, inputs, joints) -> gains``."""
+
+    bounds: Callable
+    gains: Callable
+
+
+def active_set_kernels() -> ActiveSetKernels:
+    """The :class:`ActiveSetKernels` chosen by :func:`wbmpc.jit.implementation`."""
+    return choose(ActiveSetKernels(_compiled_active_bounds, _compiled_active_set_gains),
+                  ActiveSetKernels(_reference_active_bounds, active_set_gains))
+
+
 def active_set_gains(lq: LQProblem, P: np.ndarray, K: np.ndarray, active_inputs: np.ndarray,
-                     active_joints: np.ndarray, rcond: float = 1e-10, compiled: bool = True) -> np.ndarray:
-    """Gains (N, nu, nx) of the LQ with the active bounds as equalities (module docstring).
+                     active_joints: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
+    """Gains (N, nu, nx) of the LQ with the active bounds as equalities (module docstring),
+    by numpy (the reference of :func:`active_set_gains_kernel`).
 
     Args:
         lq: The LQ subproblem.
@@ -93,19 +156,12 @@ def active_set_gains(lq: LQProblem, P: np.ndarray, K: np.ndarray, active_inputs:
             pass (used after the last stage with an active bound).
         active_inputs, active_joints: :func:`active_bounds`.
         rcond: Relative singular-value threshold of E's rank.
-        compiled: The numba kernel (:func:`active_set_gains_kernel`); False: numpy, its
-            reference (the two agree to rounding).
     """
     N, nu, nx = K.shape
     nb = active_joints.shape[1]
     stages = np.flatnonzero(active_inputs.any(axis=1) | active_joints.any(axis=1))
     gains = K.copy()
     if not len(stages):
-        return gains
-    if compiled:
-        active_set_gains_kernel(lq.A, lq.B, lq.Q, lq.R, lq.S, P[stages[-1] + 1],
-                                np.ascontiguousarray(active_inputs), np.ascontiguousarray(active_joints),
-                                int(stages[-1]), rcond, gains)
         return gains
     value = P[stages[-1] + 1].copy()
     for k in range(stages[-1], -1, -1):

@@ -10,7 +10,7 @@ import numpy as np
 from ..control.ocp import OptimalControlProblem
 from ..control.plan import Plan
 from ..errors import SolverUnavailableError
-from .qp.backends import QPSettings
+from .qp.backend import QPSettings
 
 __all__ = ["SolverSettings", "SolveTimes", "OCPSolver"]
 
@@ -71,9 +71,12 @@ class OCPSolver(ABC):
     def solve(self, x0: np.ndarray, X: np.ndarray, U: np.ndarray) -> Plan:
         """Improve the guess (X (N+1, nq), U (N, nu)) for initial state x0 on ``ocp.times``."""
 
-    def _plan(self, X: np.ndarray, U: np.ndarray, gains: np.ndarray, status: str, iterations: int,
-              times: SolveTimes, **diagnostics) -> Plan:
-        """The :class:`~wbmpc.control.Plan` of this solve on the OCP's current horizon."""
+    def make_plan(self, X: np.ndarray, U: np.ndarray, gains: np.ndarray, status: str,
+                  iterations: int, times: SolveTimes, **diagnostics) -> Plan:
+        """The :class:`~wbmpc.control.Plan` of a solve on the OCP's current horizon: states X
+        (N+1, nq), inputs U (N, nu), gains (N, nu, nx), the status (``solved``,
+        ``max_iterations`` or why it failed), the iterations, the :class:`SolveTimes`, and
+        diagnostics by the names of :class:`~wbmpc.control.Plan`'s fields."""
         return Plan(self.ocp.t0, self.ocp.dt, X, U, gains, status=status, iterations=iterations,
                     linearize_s=times.linearize_s, solve_s=times.solve_s, qp_s=times.qp_s,
                     gains_s=times.gains_s, transcription_s=times.transcription_s,

@@ -27,17 +27,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import NoSolutionError
-from .active_set import ACTIVE_TOLERANCE, active_bounds, active_bounds_kernel, active_set_gains
+from .active_set import active_set_kernels
 from .ocp_solver import SolverSettings
-from .qp.backends import QPBackend, QPResult, duality_gap, primal_residual
+from .qp.backend import QPBackend, QPResult, duality_gap, primal_residual
 from .qp.transcription import (CondensedTranscription, SparseTranscription,
                                StagewiseTranscription, validate_qp)
 from .riccati import LQSolution
 from .sqp import SQPSolver
 
 __all__ = ["QPSQPSolver", "LQTimes", "QPDiagnostics"]
-
-_EMPTY = np.zeros((0, 0))
 
 
 @dataclass
@@ -77,7 +75,7 @@ class QPSQPSolver(SQPSolver):
     Attributes:
         backend: The QP backend.
         transcription: The QP form it is given (built once, refreshed in place).
-        last_result: The last :class:`~wbmpc.solvers.qp.backends.QPResult`.
+        last_result: The last :class:`~wbmpc.solvers.qp.backend.QPResult`.
         lq_times: :class:`LQTimes` of the last LQ solve.
         diagnostics: :class:`QPDiagnostics` of the last LQ solve.
     """
@@ -101,18 +99,18 @@ class QPSQPSolver(SQPSolver):
         elif backend.form == "condensed":
             self.transcription = CondensedTranscription(N, nx, nu, hb.has_inputs, n_joints)
         elif backend.form == "stagewise":
-            self.transcription = StagewiseTranscription(N, nx, nu, hb.has_inputs, n_joints,
-                                                        compiled=self.riccati.compiled)
+            self.transcription = StagewiseTranscription(N, nx, nu, hb.has_inputs, n_joints)
         else:
             raise ValueError(f"unknown QP form {backend.form!r}; valid forms: sparse, condensed, "
                              "stagewise")
         self.last_result: QPResult | None = None
+        self._active_set = active_set_kernels()
         self._active_inputs = np.zeros((N, nu), dtype=bool)
         self._active_joints = np.zeros((N, n_joints), dtype=bool)
         self.lq_times = LQTimes()
         self.diagnostics = QPDiagnostics()
 
-    def _solve_lq(self, lq) -> LQSolution:
+    def solve_lq(self, lq) -> LQSolution:
         tic = time.perf_counter()
         qp = self.transcription.update(lq)
         stagewise = self.transcription.form == "stagewise"
@@ -128,21 +126,12 @@ class QPSQPSolver(SQPSolver):
             raise NoSolutionError(f"{self.name}: {result.status}: {result.message}", result.status)
         dX, dU = self.transcription.unpack(result.x)
         self.riccati.backward(lq)
-        if self.riccati.compiled:
-            inputs, joints = self._active_inputs, self._active_joints
-            violation = active_bounds_kernel(
-                dX, dU, _EMPTY if lq.du_lower is None else lq.du_lower,
-                _EMPTY if lq.du_lower is None else lq.du_upper,
-                lq.dq_lower if self.n_bounded_joints else _EMPTY,
-                lq.dq_upper if self.n_bounded_joints else _EMPTY, ACTIVE_TOLERANCE, inputs, joints)
-        else:
-            inputs, joints = active_bounds(lq, dX, dU, self.n_bounded_joints)
-            violation = self._bound_violation(lq, dX, dU)
+        inputs, joints = self._active_inputs, self._active_joints
+        violation = self._active_set.bounds(lq, dX, dU, self.n_bounded_joints, inputs, joints)
         n_active = int(inputs.sum() + joints.sum())
         gains = self.riccati.K
         if n_active:
-            gains = active_set_gains(lq, self.riccati.P, self.riccati.K, inputs, joints,
-                                     compiled=self.riccati.compiled)
+            gains = self._active_set.gains(lq, self.riccati.P, self.riccati.K, inputs, joints)
         self.lq_times.gains_s = time.perf_counter() - done
         if stagewise:
             residual = self.transcription.primal_residual(result.x)
@@ -157,14 +146,3 @@ class QPSQPSolver(SQPSolver):
             bound_violation=violation, active_inputs=int(inputs.sum()),
             active_joints=int(joints.sum()))
         return LQSolution(dX, dU, gains, self.riccati.kff)
-
-    def _bound_violation(self, lq, dX: np.ndarray, dU: np.ndarray) -> float:
-        """Largest excess of the steps over their hard bounds (0 inside them)."""
-        excess = 0.0
-        if lq.du_lower is not None:
-            excess = max(excess, float(np.max(dU - lq.du_upper)), float(np.max(lq.du_lower - dU)))
-        nb = self.n_bounded_joints
-        if nb and lq.dq_lower is not None:
-            dq = dX[1:, -nb:]
-            excess = max(excess, float(np.max(dq - lq.dq_upper[1:])), float(np.max(lq.dq_lower[1:] - dq)))
-        return max(excess, 0.0)

@@ -12,7 +12,7 @@ Names:
   casadi wheel; it replaces qpsolvers' ``hpipm``, whose Python interface is not on PyPI);
   ``hpipm-casadi``: HPIPM through CasADi's ``conic`` interface, the OCP structure given;
 - third-party QP backends from the entry-point group ``wbmpc.qp_backends``: each entry point
-  names a :class:`~wbmpc.solvers.qp.backends.QPBackend` subclass, run inside the SQP as the
+  names a :class:`~wbmpc.solvers.qp.backend.QPBackend` subclass, run inside the SQP as the
   built-in backends are (see docs/plugins.md);
 - third-party solvers from the entry-point group ``wbmpc.solvers``: each entry point names an
   :class:`~wbmpc.solvers.ocp_solver.OCPSolver` subclass, constructed as ``cls(ocp, settings)``.
@@ -32,8 +32,8 @@ from typing import Callable
 
 from ..errors import SolverNotFoundError, SolverUnavailableError
 from .ocp_solver import OCPSolver, SolverSettings
-from .qp.backends import (BACKEND_INFO, HpipmBackend, HpipmCasadiBackend, PiqpMultistageBackend,
-                          PiqpNativeBackend, ProxqpNativeBackend, QPBackend, QpsolversBackend)
+from .qp import (BACKEND_INFO, HpipmBackend, HpipmCasadiBackend, PiqpMultistageBackend,
+                 PiqpNativeBackend, ProxqpNativeBackend, QPBackend, QpsolversBackend)
 from .qp_sqp import QPSQPSolver
 from .slq import SLQSolver
 from .sqp import SQPSolver
@@ -42,7 +42,7 @@ __all__ = ["SolverEntry", "ENTRY_POINT_GROUP", "QP_ENTRY_POINT_GROUP", "register
            "solver_entry", "solver_names", "make_solver", "check_solver"]
 
 ENTRY_POINT_GROUP = "wbmpc.solvers"
-#: Entry points naming :class:`~wbmpc.solvers.qp.backends.QPBackend` subclasses.
+#: Entry points naming :class:`~wbmpc.solvers.qp.backend.QPBackend` subclasses.
 QP_ENTRY_POINT_GROUP = "wbmpc.qp_backends"
 
 #: Extras of pyproject.toml, by solver name.

@@ -12,8 +12,8 @@ Forward pass: ``dx_0`` given, ``du_k = k_k + K_k dx_k``, ``dx_{k+1} = A dx_k + B
 The gains K_k are the feedback of the MPC's affine policy.
 
 Two implementations fill the same workspace: the reference (numpy, one LAPACK ``dposv`` per
-stage) and a compiled one (numba, ``compiled=True``: the same recursion in loops, Cholesky by
-hand), which agree to rounding. ``Quu`` that is not positive definite is regularised the same way
+stage) and a compiled one (numba: the same recursion in loops, Cholesky by hand), which agree
+to rounding; :mod:`wbmpc.jit` chooses. ``Quu`` that is not positive definite is regularised the same way
 in both (``+ mu I``, mu from ``regularization`` growing tenfold up to ``max_regularization``).
 """
 
@@ -27,7 +27,7 @@ from scipy.linalg.lapack import dposv
 
 from ..control.lq_problem import LQProblem
 from ..errors import NoSolutionError
-from ..jit import helper, kernel
+from ..jit import choose, helper, implementation, kernel
 
 __all__ = ["LQSolution", "RiccatiSolver"]
 
@@ -334,12 +334,15 @@ class RiccatiSolver:
     Attributes:
         regularization: Added to the diagonal of Quu if its Cholesky factorisation fails
             (Levenberg-Marquardt style), tried up to ``max_regularization``.
+        implementation: ``"compiled"`` (numba kernels) or ``"reference"`` (numpy and LAPACK),
+            chosen at construction (:func:`wbmpc.jit.implementation`).
+        P, p, K, kff, dX, dU: The workspace: value function, gains, steps.
     """
 
     def __init__(self, N: int, nx: int, nu: int, regularization: float = 1e-9,
-                 max_regularization: float = 1e3, compiled: bool = False):
+                 max_regularization: float = 1e3):
         self.N, self.nx, self.nu = N, nx, nu
-        self.compiled = compiled
+        self.implementation = implementation()
         self.regularization = regularization
         self.max_regularization = max_regularization
         self.P = np.zeros((N + 1, nx, nx))
@@ -350,20 +353,56 @@ class RiccatiSolver:
         self.dU = np.zeros((N, nu))
         self._rhs = np.zeros((nu, nx + 1))
         self._solution = LQSolution(self.dX, self.dU, self.K, self.kff)
+        self._backward, self._forward, self._solve = choose(
+            (self._backward_compiled, self._forward_compiled, self._solve_compiled),
+            (self._backward_reference, self._forward_reference, self._solve_reference))
+
+    @property
+    def compiled(self) -> bool:
+        return self.implementation == "compiled"
 
     def backward(self, lq: LQProblem) -> None:
         """Value function and gains; raises :class:`NoSolutionError` if Quu stays indefinite."""
+        self._backward(lq)
+
+    def forward(self, lq: LQProblem) -> None:
+        """The steps dX, dU from dx0 under the gains."""
+        self._forward(lq)
+
+    def solve(self, lq: LQProblem) -> LQSolution:
+        """Backward and forward pass; returns views of the workspace (copy to keep)."""
+        return self._solve(lq)
+
+    # ------------------------------------------------------------------ compiled
+    def _backward_compiled(self, lq: LQProblem) -> None:
+        args = (lq.A, lq.B, lq.c, lq.Q, lq.q, lq.R, lq.r, lq.S, self.P, self.p, self.K, self.kff,
+                self.regularization, self.max_regularization)
+        if lq.base_dims is None:
+            ok = riccati_backward_kernel(*args)
+        else:
+            ok = riccati_backward_block_kernel(*args, *lq.base_dims)
+        if not ok:
+            raise NoSolutionError("Riccati: Quu is not positive definite", "indefinite")
+
+    def _forward_compiled(self, lq: LQProblem) -> None:
+        riccati_forward_kernel(lq.A, lq.B, lq.c, lq.dx0, self.K, self.kff, self.dX, self.dU)
+
+    def _solve_compiled(self, lq: LQProblem) -> LQSolution:
+        if lq.base_dims is None:
+            self._backward_compiled(lq)
+            self._forward_compiled(lq)
+            return self._solution
+        # both passes in one kernel call
+        if not riccati_solve_block_kernel(lq.A, lq.B, lq.c, lq.Q, lq.q, lq.R, lq.r, lq.S, lq.dx0,
+                                          self.P, self.p, self.K, self.kff, self.dX, self.dU,
+                                          self.regularization, self.max_regularization,
+                                          *lq.base_dims):
+            raise NoSolutionError("Riccati: Quu is not positive definite", "indefinite")
+        return self._solution
+
+    # ------------------------------------------------------------------ reference
+    def _backward_reference(self, lq: LQProblem) -> None:
         P, p, K, kff = self.P, self.p, self.K, self.kff
-        if self.compiled:
-            args = (lq.A, lq.B, lq.c, lq.Q, lq.q, lq.R, lq.r, lq.S, P, p, K, kff,
-                    self.regularization, self.max_regularization)
-            if lq.base_dims is None:
-                ok = riccati_backward_kernel(*args)
-            else:
-                ok = riccati_backward_block_kernel(*args, *lq.base_dims)
-            if not ok:
-                raise NoSolutionError("Riccati: Quu is not positive definite", "indefinite")
-            return
         P[-1] = lq.Q[-1]
         p[-1] = lq.q[-1]
         eye = np.eye(self.nu)
@@ -396,25 +435,14 @@ class RiccatiSolver:
             mu *= 10.0
         return sol
 
-    def forward(self, lq: LQProblem) -> None:
+    def _forward_reference(self, lq: LQProblem) -> None:
         dX, dU = self.dX, self.dU
-        if self.compiled:
-            riccati_forward_kernel(lq.A, lq.B, lq.c, lq.dx0, self.K, self.kff, dX, dU)
-            return
         dX[0] = lq.dx0
         for k in range(self.N):
             dU[k] = self.kff[k] + self.K[k] @ dX[k]
             dX[k + 1] = lq.A[k] @ dX[k] + lq.B[k] @ dU[k] + lq.c[k]
 
-    def solve(self, lq: LQProblem) -> LQSolution:
-        """Backward and forward pass; returns views of the workspace (copy to keep)."""
-        if self.compiled and lq.base_dims is not None:  # both passes in one kernel call
-            if not riccati_solve_block_kernel(lq.A, lq.B, lq.c, lq.Q, lq.q, lq.R, lq.r, lq.S,
-                                              lq.dx0, self.P, self.p, self.K, self.kff, self.dX,
-                                              self.dU, self.regularization,
-                                              self.max_regularization, *lq.base_dims):
-                raise NoSolutionError("Riccati: Quu is not positive definite", "indefinite")
-            return self._solution
-        self.backward(lq)
-        self.forward(lq)
+    def _solve_reference(self, lq: LQProblem) -> LQSolution:
+        self._backward_reference(lq)
+        self._forward_reference(lq)
         return self._solution

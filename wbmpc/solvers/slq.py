@@ -10,18 +10,21 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
+from functools import partial
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
 from ..errors import NoSolutionError
-from ..jit import kernel
+from ..jit import choose, kernel
 from ..model.kinematic_model import step_kernel
 from ..model.lie_kernels import config_difference
 from .ocp_solver import OCPSolver, SolverSettings, SolveTimes
 from .riccati import RiccatiSolver
 
-__all__ = ["SLQSolver"]
+__all__ = ["SLQSolver", "SLQKernels"]
 
 
 @kernel
@@ -68,6 +71,39 @@ def _accepted_step(U_try, U, X_try):
     return step, finite
 
 
+def _reference_rollout_policy(model: pin.Model, step, x0, X, U, K, kff, alpha, dt, world, X_new,
+                              U_new):
+    """The reference implementation of :func:`_rollout_policy_kernel` (pinocchio; ``step``:
+    the model's step kernel)."""
+    X_new[0] = x0
+    for k in range(U.shape[0]):
+        U_new[k] = U[k] + alpha * kff[k] + K[k] @ pin.difference(model, X[k], X_new[k])
+        step(X_new[k], U_new[k], dt, world, X_new[k + 1])
+
+
+def _reference_predicted_slope(r, B, p, kff):
+    """The reference implementation of :func:`_predicted_slope`."""
+    qu = r + np.einsum("kij,ki->kj", B, p[1:])
+    return float(np.einsum("ki,ki->", qu, kff))
+
+
+def _reference_accepted_step(U_try, U, X_try):
+    """The reference implementation of :func:`_accepted_step`."""
+    return (float(np.abs(U_try - U).max(initial=0.0)),
+            bool(np.all(np.isfinite(U_try)) and np.all(np.isfinite(X_try))))
+
+
+class SLQKernels(NamedTuple):
+    """The SLQ's array operations, one signature for both implementations:
+    ``rollout_policy(x0, X, U, K, kff, alpha, dt, world, X_new, U_new)``,
+    ``predicted_slope(r, B, p, kff) -> float`` and
+    ``accepted_step(U_try, U, X_try) -> (max |U_try - U|, finite)``."""
+
+    rollout_policy: Callable
+    predicted_slope: Callable
+    accepted_step: Callable
+
+
 class SLQSolver(OCPSolver):
     """SLQ with a backtracking line search on the nonlinear rollout."""
 
@@ -76,21 +112,19 @@ class SLQSolver(OCPSolver):
 
     def __init__(self, ocp, settings: SolverSettings = SolverSettings()):
         super().__init__(ocp, settings)
-        self.riccati = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu, compiled=ocp.compiled)
+        self.riccati = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu)
+        model = ocp.robot.model
+        self._kernels = choose(
+            SLQKernels(_rollout_policy_kernel, _predicted_slope, _accepted_step),
+            SLQKernels(partial(_reference_rollout_policy, model, ocp.model.kernels.step),
+                       _reference_predicted_slope, _reference_accepted_step))
 
     def _rollout_policy(self, x0, X, U, K, kff, alpha):
         ocp = self.ocp
-        model, pmodel, dt = ocp.model, ocp.model.model, ocp.dt
         X_new = np.empty_like(X)
         U_new = np.empty_like(U)
-        if ocp.compiled:
-            _rollout_policy_kernel(np.asarray(x0, float), X, U, K, kff, alpha, dt, model.world,
-                                   X_new, U_new)
-            return X_new, U_new
-        X_new[0] = x0
-        for k in range(ocp.horizon_steps):
-            U_new[k] = U[k] + alpha * kff[k] + K[k] @ pin.difference(pmodel, X[k], X_new[k])
-            X_new[k + 1] = model.step(X_new[k], U_new[k], dt)
+        self._kernels.rollout_policy(np.asarray(x0, float), X, U, K, kff, alpha, ocp.dt,
+                                     ocp.model.world, X_new, U_new)
         return X_new, U_new
 
     def solve(self, x0, X, U):
@@ -113,16 +147,12 @@ class SLQSolver(OCPSolver):
                 elapsed = time.perf_counter() - toc
                 times.solve_s += elapsed
                 times.qp_s += elapsed
-                return self._plan(X, U, gains, err.status, iterations, times, cost=lq.cost)
+                return self.make_plan(X, U, gains, err.status, iterations, times, cost=lq.cost)
             times.qp_s += time.perf_counter() - toc
             K, kff = self.riccati.K, self.riccati.kff
             gains[:] = K
             # predicted first-order decrease of the cost along the feedforward
-            if ocp.compiled:
-                slope = _predicted_slope(lq.r, lq.B, self.riccati.p, kff)
-            else:
-                qu = lq.r + np.einsum("kij,ki->kj", lq.B, self.riccati.p[1:])
-                slope = float(np.einsum("ki,ki->", qu, kff))
+            slope = self._kernels.predicted_slope(lq.r, lq.B, self.riccati.p, kff)
             alpha, accepted = 1.0, False
             for _ in range(settings.max_line_search_steps):
                 X_try, U_try = self._rollout_policy(x0, X, U, K, kff, alpha)
@@ -131,21 +161,17 @@ class SLQSolver(OCPSolver):
                     accepted = True
                     break
                 alpha *= 0.5
-            if accepted and ocp.compiled:
-                step_norm, finite = _accepted_step(U_try, U, X_try)
+            if accepted:
+                step_norm, finite = self._kernels.accepted_step(U_try, U, X_try)
                 X, U = X_try, U_try
             else:
-                if accepted:
-                    step_norm = float(np.abs(U_try - U).max(initial=0.0))
-                    X, U = X_try, U_try
-                else:
-                    cost, step_norm = lq.cost, 0.0
+                cost, step_norm = lq.cost, 0.0
                 finite = bool(np.all(np.isfinite(U)) and np.all(np.isfinite(X)))
             times.solve_s += time.perf_counter() - toc
             if not finite:
-                return self._plan(X, U, gains, "non_finite", iterations, times)
+                return self.make_plan(X, U, gains, "non_finite", iterations, times)
             if step_norm < settings.tolerance:
                 status = "solved"
                 break
-        return self._plan(X, U, gains, status, iterations, times,
-                          cost=cost, defect_norm=0.0, step_norm=step_norm)
+        return self.make_plan(X, U, gains, status, iterations, times,
+                              cost=cost, defect_norm=0.0, step_norm=step_norm)

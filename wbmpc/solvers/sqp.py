@@ -13,18 +13,21 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
+from functools import partial
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
 from ..errors import NoSolutionError
-from ..jit import kernel
+from ..jit import choose, kernel
 from ..model.lie import normalize_base_quaternion
 from ..model.lie_kernels import retract_kernel
 from .ocp_solver import OCPSolver, SolverSettings, SolveTimes
 from .riccati import LQSolution, RiccatiSolver
 
-__all__ = ["SQPSolver"]
+__all__ = ["SQPSolver", "SQPKernels", "sqp_kernels"]
 
 
 @kernel
@@ -57,46 +60,81 @@ def _step_summary(dX, dU, X, U):
     return du, dx, finite
 
 
+def _reference_step_summary(dX, dU, X, U):
+    """The reference implementation of :func:`_step_summary`."""
+    return (float(np.abs(dU).max(initial=0.0)), float(np.abs(dX).max(initial=0.0)),
+            bool(np.all(np.isfinite(U)) and np.all(np.isfinite(X))))
+
+
+def _reference_retract(model: pin.Model, X, dX, alpha, out):
+    """The reference implementation of :func:`~wbmpc.model.lie_kernels.retract_kernel`:
+    ``out[k] = X[k] (+) alpha dX[k]``, quaternions renormalised (pinocchio)."""
+    for k in range(len(X)):
+        out[k] = normalize_base_quaternion(pin.integrate(model, X[k], alpha * dX[k]))
+
+
+def _reference_take_step(model: pin.Model, X, U, dX, dU, K, X_new, U_new, gains):
+    """The reference implementation of :func:`_take_step`."""
+    _reference_retract(model, X, dX, 1.0, X_new)
+    U_new[:] = U + dU
+    gains[:] = K
+    return _reference_step_summary(dX, dU, X_new, U_new)
+
+
+class SQPKernels(NamedTuple):
+    """The SQP's array operations, one signature for both implementations:
+    ``retract(X, dX, alpha, out)``, ``take_step(X, U, dX, dU, K, X_new, U_new, gains) ->
+    summary`` and ``step_summary(dX, dU, X, U) -> (max|dU|, max|dX|, finite)``."""
+
+    retract: Callable
+    take_step: Callable
+    step_summary: Callable
+
+
+def sqp_kernels(model: pin.Model) -> SQPKernels:
+    """The :class:`SQPKernels` chosen by :func:`wbmpc.jit.implementation`."""
+    return choose(SQPKernels(retract_kernel, _take_step, _step_summary),
+                  SQPKernels(partial(_reference_retract, model), partial(_reference_take_step, model),
+                             _reference_step_summary))
+
+
 class SQPSolver(OCPSolver):
-    """Gauss-Newton SQP whose LQ subproblems are solved by the Riccati recursion."""
+    """Gauss-Newton SQP whose LQ subproblems are solved by the Riccati recursion.
+
+    A subclass that solves the LQ subproblem otherwise overrides :meth:`solve_lq` (the QP
+    backends do, :class:`~wbmpc.solvers.qp_sqp.QPSQPSolver`).
+
+    Attributes:
+        riccati: The Riccati recursion (the LQ solve, and the affine policy's gains).
+    """
 
     name = "riccati"
     description = "Gauss-Newton SQP, LQ subproblems by the built-in Riccati recursion"
 
     def __init__(self, ocp, settings: SolverSettings = SolverSettings()):
         super().__init__(ocp, settings)
-        self.riccati = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu, compiled=ocp.compiled)
+        self.riccati = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu)
+        self._kernels = sqp_kernels(ocp.robot.model)
         self._merit_weight = 1.0
 
-    def _solve_lq(self, lq) -> LQSolution:
+    def solve_lq(self, lq) -> LQSolution:
+        """Solve the LQ subproblem ``lq`` (:class:`~wbmpc.control.LQProblem`): the steps and
+        the feedback gains. Raises :class:`~wbmpc.errors.NoSolutionError` if it cannot."""
         return self.riccati.solve(lq)
 
     def _retract(self, X, dX, alpha):
         out = np.empty_like(X)
-        if self.ocp.compiled:
-            retract_kernel(X, dX, alpha, out)
-            return out
-        model = self.ocp.model.model
-        for k in range(len(X)):
-            out[k] = normalize_base_quaternion(pin.integrate(model, X[k], alpha * dX[k]))
+        self._kernels.retract(X, dX, alpha, out)
         return out
 
     def _full_step(self, X, U, sol, gains):
-        """``(X (+) dX, U + dU, step summary)``, the gains copied into ``gains``; compiled: one
-        kernel call (:func:`_take_step`)."""
-        if self.ocp.compiled:
-            X_new, U_new = np.empty_like(X), np.empty_like(U)
-            return X_new, U_new, _take_step(X, U, sol.dX, sol.dU, sol.K, X_new, U_new, gains)
-        gains[:] = sol.K
-        X_new, U_new = self._retract(X, sol.dX, 1.0), U + sol.dU
-        return X_new, U_new, self._step_summary(sol, X_new, U_new)
+        """``(X (+) dX, U + dU, step summary)``, the gains copied into ``gains``."""
+        X_new, U_new = np.empty_like(X), np.empty_like(U)
+        return X_new, U_new, self._kernels.take_step(X, U, sol.dX, sol.dU, sol.K, X_new, U_new, gains)
 
     def _step_summary(self, sol, X_new, U_new):
         """``(max|dU|, max|dX|, all of X_new and U_new finite)``."""
-        if self.ocp.compiled:
-            return _step_summary(sol.dX, sol.dU, X_new, U_new)
-        return (float(np.abs(sol.dU).max(initial=0.0)), float(np.abs(sol.dX).max(initial=0.0)),
-                bool(np.all(np.isfinite(U_new)) and np.all(np.isfinite(X_new))))
+        return self._kernels.step_summary(sol.dX, sol.dU, X_new, U_new)
 
     def solve(self, x0, X, U):
         ocp, settings = self.ocp, self.settings
@@ -112,12 +150,12 @@ class SQPSolver(OCPSolver):
             toc = time.perf_counter()
             times.linearize_s += toc - tic
             try:
-                sol = self._solve_lq(lq)
+                sol = self.solve_lq(lq)
             except NoSolutionError as err:
                 elapsed = time.perf_counter() - toc
                 times.solve_s += elapsed
                 self._add_lq_times(times, elapsed)
-                return self._plan(X, U, gains, err.status, iterations, times,
+                return self.make_plan(X, U, gains, err.status, iterations, times,
                                   cost=lq.cost, defect_norm=lq.defect_norm, **self._lq_diagnostics())
             self._add_lq_times(times, time.perf_counter() - toc)
             cost, defect = lq.cost, lq.defect_norm
@@ -132,11 +170,11 @@ class SQPSolver(OCPSolver):
             X, U = X_new, U_new
             times.solve_s += time.perf_counter() - toc
             if not finite:
-                return self._plan(X, U, gains, "non_finite", iterations, times)
+                return self.make_plan(X, U, gains, "non_finite", iterations, times)
             if max(step_norm, dx_norm) < settings.tolerance and lq.defect_norm < settings.tolerance:
                 status = "solved"
                 break
-        return self._plan(X, U, gains, status, iterations, times,
+        return self.make_plan(X, U, gains, status, iterations, times,
                           cost=cost, defect_norm=defect, step_norm=step_norm, **self._lq_diagnostics())
 
     def _add_lq_times(self, times: SolveTimes, elapsed: float) -> None:

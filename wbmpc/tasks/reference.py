@@ -1,10 +1,11 @@
-"""Time-parametrised end-effector references: lines, circles, timed waypoints.
+"""Time-parametrised end-effector references: lines, circles, timed waypoints, goals, functions.
 
 A :class:`Reference` maps times [s] to poses: positions [m] (K, 3) and rotation matrices
 (K, 3, 3). A :class:`Trajectory` chains segments in time and remembers which interval is the
 *recorded* one (the part of the task that is scored, e.g. the sprayed line). Before its
 start and after its end a trajectory holds its first / last pose, so an MPC horizon that
-runs past the end sees a standing target.
+runs past the end sees a standing target. Any Python function of time that returns a pose is
+a reference too (:class:`FunctionReference`, :func:`as_reference`).
 """
 
 from __future__ import annotations
@@ -14,13 +15,17 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 from scipy.spatial.transform import Rotation, Slerp
 
-from ..jit import helper, kernel
+from ..jit import choose, helper, kernel
 from ..model.lie_kernels import quat_exp3, quat_to_rot
 
 __all__ = [
     "Reference",
+    "FunctionReference",
+    "as_reference",
+    "pose_of",
     "Segment",
     "LineSegment",
     "CircleSegment",
@@ -34,20 +39,130 @@ __all__ = [
 
 
 class Reference(ABC):
-    """A pose reference ``t -> (p(t), R(t))``."""
+    """A pose reference ``t -> (p(t), R(t))``: positions [m] and rotation matrices, world frame.
+
+    Attributes:
+        t_end: When the task ends [s]: a closed loop run to the reference's end stops here
+            (``inf``: a reference without an end; give the loop a duration).
+        name: What the reference is called in reports.
+    """
+
+    t_end: float = math.inf
+    name: str = ""
 
     @abstractmethod
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (K, 3) [m] and rotations (K, 3, 3) at ``times`` (K,) [s]."""
 
-    def sample_compiled(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The same as :meth:`sample`, compiled where the reference can be (default: sample)."""
-        return self.sample(times)
-
     def sample_into(self, times: np.ndarray, positions: np.ndarray, rotations: np.ndarray) -> None:
-        """:meth:`sample_compiled` written into ``positions`` (K, 3) and ``rotations`` (K, 3, 3)
-        (the MPC's per-update sampling, without new arrays where the reference is compiled)."""
-        positions[:], rotations[:] = self.sample_compiled(times)
+        """:meth:`sample` written into ``positions`` (K, 3) and ``rotations`` (K, 3, 3): the
+        MPC's per-update sampling (a :class:`Trajectory` does it without new arrays)."""
+        positions[:], rotations[:] = self.sample(times)
+
+    def pose(self, t: float) -> pin.SE3:
+        """The pose at time t [s]."""
+        p, R = self.sample(np.array([float(t)]))
+        return pin.SE3(R[0], p[0])
+
+    def window(self, kind: str = "scored") -> tuple[float, float, str]:
+        """The time interval [s] scored for ``kind`` and what it is, in words; a reference
+        without segments scores from 0 to its end."""
+        if kind not in ("scored", "path", "all"):
+            raise ValueError(f"unknown window {kind!r}; valid: scored, path, all")
+        return 0.0, self.t_end, "the whole reference"
+
+
+def pose_of(value, what: str = "pose") -> tuple[np.ndarray, np.ndarray]:
+    """``(position (3,) [m], rotation (3, 3))`` of a pose given as a ``pinocchio.SE3``, a 4x4
+    homogeneous matrix, or a pair ``(position, rotation)`` with the rotation a 3x3 matrix or a
+    unit quaternion (x, y, z, w).
+
+    Raises:
+        ValueError: not one of these, not finite, or a rotation that is not one (to 1e-6).
+    """
+    if isinstance(value, pin.SE3):
+        p, R = np.array(value.translation), np.array(value.rotation)
+    else:
+        array = None
+        if not isinstance(value, (tuple, list)):
+            array = np.asarray(value, dtype=float)
+        if array is not None and array.shape == (4, 4):
+            p, R = array[:3, 3].copy(), array[:3, :3].copy()
+        elif isinstance(value, (tuple, list)) and len(value) == 2:
+            p = np.asarray(value[0], dtype=float).reshape(-1)
+            rotation = np.asarray(value[1], dtype=float)
+            if rotation.shape == (4,):
+                norm = np.linalg.norm(rotation)
+                if not norm > 0:
+                    raise ValueError(f"{what}: the quaternion is zero")
+                x, y, z, w = rotation / norm
+                R = pin.Quaternion(w, x, y, z).toRotationMatrix()
+            elif rotation.shape == (3, 3):
+                R = rotation
+            else:
+                raise ValueError(f"{what}: a rotation is a 3x3 matrix or a quaternion (x, y, z, w), "
+                                 f"got shape {rotation.shape}")
+        else:
+            raise ValueError(f"{what}: give a pinocchio.SE3, a 4x4 matrix or (position, rotation), "
+                             f"got {type(value).__name__}")
+    if p.shape != (3,):
+        raise ValueError(f"{what}: a position has 3 values [m], got {p.size}")
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(R))):
+        raise ValueError(f"{what}: not finite")
+    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+        raise ValueError(f"{what}: the rotation is not a rotation matrix (R^T R != I or det < 0)")
+    return p, R
+
+
+class FunctionReference(Reference):
+    """A reference given as a Python function of time: ``pose = f(t)`` with t [s] and the pose
+    in any form :func:`pose_of` takes (``pinocchio.SE3``, a 4x4 matrix, ``(p, R)`` or
+    ``(p, quaternion xyzw)``). ``f`` is called once per node time of every MPC update, so
+    keep it cheap.
+
+    Attributes:
+        function: The function.
+        t_end: When the task ends [s] (inf: give the closed loop a duration).
+    """
+
+    def __init__(self, function, t_end: float = math.inf, name: str = ""):
+        if not callable(function):
+            raise TypeError(f"a reference function must be callable, got {type(function).__name__}")
+        if not t_end > 0:
+            raise ValueError(f"t_end must be positive [s], got {t_end}")
+        self.function = function
+        self.t_end = float(t_end)
+        self.name = name or getattr(function, "__name__", "function")
+        try:
+            pose_of(function(0.0), f"reference {self.name!r} at t = 0")
+        except ValueError:
+            raise
+        except Exception as err:  # its own error, where it is made
+            raise ValueError(f"reference {self.name!r} fails at t = 0: {type(err).__name__}: "
+                             f"{err}") from err
+
+    def sample(self, times):
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        positions = np.empty((len(times), 3))
+        rotations = np.empty((len(times), 3, 3))
+        for k, t in enumerate(times.tolist()):
+            positions[k], rotations[k] = pose_of(self.function(t), f"reference {self.name!r} at t = {t:g} s")
+        return positions, rotations
+
+
+def as_reference(reference) -> Reference:
+    """``reference`` if it is a :class:`Reference`, a :class:`FunctionReference` of it if it is
+    callable.
+
+    Raises:
+        TypeError: neither.
+    """
+    if isinstance(reference, Reference):
+        return reference
+    if callable(reference):
+        return FunctionReference(reference)
+    raise TypeError(f"a reference is a wbmpc.tasks.Reference or a function of time returning a "
+                    f"pose, got {type(reference).__name__}")
 
 
 def smooth_speed_profile(t: np.ndarray, length: float, speed: float, ramp_time: float) -> np.ndarray:
@@ -508,6 +623,11 @@ class Trajectory(Reference):
             self.recorded_interval = (float(self.boundaries[0]), float(self.boundaries[-1]))
         rows = [_segment_row(s) for s in self.segments]
         self._table = None if any(r is None for r in rows) else np.array(rows)
+        self._sample_table = choose(_sample_table, self._reference_table)
+
+    def _reference_table(self, table, boundaries, times, positions, rotations) -> None:
+        """The reference of :func:`_sample_table`: the segments' numpy sampling."""
+        positions[:], rotations[:] = self.sample(times)
 
     @property
     def t_end(self) -> float:
@@ -546,21 +666,13 @@ class Trajectory(Reference):
                          for s in self.segments if s.recorded))
 
     def sample_into(self, times, positions, rotations) -> None:
-        """:meth:`sample_compiled` into the arrays (``times``: a float array)."""
+        """:meth:`sample` into the arrays (``times``: a float array), by a compiled kernel when
+        every segment is a line, hold, circle or goal (waypoints and splines: numpy) and the
+        compiled implementation was chosen at construction."""
         if self._table is None:
             positions[:], rotations[:] = self.sample(times)
             return
-        _sample_table(self._table, self.boundaries, times, positions, rotations)
-
-    def sample_compiled(self, times) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`sample` by a compiled kernel when every segment is a line, hold, circle or
-        goal (waypoints and splines: :meth:`sample`)."""
-        if self._table is None:
-            return self.sample(times)
-        times = np.atleast_1d(np.asarray(times, dtype=float))
-        positions, rotations = np.empty((len(times), 3)), np.empty((len(times), 3, 3))
-        self.sample_into(times, positions, rotations)
-        return positions, rotations
+        self._sample_table(self._table, self.boundaries, times, positions, rotations)
 
     def sample(self, times):
         times = np.atleast_1d(np.asarray(times, dtype=float))

@@ -340,10 +340,10 @@ class HpipmOcpQp:
         variables are steps from its new guess, which the last solution made), the last
         solution's multipliers, and the slacks of the new bounds at the zero step
         (``t = -lb``, ``ub``). HPIPM's hot start (``warm_start = 3``) clips them to its
-        minimum values (older HPIPM: ``warm_start = 2``, see :attr:`hot_start_level`). Not shifted in time: the MPC's update (10 ms) is a tenth of a stage
-        (0.1 s), and on 2442 QPs of configs/airbrush_hard.yaml the unshifted start converged in
-        1.4 iterations on average (cold: 6.8; multipliers shifted by a stage and the old slacks
-        kept: 4.5). Call after the new bounds are written and before :meth:`solve`; False
+        minimum values (older HPIPM: ``warm_start = 2``, see :attr:`hot_start_level`). The
+        multipliers are not shifted in time: an MPC update moves the horizon by a tenth of a
+        stage, so the last solution's multipliers are the better guess (docs/benchmarks.md has
+        the iteration counts). Call after the new bounds are written and before :meth:`solve`; False
         where HPIPM's solution vectors could not be located (then the solve starts cold).
         Reads the bounds from this object's own arrays (``lbu``, ``ubu``, ``lbx``, ``ubx``):
         do not :meth:`aim` those elsewhere when hot-starting."""

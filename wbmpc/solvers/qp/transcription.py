@@ -40,6 +40,9 @@ import scipy.sparse as spa
 
 from ...control.lq_problem import LQProblem
 from ...errors import NoSolutionError
+from ...jit import choose, implementation
+from .stagewise_kernels import (all_finite_kernel, first_misordered_kernel, stagewise_gap_kernel,
+                                stagewise_residual_kernel)
 
 __all__ = ["QPData", "SparseTranscription", "CondensedTranscription", "StagewiseTranscription",
            "validate_qp", "validate_lq"]
@@ -323,25 +326,25 @@ _EMPTY = np.zeros((0, 0))
 _EMPTY_VECTOR = np.zeros(0)
 
 
-def validate_lq(lq: LQProblem, compiled: bool = False) -> None:
+def _compiled_validate_lq(lq: LQProblem) -> None:
+    """:func:`validate_lq` with one compiled pass over each array first
+    (:mod:`~wbmpc.solvers.qp.stagewise_kernels`), the numpy checks only to name a problem."""
+    clean = all(all_finite_kernel(getattr(lq, name).ravel())
+                for name in ("A", "B", "c", "Q", "q", "R", "r", "S", "dx0"))
+    for lower, upper in ((lq.du_lower, lq.du_upper), (lq.dq_lower, lq.dq_upper)):
+        if clean and lower is not None:
+            clean = first_misordered_kernel(lower.ravel(), upper.ravel()) < 0
+    if not clean:
+        validate_lq(lq)
+
+
+def validate_lq(lq: LQProblem) -> None:
     """:func:`validate_qp` for the stage-wise form: every array of the LQ finite (bounds may be
-    infinite but not NaN) and every lower bound below its upper bound. ``compiled``: first one
-    compiled pass over each array (:mod:`~wbmpc.solvers.qp.stagewise_kernels`), the numpy
-    checks below only to name a problem it found.
+    infinite but not NaN) and every lower bound below its upper bound.
 
     Raises:
         NoSolutionError: status ``qp_invalid``, naming the offending part.
     """
-    if compiled:
-        from .stagewise_kernels import all_finite_kernel, first_misordered_kernel
-
-        clean = all(all_finite_kernel(getattr(lq, name).ravel())
-                    for name in ("A", "B", "c", "Q", "q", "R", "r", "S", "dx0"))
-        for lower, upper in ((lq.du_lower, lq.du_upper), (lq.dq_lower, lq.dq_upper)):
-            if clean and lower is not None:
-                clean = first_misordered_kernel(lower.ravel(), upper.ravel()) < 0
-        if clean:
-            return
     for name in ("A", "B", "c", "Q", "q", "R", "r", "S", "dx0"):
         # a NaN or infinity anywhere makes the sum non-finite (a cheap first test; the full one
         # only then, so that a finite sum overflowing does not count as bad data)
@@ -379,18 +382,21 @@ class StagewiseTranscription:
     form = "stagewise"
 
     def __init__(self, N: int, nx: int, nu: int, hard_inputs: bool = False,
-                 n_bounded_joints: int = 0, compiled: bool = False):
+                 n_bounded_joints: int = 0):
         self.N, self.nx, self.nu = N, nx, nu
         self.n = N * (nx + nu) + nx
         self.hard_inputs = hard_inputs
         self.n_bounded_joints = n_bounded_joints
-        #: Checks and diagnostics through the compiled kernels (numpy: the reference).
-        self.compiled = compiled
+        #: Checks and diagnostics through the compiled kernels or numpy (:mod:`wbmpc.jit`).
+        self.implementation = implementation()
+        self._validate, self._residual, self._gap = choose(
+            (_compiled_validate_lq, self._compiled_residual, self._compiled_gap),
+            (validate_lq, self._reference_residual, self._reference_gap))
         self.lq: LQProblem | None = None
 
     def update(self, lq: LQProblem) -> LQProblem:
         """Validate ``lq`` (:func:`validate_lq`) and return it: nothing is copied."""
-        validate_lq(lq, compiled=self.compiled)
+        self._validate(lq)
         self.lq = lq
         return lq
 
@@ -409,12 +415,13 @@ class StagewiseTranscription:
 
     def primal_residual(self, z: np.ndarray) -> float:
         """``max |A z - b|_inf`` and the bound excess of z, the sparse form's
-        :func:`~wbmpc.solvers.qp.backends.primal_residual`, from the stage data."""
-        lq, (dX, dU) = self.lq, self.unpack(z)
-        if self.compiled:
-            from .stagewise_kernels import stagewise_residual_kernel
+        :func:`~wbmpc.solvers.qp.backend.primal_residual`, from the stage data."""
+        return self._residual(self.lq, *self.unpack(z))
 
-            return stagewise_residual_kernel(lq.A, lq.B, lq.c, lq.dx0, dX, dU, *self._bounds())
+    def _compiled_residual(self, lq, dX, dU) -> float:
+        return stagewise_residual_kernel(lq.A, lq.B, lq.c, lq.dx0, dX, dU, *self._bounds())
+
+    def _reference_residual(self, lq, dX, dU) -> float:
         defects = dX[1:] - np.einsum("kij,kj->ki", lq.A, dX[:-1]) \
             - np.einsum("kij,kj->ki", lq.B, dU) - lq.c
         parts = [float(np.abs(dX[0] - lq.dx0).max()), float(np.abs(defects).max(initial=0.0))]
@@ -427,17 +434,18 @@ class StagewiseTranscription:
         return max(0.0, *parts)
 
     def duality_gap(self, z: np.ndarray, y: np.ndarray | None, z_box: np.ndarray | None) -> float:
-        """The sparse form's :func:`~wbmpc.solvers.qp.backends.duality_gap`
+        """The sparse form's :func:`~wbmpc.solvers.qp.backend.duality_gap`
         ``|z^T P z + q^T z + b^T y + lb^T z_box^- + ub^T z_box^+|`` from the stage data
         (``nan`` without multipliers)."""
         if y is None or ((self.hard_inputs or self.n_bounded_joints) and z_box is None):
             return float("nan")
-        lq, (dX, dU) = self.lq, self.unpack(z)
-        if self.compiled:
-            from .stagewise_kernels import stagewise_gap_kernel
+        return self._gap(self.lq, *self.unpack(z), y, z_box)
 
-            return stagewise_gap_kernel(lq.Q, lq.q, lq.R, lq.r, lq.S, lq.c, lq.dx0, dX, dU, y,
-                                        _EMPTY_VECTOR if z_box is None else z_box, *self._bounds())
+    def _compiled_gap(self, lq, dX, dU, y, z_box) -> float:
+        return stagewise_gap_kernel(lq.Q, lq.q, lq.R, lq.r, lq.S, lq.c, lq.dx0, dX, dU, y,
+                                    _EMPTY_VECTOR if z_box is None else z_box, *self._bounds())
+
+    def _reference_gap(self, lq, dX, dU, y, z_box) -> float:
         N, nx, nu = self.N, self.nx, self.nu
         x, u = dX[:N], dU
         zPz = float(np.einsum("ki,kij,kj->", x, lq.Q[:N], x) + np.einsum("ki,kij,kj->", u, lq.R, u)

@@ -1,6 +1,6 @@
 """OSQP through its own API as a wbmpc QP backend (an example plugin).
 
-wbmpc's QP backend interface (:class:`wbmpc.solvers.qp.backends.QPBackend`): the backend says
+wbmpc's QP backend interface (:class:`wbmpc.QPBackend`): the backend says
 which transcription it wants (``form``, ``upper_triangular_cost``, ``bounds_as_box``), takes
 the QP (``min 1/2 x^T P x + q^T x  s.t.  A x = b, G x <= h``), refreshed in place every MPC
 update with the same sparsity pattern, and returns a ``QPResult``: the solution, a status,
@@ -19,7 +19,7 @@ import time
 import numpy as np
 import scipy.sparse as spa
 
-from wbmpc.solvers.qp.backends import QPBackend, QPResult, QPSettings
+from wbmpc import QPBackend, QPResult, QPSettings
 
 __all__ = ["OsqpNativeBackend"]
 
@@ -75,7 +75,7 @@ class OsqpNativeBackend(QPBackend):
             found = result.info.status_val in (1, 2)  # solved, solved inaccurate
             m_eq = qp.A.shape[0]
             y = None if result.y is None else np.asarray(result.y)
-            return self._finish(result.x, found, tic, str(result.info.status),
+            return self.finish(result.x, found, tic, str(result.info.status),
                                 iterations=int(result.info.iter),
                                 y=None if y is None else y[:m_eq],
                                 z=None if y is None or qp.G is None else np.maximum(y[m_eq:], 0.0))

@@ -1,11 +1,11 @@
-"""The robot's environment: obstacles in the world, and signed distances from the robot to them.
+"""Signed distances from the robot to its scene and to itself, with their gradients: the one
+implementation the collision costs, the trial checks, the reports and the replays use.
 
-An :class:`Obstacle` is a coal shape (box, sphere, cylinder, capsule, or a half-space for a
-wall or a floor) at a world placement. :class:`SceneDistances` measures, at a configuration, the
-signed distance [m] from every robot collision object (arm links, tool, base body; not the wheels
-and castors, which touch the floor by design) to every obstacle, with the witness points and the
-gradient of the distance with respect to the tangent state (pinocchio's: base twist in the base
-frame, then the arm joint rates):
+**Robot-scene** (:class:`SceneDistances`): at a configuration, the signed distance [m] from
+every robot collision object (arm links, tool, base body; not the wheels and castors, which
+touch the floor by design) to every obstacle, with the witness points and the gradient of the
+distance with respect to the tangent state (pinocchio's: base twist in the base frame, then the
+arm joint rates):
 
     d(q) = signed distance between robot object a (on joint j) and obstacle b,
     grad d = -n^T J_p(q),   J_p = J_lin - [p - o_j]_x J_ang,
@@ -15,191 +15,58 @@ towards the obstacle (coal's ``DistanceResult.normal``), and ``J = [J_lin; J_ang
 LOCAL_WORLD_ALIGNED Jacobian of joint j, whose origin is ``o_j``. It is exact where the closest
 points are unique (the gradient of a signed distance between convex shapes).
 
-Broad phase: a pair is computed exactly only when the robot object's bounding sphere comes
-closer to the obstacle than ``cutoff`` [m] (sphere centre to the obstacle's surface, in closed
-form, minus the radius: a lower bound of the pair's distance); the others are only known to be
-farther apart than that (``inf`` in the distance array).
+**Robot-robot** (:class:`SelfDistances`): the pairs of :func:`~wbmpc.model.collision_model.
+collision_pairs` (arm links against the base parts and against each other; adjacent links,
+pairs touching at the start and pairs no joint moves left out), with
+
+    d(q + dv) ~ d + (n^T J_B(p_B) - n^T J_A(p_A)) dv
+
+from coal's witness points p_A, p_B and normal n from A to B
+(:func:`~wbmpc.model.covering.normal_velocity_rows`).
+
+**Broad phase** (both): each collision object is covered by spheres
+(:func:`~wbmpc.model.covering.covering_spheres`); a pair's distance is bounded from below by its
+closest pair of spheres (robot-scene: sphere centre to the obstacle's surface, in closed form,
+minus the radius), in compiled kernels (:mod:`~wbmpc.model.scene_kernels`). Only the pairs whose
+bound is below the cutoff (a cost: its activation distance) or below a running minimum (the
+trial checks: a branch and bound, with motion bounds between consecutive checks) are queried
+with coal.
 """
 
 from __future__ import annotations
 
-import os
+import warnings
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
-from dataclasses import field as dataclass_field
 from typing import NamedTuple
 
 import coal
 import numpy as np
 import pinocchio as pin
 
-from .collision_model import robot_collision_model
-from .node_kinematics import KinematicChain, chain_placements_kernel
+from ..errors import RobotModelError
+from ..jit import choose, is_compiled
+from .collision_model import (CLASSIFICATION_SAMPLES, INVARIANT_TOLERANCE, collision_pairs,
+                              robot_collision_model)
+from .covering import (compiled_chain_placements, covering_spheres, moved_by_matrix,
+                       normal_velocity_rows, reference_chain_placements, surface_points)
+from .node_kinematics import KinematicChain
+from .obstacles import Scene, mesh_bounds, point_to_shape
 from .robot import Robot
 from .scene_kernels import (OBSTACLE_CODES, closest_candidates_kernel,
                             closest_candidates_scan_kernel, normal_velocity_rows_kernel,
+                            self_pair_bounds_kernel, self_pair_bounds_scan_kernel,
                             sphere_bounds_kernel)
 
-__all__ = ["Obstacle", "Scene", "SceneDistances", "PairDistance", "RunningDistance",
-           "load_mesh_hull", "convex_decomposition", "MISSING_DECOMPOSITION", "voxel_centres",
-           "MAX_ENGINE_VOXELS"]
-
-#: What to install for ``convex: decomposition`` (CoACD).
-MISSING_DECOMPOSITION = ("a convex decomposition needs CoACD: pip install 'wbmpc[decomposition]' "
-                         "(or pip install coacd)")
+__all__ = ["SceneDistances", "SelfDistances", "PairDistance", "RunningDistance", "Clearances",
+           "RunningClearances", "GJK_TOLERANCE", "INVARIANT_TOLERANCE", "CLASSIFICATION_SAMPLES"]
 
 
-def load_mesh_hull(file: str, scale=(1.0, 1.0, 1.0)):
-    """The convex hull (coal ``ConvexBase``) of a mesh file, scaled per axis.
-
-    Raises:
-        ValueError: the file is missing or coal cannot read it (the message names it).
-    """
-    from pathlib import Path
-
-    if not Path(file).is_file():
-        raise ValueError(f"mesh file not found: {file}")
-    try:
-        mesh = coal.MeshLoader().load(str(file), np.asarray(scale, dtype=float))
-        mesh.buildConvexHull(True, "Qt")
-    except Exception as err:  # coal raises RuntimeError / ValueError with assimp's message
-        raise ValueError(f"cannot read the mesh {file}: {str(err).splitlines()[-1]}") from err
-    if mesh.convex is None or mesh.convex.num_points < 4:
-        raise ValueError(f"the mesh {file} has no volume (fewer than 4 hull points)")
-    return mesh.convex
-
-
-def _load_mesh(file: str, scale) -> tuple[np.ndarray, np.ndarray]:
-    """``(vertices (n, 3) [m], triangles (m, 3))`` of a mesh file read by coal, scaled."""
-    from pathlib import Path
-
-    if not Path(file).is_file():
-        raise ValueError(f"mesh file not found: {file}")
-    try:
-        mesh = coal.MeshLoader().load(str(file), np.asarray(scale, dtype=float))
-    except Exception as err:
-        raise ValueError(f"cannot read the mesh {file}: {str(err).splitlines()[-1]}") from err
-    triangles = [mesh.tri_indices(i) for i in range(mesh.num_tris)]
-    return (np.asarray(mesh.vertices(), dtype=float),
-            np.array([[t[0], t[1], t[2]] for t in triangles], dtype=np.int64).reshape(-1, 3))
-
-
-def convex_decomposition(file: str, scale=(1.0, 1.0, 1.0), threshold: float = 0.05) -> list[np.ndarray]:
-    """The convex parts of a (concave) mesh: each part's hull points (P_i, 3) [m] in the mesh's
-    frame, from CoACD (Wei et al., SIGGRAPH 2022; concavity ``threshold``, seed 0, so the same
-    file gives the same parts). Cached under ``~/.cache/wbmpc/decomposition/`` by the file's
-    content, the scale and the threshold.
-
-    Raises:
-        ValueError: the file is missing or unreadable.
-        ImportError: CoACD is not installed (:data:`MISSING_DECOMPOSITION`).
-    """
-    import hashlib
-    from pathlib import Path
-
-    vertices, triangles = _load_mesh(file, scale)
-    key = hashlib.sha256(Path(file).read_bytes() + np.asarray(scale, float).tobytes()
-                         + np.float64(threshold).tobytes()).hexdigest()[:20]
-    cache = Path.home() / ".cache" / "wbmpc" / "decomposition" / f"{key}.npz"
-    if cache.is_file():
-        with np.load(cache) as stored:
-            return [stored[f"part{i}"] for i in range(len(stored.files))]
-    try:
-        import coacd
-    except ImportError as err:
-        raise ImportError(MISSING_DECOMPOSITION) from err
-    coacd.set_log_level("error")
-    parts = coacd.run_coacd(coacd.Mesh(vertices, triangles), threshold=float(threshold), seed=0)
-    points = [np.asarray(part_vertices, dtype=float) for part_vertices, _ in parts]
-    cache.parent.mkdir(parents=True, exist_ok=True)
-    partial = cache.with_suffix(f".{os.getpid()}.npz")
-    np.savez(partial, **{f"part{i}": p for i, p in enumerate(points)})
-    os.replace(partial, cache)
-    return points
-
-
-@dataclass(frozen=True)
-class Obstacle:
-    """A static obstacle.
-
-    Attributes:
-        name: Its name in reports.
-        kind: ``box``, ``sphere``, ``cylinder``, ``capsule``, ``plane``, ``mesh``, ``convex``
-            (the hull of ``points``: one part of a decomposed mesh) or ``field`` (a distance
-            field from a point cloud).
-        size: Box edge lengths (x, y, z); sphere (radius,); cylinder and capsule
-            (radius, length along local z); a plane (): the half-space ``z <= 0`` of its
-            placement (its normal is the local z axis, pointing out of the obstacle) [m].
-        placement: World placement of the shape's centre (a plane: a point on it; a mesh: the
-            origin of its file's coordinates).
-        file, scale: A mesh's file and per-axis scale (used as its convex hull).
-        points: A ``convex`` obstacle's points [m] in its frame.
-        field: A ``field`` obstacle's :class:`~wbmpc.model.distance_field.DistanceField` (a
-            point cloud; the robot is measured as the spheres covering its links).
-    """
-
-    name: str
-    kind: str
-    size: tuple[float, ...]
-    placement: pin.SE3
-    file: str | None = None
-    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    points: tuple[tuple[float, float, float], ...] | None = None
-    field: object = dataclass_field(default=None, compare=False, repr=False)
-
-    def shape(self):
-        """The coal shape in its local frame."""
-        s = self.size
-        if self.kind == "box":
-            return coal.Box(*s)
-        if self.kind == "sphere":
-            return coal.Sphere(s[0])
-        if self.kind == "cylinder":
-            return coal.Cylinder(s[0], s[1])
-        if self.kind == "capsule":
-            return coal.Capsule(s[0], s[1])
-        if self.kind == "plane":
-            return coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
-        if self.kind == "mesh":
-            return load_mesh_hull(self.file, self.scale)
-        if self.kind == "field":
-            return None  # not a coal shape: measured through its distance field
-        if self.kind == "convex":
-            points = coal.StdVec_Vec3s()
-            for point in np.asarray(self.points, dtype=float):
-                points.append(point)
-            return coal.Convex.convexHull(points, False, "Qt")
-        raise ValueError(f"unknown obstacle kind {self.kind!r}")
-
-
-#: The most occupied voxels of a point-cloud obstacle the physics engines get as cubes.
-MAX_ENGINE_VOXELS = 20_000
-
-
-def voxel_centres(obstacle: Obstacle) -> np.ndarray:
-    """(M, 3) centres [m, in the obstacle's frame] of a field obstacle's occupied voxels, the
-    cubes the physics engines collide with.
-
-    Raises:
-        ValueError: more than :data:`MAX_ENGINE_VOXELS` (the message says what voxel works).
-    """
-    centres = obstacle.field.occupied_centres()
-    if len(centres) > MAX_ENGINE_VOXELS:
-        coarser = obstacle.field.voxel * np.sqrt(len(centres) / MAX_ENGINE_VOXELS)
-        raise ValueError(f"obstacle {obstacle.name!r}: {len(centres)} occupied voxels are too many "
-                         f"for the physics engines (at most {MAX_ENGINE_VOXELS}); use a voxel of "
-                         f"about {coarser:.3f} m or more")
-    return centres
-
-
-@dataclass(frozen=True)
-class Scene:
-    """The obstacles of a task (empty: the robot is alone)."""
-
-    obstacles: tuple[Obstacle, ...] = ()
-
-    def __bool__(self) -> bool:
-        return bool(self.obstacles)
+def _compiled_normal_rows(chain, moved_by, oR, op, node, joint, p, n) -> np.ndarray:
+    """:func:`~wbmpc.model.covering.normal_velocity_rows` by its numba kernel."""
+    rows = np.empty((len(node), int(max(chain.v_index) + 1)))
+    normal_velocity_rows_kernel(chain.kind, chain.subspace, chain.v_index, moved_by, oR, op, node,
+                                joint, p, n, rows)
+    return rows
 
 
 class RunningDistance:
@@ -238,222 +105,6 @@ def _ground_contact_links(robot: Robot) -> set[str]:
             and j.get("name") not in robot.spec.arm_joints}
 
 
-_MESH_BOUNDS: dict = {}
-
-
-def _mesh_bounds(obstacle: Obstacle):
-    """(centre (3,), radius) of a mesh or convex obstacle's bounding sphere in its frame
-    (cached)."""
-    if obstacle.kind == "convex":
-        points = np.asarray(obstacle.points, dtype=float)
-        centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
-        return centre, float(np.linalg.norm(points - centre, axis=1).max())
-    key = (obstacle.file, tuple(obstacle.scale))
-    if key not in _MESH_BOUNDS:
-        hull = load_mesh_hull(obstacle.file, obstacle.scale)
-        hull.computeLocalAABB()
-        _MESH_BOUNDS[key] = (np.array(hull.aabb_center), float(hull.aabb_radius))
-    return _MESH_BOUNDS[key]
-
-
-def _point_to_shape(obstacle: Obstacle, R: np.ndarray, centre: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Signed distance [m] from each point (P, 3) to an obstacle's surface (negative inside); for
-    a mesh, to its bounding sphere (a lower bound: all the broad phase needs)."""
-    local = (points - centre) @ R  # coordinates in the obstacle's frame
-    s = obstacle.size
-    if obstacle.kind == "plane":
-        return local[:, 2]
-    if obstacle.kind == "sphere":
-        return np.linalg.norm(local, axis=1) - s[0]
-    if obstacle.kind in ("mesh", "convex"):  # its hull's bounding sphere: a lower bound
-        centre, radius = _mesh_bounds(obstacle)
-        return np.linalg.norm(local - centre, axis=1) - radius
-    if obstacle.kind == "capsule":
-        axis = np.clip(local[:, 2], -s[1] / 2, s[1] / 2)
-        return np.linalg.norm(local - np.outer(axis, [0.0, 0.0, 1.0]), axis=1) - s[0]
-    if obstacle.kind == "box":
-        excess = np.abs(local) - 0.5 * np.asarray(s)
-    else:  # cylinder: radial and axial excess
-        excess = np.stack([np.hypot(local[:, 0], local[:, 1]) - s[0], np.abs(local[:, 2]) - s[1] / 2], 1)
-    return np.linalg.norm(np.maximum(excess, 0.0), axis=1) + np.minimum(excess.max(axis=1), 0.0)
-
-
-def chain_placements(chain: KinematicChain, Q: np.ndarray, compiled: bool = True,
-                     out: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """World placements of every joint at every configuration, vectorised over the nodes:
-    ``(oR (K, nj, 3, 3), op (K, nj, 3))`` with ``oMi[j] = oMi[parent] * jointPlacement[j] *
-    exp6(S_j q_j)`` (the reference is pinocchio's ``forwardKinematics``; tested to 1e-12).
-    ``compiled``: the numba kernel of :mod:`~wbmpc.model.node_kinematics` (some 30x faster than
-    this numpy version, which stays as its reference); ``out``: arrays to fill (compiled only)."""
-    K, nj = len(Q), len(chain.parents)
-    if compiled:
-        oR, op = out if out is not None and out[0].shape == (K, nj, 3, 3) else \
-            (np.zeros((K, nj, 3, 3)), np.zeros((K, nj, 3)))
-        chain_placements_kernel(np.ascontiguousarray(Q, dtype=float), chain.parents,
-                                chain.placement_R, chain.placement_p, chain.subspace, chain.kind,
-                                chain.q_index, oR, op)
-        return oR, op
-    oR = np.zeros((K, nj, 3, 3))
-    op = np.zeros((K, nj, 3))
-    x, y, z, w = Q[:, 3], Q[:, 4], Q[:, 5], Q[:, 6]
-    oR[:, 1] = np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-                         np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-                         np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], 1)
-    op[:, 1] = Q[:, :3]
-    for j in range(2, nj):
-        angle = Q[:, chain.q_index[j]]
-        S = chain.subspace[j]
-        if chain.kind[j] == 4:  # prismatic: translate along S_lin
-            R_joint = np.broadcast_to(np.eye(3), (K, 3, 3))
-            t_joint = angle[:, None] * S[:3]
-        else:  # revolute about the unit axis S_ang (Rodrigues)
-            axis = S[3:]
-            A = pin.skew(axis)
-            c, s_ = np.cos(angle)[:, None, None], np.sin(angle)[:, None, None]
-            R_joint = np.eye(3) + s_ * A + (1 - c) * (A @ A)
-            t_joint = np.zeros((K, 3))
-        P, p = chain.placement_R[j], chain.placement_p[j]
-        parent = chain.parents[j]
-        local_R = P @ R_joint
-        local_p = p + t_joint @ P.T
-        oR[:, j] = oR[:, parent] @ local_R
-        op[:, j] = op[:, parent] + np.einsum("kab,kb->ka", oR[:, parent], local_p)
-    return oR, op
-
-
-def covering_spheres(shape) -> tuple[np.ndarray, np.ndarray]:
-    """``(centres (S, 3), radii (S,))`` [m] of spheres, in the shape's frame, whose union
-    contains the coal shape: a sphere itself; a cylinder or capsule as spheres along its axis
-    (and a capsule's two end spheres); anything else its local bounding box cut into near-cubic
-    cells, a sphere around each. The broad phase bounds a distance from below by the closest
-    of these spheres, which is tighter than one bounding sphere (the MabiMobile's base box:
-    12 spheres of 0.20 m radius instead of one of 0.56 m)."""
-    if isinstance(shape, coal.Sphere):
-        return np.zeros((1, 3)), np.array([shape.radius])
-    if isinstance(shape, (coal.Cylinder, coal.Capsule)):
-        r, h = shape.radius, shape.halfLength
-        n = max(1, int(np.ceil(h / r)))
-        z = -h + (2 * np.arange(n) + 1) * h / n
-        centres = np.column_stack([np.zeros(n), np.zeros(n), z])
-        radii = np.full(n, np.hypot(r, h / n))
-        if isinstance(shape, coal.Capsule):
-            centres = np.vstack([centres, [[0, 0, -h], [0, 0, h]]])
-            radii = np.concatenate([radii, [r, r]])
-        return centres, radii
-    shape.computeLocalAABB()
-    lo, hi = np.array(shape.aabb_local.min_), np.array(shape.aabb_local.max_)
-    half = np.maximum(0.5 * (hi - lo), 1e-9)
-    counts = np.maximum(1, np.ceil(half / half.min() - 1e-9).astype(int))
-    cell = half / counts
-    axes = [lo[i] + (2 * np.arange(counts[i]) + 1) * cell[i] for i in range(3)]
-    centres = np.array(np.meshgrid(*axes, indexing="ij")).reshape(3, -1).T
-    return centres, np.full(len(centres), float(np.linalg.norm(cell)))
-
-
-def surface_points(shape, spacing: float = 0.02) -> np.ndarray:
-    """(P, 3) points [m] on the surface of a coal shape, in its frame, about ``spacing`` apart:
-    boxes, cylinders, capsules and spheres sampled exactly; a convex hull its vertices; anything
-    else its local bounding box's surface. A distance field measures a link by the closest of
-    these (its covering spheres, which the cost uses, overstate a box by up to their excess)."""
-    def grid(a: float, b: float):
-        na, nb = max(2, int(np.ceil(2 * a / spacing)) + 1), max(2, int(np.ceil(2 * b / spacing)) + 1)
-        u, v = np.meshgrid(np.linspace(-a, a, na), np.linspace(-b, b, nb), indexing="ij")
-        return u.ravel(), v.ravel()
-
-    def ring(radius: float, z: float):
-        n = max(6, int(np.ceil(2 * np.pi * radius / spacing)))
-        t = 2 * np.pi * np.arange(n) / n
-        return np.column_stack([radius * np.cos(t), radius * np.sin(t), np.full(n, z)])
-
-    if isinstance(shape, coal.ConvexBase):
-        return np.asarray(shape.points(), dtype=float)
-    if isinstance(shape, coal.Sphere):
-        n = max(12, int(np.ceil(4 * np.pi * shape.radius ** 2 / spacing ** 2)))
-        i = np.arange(n) + 0.5
-        z = 1 - 2 * i / n
-        t = np.pi * (1 + 5 ** 0.5) * i
-        r = np.sqrt(1 - z * z)
-        return shape.radius * np.column_stack([r * np.cos(t), r * np.sin(t), z])
-    if isinstance(shape, (coal.Cylinder, coal.Capsule)):
-        r, h = shape.radius, shape.halfLength
-        levels = np.linspace(-h, h, max(2, int(np.ceil(2 * h / spacing)) + 1))
-        parts = [ring(r, z) for z in levels]
-        if isinstance(shape, coal.Cylinder):
-            for z in (-h, h):
-                parts += [ring(rr, z) for rr in np.linspace(0, r, max(2, int(np.ceil(r / spacing)) + 1))[1:-1]]
-                parts.append(np.array([[0.0, 0.0, z]]))
-        else:
-            for sign in (-1.0, 1.0):
-                for angle in np.linspace(0, np.pi / 2, max(2, int(np.ceil(np.pi * r / 2 / spacing)) + 1))[1:]:
-                    parts.append(ring(r * np.cos(angle), sign * (h + r * np.sin(angle))))
-        return np.vstack(parts)
-    if isinstance(shape, coal.Box):
-        half = np.asarray(shape.halfSide, dtype=float)
-    else:
-        shape.computeLocalAABB()
-        lo, hi = np.array(shape.aabb_local.min_), np.array(shape.aabb_local.max_)
-        centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
-        return surface_points(coal.Box(*(2 * half)), spacing) + centre
-    faces = []
-    for axis in range(3):
-        a, b = [i for i in range(3) if i != axis]
-        u, v = grid(half[a], half[b])
-        for sign in (-1.0, 1.0):
-            face = np.empty((len(u), 3))
-            face[:, axis], face[:, a], face[:, b] = sign * half[axis], u, v
-            faces.append(face)
-    return np.vstack(faces)
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross products of (P, 3) arrays (np.cross costs some 30 µs of overhead)."""
-    out = np.empty_like(a)
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return out
-
-
-def moved_by_matrix(chain: KinematicChain) -> np.ndarray:
-    """(nj, nj) booleans: ``[j, i]`` when arm joint i (index >= 2) moves joint j (itself
-    included)."""
-    nj = len(chain.parents)
-    moved_by = np.zeros((nj, nj), dtype=bool)
-    for j in range(nj):
-        i = j
-        while i >= 2:
-            moved_by[j, i] = True
-            i = chain.parents[i]
-    return moved_by
-
-
-def normal_velocity_rows(chain: KinematicChain, moved_by: np.ndarray, oR: np.ndarray,
-                         op: np.ndarray, node: np.ndarray, joint: np.ndarray, p: np.ndarray,
-                         n: np.ndarray) -> np.ndarray:
-    """(P, nv) rows ``n_p^T J_p``: the velocity along the unit vector n_p (world) of the world
-    point p_p fixed to joint ``joint[p]``'s body at node ``node[p]``, per unit of tangent
-    velocity, from the joint placements (oR, op) of :func:`chain_placements`. Columns: the
-    base's linear velocity in its own frame ``n^T R_b``, its angular velocity
-    ``(R_b^T (p - o_b)) x (R_b^T n)``, arm joint i (when it moves the body) ``n . (a_i x (p -
-    o_i))`` for a revolute joint, ``n . a_i`` for a prismatic one."""
-    nv = int(max(chain.v_index) + 1)
-    rows = np.zeros((len(node), nv))
-    Rb, ob = oR[node, 1], op[node, 1]
-    rows[:, :3] = np.einsum("pa,pab->pb", n, Rb)
-    rows[:, 3:6] = _cross(np.einsum("pba,pb->pa", Rb, p - ob), np.einsum("pba,pb->pa", Rb, n))
-    for i in range(2, len(chain.parents)):
-        moved = moved_by[joint, i]
-        if not moved.any():
-            continue
-        k, S = node[moved], chain.subspace[i]
-        if chain.kind[i] == 4:  # prismatic: the point moves along the joint's axis
-            velocity = oR[k, i] @ S[:3]
-        else:  # revolute: a_i x (p - o_i)
-            velocity = _cross(oR[k, i] @ S[3:], p[moved] - op[k, i])
-        rows[moved, chain.v_index[i]] = np.einsum("pa,pa->p", n[moved], velocity)
-    return rows
-
-
 class SceneDistances:
     """Signed distances and their gradients between the robot and the obstacles of a scene.
 
@@ -462,12 +113,15 @@ class SceneDistances:
         obstacles: The scene's obstacles.
         cutoff: Broad-phase distance [m]: pairs whose bounding spheres are farther apart are
             not computed (``inf``).
-        compiled: :meth:`horizon` computes the placements with the numba kernel (False: the
-            numpy reference).
+        compiled: Whether the compiled kernels compute placements, broad phase and
+            gradients (chosen at construction, :func:`wbmpc.jit.implementation`; else numpy
+            and pinocchio).
     """
 
-    def __init__(self, robot: Robot, scene: Scene, cutoff: float = np.inf, compiled: bool = True):
-        self.compiled = compiled
+    def __init__(self, robot: Robot, scene: Scene, cutoff: float = np.inf):
+        self.compiled = is_compiled()
+        self._chain_placements = choose(compiled_chain_placements, reference_chain_placements)
+        self._normal_rows = choose(_compiled_normal_rows, normal_velocity_rows)
         self._placement_buffers = self._single_buffers = None
         self._frames_stale = False  # _joint_R, _joint_t behind the compiled placements
         self._closest_buffers = None  # the bounds and candidates of _closest_candidates
@@ -531,7 +185,7 @@ class SceneDistances:
         for b, obstacle in enumerate(self.obstacles):
             self._obstacle_sizes[b, :len(obstacle.size)] = obstacle.size
             if obstacle.kind in ("mesh", "convex"):
-                self._bound_centres[b], self._bound_radii[b] = _mesh_bounds(obstacle)
+                self._bound_centres[b], self._bound_radii[b] = mesh_bounds(obstacle)
         self._has_fields = any(o.kind == "field" for o in self.obstacles)
         self._object_joint = np.ascontiguousarray(self._joint, dtype=np.int64)
         self._sphere_ranges = np.r_[self._sphere_start, len(self._sphere_radius)].astype(np.int64)
@@ -621,7 +275,7 @@ class SceneDistances:
                 local = (flat - self._obstacle_centre[b]) @ self._obstacle_R[b]
                 distance = obstacle.field.query(local)[0]
             else:
-                distance = _point_to_shape(obstacle, self._obstacle_R[b], self._obstacle_centre[b],
+                distance = point_to_shape(obstacle, self._obstacle_R[b], self._obstacle_centre[b],
                                            flat)
             gap = distance.reshape(lead + (-1,)) - self._sphere_radius
             out[..., b] = np.minimum.reduceat(gap, self._sphere_start, axis=-1)
@@ -879,14 +533,14 @@ class SceneDistances:
     def horizon(self, Q: np.ndarray, gradients: bool = True):
         """Every pair closer than the cutoff at every configuration of Q (K, nq), in one pass:
         ``(node (P,), distance (P,), gradient (P, nv) or None)``. The joint placements of all
-        nodes come from one vectorised kinematics pass (:func:`chain_placements`), the broad
+        nodes come from one vectorised kinematics pass (:func:`~wbmpc.model.covering.chain_placements`), the broad
         phase is vectorised over nodes, objects and obstacles (compiled:
         :func:`~wbmpc.model.scene_kernels.sphere_bounds_kernel`), and the exact distances and
         the point Jacobians (base columns ``[R_b, -[p - o_b]x R_b]``, arm joint i
         ``a_i x (p - o_i)``) are computed only for the pairs that pass."""
         Q = np.asarray(Q, float)
         K, nv = len(Q), self.model.nv
-        oR, op = chain_placements(self._chain, Q, self.compiled, self._placement_buffers)
+        oR, op = self._chain_placements(self._chain, Q, self._placement_buffers)
         self._placement_buffers = (oR, op)
         joint = self._joint
         # obstacle by obstacle, node by node, object by object: the order the pairs are summed in
@@ -948,13 +602,390 @@ class SceneDistances:
             return node, np.zeros(0), np.zeros((0, nv))
         object_joint = joint[np.concatenate(objects)]
         point, unit_normal = np.concatenate(points), np.concatenate(normals)
-        if self.compiled:
-            rows = np.empty((len(node), nv))
-            normal_velocity_rows_kernel(self._chain.kind, self._chain.subspace, self._chain.v_index,
-                                        self._moved_by, oR, op, node, object_joint, point,
-                                        unit_normal, rows)
-        else:
-            rows = normal_velocity_rows(self._chain, self._moved_by, oR, op, node, object_joint,
-                                        point, unit_normal)
+        rows = self._normal_rows(self._chain, self._moved_by, oR, op, node, object_joint, point,
+                                 unit_normal)
         grad = -rows  # the robot's point moving along the normal closes the gap
         return node, value, grad
+
+
+#: GJK's tolerance [m] in the checker's queries (coal's default of 1e-6 m would show in the
+#: reported clearances' last digits).
+GJK_TOLERANCE = 1e-10
+
+
+def _exact_geometry_data(geom: pin.GeometryModel) -> pin.GeometryData:
+    """Geometry data whose distance queries depend on the configuration alone: GJK starts from
+    its default guess instead of the previous query's result (pinocchio enables that warm
+    start, which makes a distance depend on the queries before it by up to GJK's tolerance), at
+    :data:`GJK_TOLERANCE`."""
+    data = pin.GeometryData(geom)
+    for request in data.distanceRequests:
+        request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
+        with warnings.catch_warnings():  # the flag is deprecated, and pinocchio still sets it
+            warnings.simplefilter("ignore", DeprecationWarning)
+            request.enable_cached_gjk_guess = False
+        request.gjk_tolerance = GJK_TOLERANCE
+    return data
+
+
+class Clearances(NamedTuple):
+    """The closest moving pairs at one configuration: signed distances [m] and pair names
+    (``"LINK_A_0 / LINK_B_0"``); ``inf`` and ``""`` for a group without pairs."""
+
+    arm_base: float
+    arm_base_pair: str
+    arm_arm: float
+    arm_arm_pair: str
+
+    @property
+    def overall(self) -> float:
+        """The smaller of the two [m]."""
+        return min(self.arm_base, self.arm_arm)
+
+
+_NOTHING_WITHIN = Clearances(np.inf, "", np.inf, "")
+
+
+class RunningClearances:
+    """The running minima of a sequence of checks (:meth:`SelfDistances.scan`): per group
+    the smallest clearance [m] so far and its pair (``inf`` and ``""`` before any), and the
+    checks in contact (a clearance <= 0)."""
+
+    def __init__(self):
+        self.arm_base, self.arm_base_pair = np.inf, ""
+        self.arm_arm, self.arm_arm_pair = np.inf, ""
+        self.contacts = 0
+
+    def update(self, closest: Clearances) -> None:
+        """Take one check's :meth:`SelfDistances.clearances_within` at the running minima."""
+        if closest.arm_base < self.arm_base:
+            self.arm_base, self.arm_base_pair = closest.arm_base, closest.arm_base_pair
+        if closest.arm_arm < self.arm_arm:
+            self.arm_arm, self.arm_arm_pair = closest.arm_arm, closest.arm_arm_pair
+        self.contacts += closest.overall <= 0.0
+
+
+class SelfDistances:
+    """Signed distances between the robot's own collision objects: the self-collision cost's
+    (every pair within the cutoff at every node of a horizon, with gradients, :meth:`horizon`)
+    and the trial checks' (the closest arm-base and arm-arm pairs, :meth:`clearances`, and the
+    same where it matters to a running minimum, :meth:`clearances_within`, :meth:`scan`), on
+    the same pairs, broad phase and coal queries.
+
+    The collision objects are the URDF's collision geometry of the whole robot (an arm from a
+    second URDF included): primitives as they are, meshes as their convex hulls. The pairs are
+    :func:`~wbmpc.model.collision_model.collision_pairs`': every arm link against every
+    non-arm link and every pair of arm links that are not adjacent, minus pairs in contact at
+    the initial configuration and pairs whose distance no joint changes (invariant: kept with
+    their distance in :attr:`invariant_pairs`, never queried); ``min_variation`` [m] leaves out
+    the pairs whose distance varies by less over the sampled configurations (the cost keeps
+    pairs at a margin; a pair no joint moves by more than the margin cannot be kept there).
+
+    Attributes:
+        pairs: ``(name_a, name_b)`` of every pair (the moving pairs, queried when they could
+            matter).
+        arm_base: Per pair, True when it is an arm link against a base part.
+        invariant_pairs: ``{(name_a, name_b): distance [m]}`` of the pairs no joint moves.
+        excluded: Pairs in contact at the initial configuration (not checked).
+        cutoff: The horizon's broad-phase distance [m] (the cost's activation).
+        model, geom, data, geom_data: The collision model (pinocchio), the pairs registered in
+            ``geom``; ``geom_data`` queries at :data:`GJK_TOLERANCE` from coal's default guess.
+        compiled: Bounds by the compiled kernels (chosen at construction; numpy and
+            pinocchio's forward kinematics otherwise, also for a robot whose root the compiled
+            kinematics do not take).
+    """
+
+    def __init__(self, robot: Robot, cutoff: float = np.inf, min_variation: float = 0.0):
+        self.compiled = is_compiled()
+        self.cutoff = float(cutoff)
+        found = collision_pairs(robot)
+        model, geom = found.model, found.geom
+        keep = found.variation >= min_variation
+        if not keep.all():
+            kept = [pin.CollisionPair(p.first, p.second)
+                    for p, k in zip(geom.collisionPairs, keep) if k]
+            geom = geom.copy()
+            geom.removeAllCollisionPairs()
+            for pair in kept:
+                geom.addCollisionPair(pair)
+        self.model, self.geom = model, geom
+        self.data = model.createData()
+        self.geom_data = _exact_geometry_data(geom)
+        self.pairs = [name for name, k in zip(found.names, keep) if k]
+        self.arm_base = found.arm_base[keep]
+        self.invariant_pairs = found.invariant
+        self.excluded = found.excluded
+        self.nv = model.nv
+        objects = geom.geometryObjects
+        self._names = [f"{objects[p.first].name} / {objects[p.second].name}"
+                       for p in geom.collisionPairs]
+        # the same pairs split in two models, so that each query returns its own closest pair
+        # (reading all 84 distance results back from Python costs 3x the queries themselves)
+        self._split = []
+        for group in (self.arm_base, ~self.arm_base):
+            part = geom.copy()
+            part.removeAllCollisionPairs()
+            names = []
+            for pair, name, kept_pair in zip(geom.collisionPairs, self._names, group):
+                if kept_pair:
+                    part.addCollisionPair(pin.CollisionPair(pair.first, pair.second))
+                    names.append(name)
+            self._split.append((part, _exact_geometry_data(part), names))
+        self._group = np.where(self.arm_base, 0, 1).astype(np.int64)
+        # per pair its two objects and its group (0 arm-base, 1 arm-arm): the bounds' kernel
+        self._pair_table = np.array([[p.first, p.second, g] for p, g in
+                                     zip(geom.collisionPairs, self._group)],
+                                    dtype=np.int64).reshape(-1, 3)
+        # the spheres covering each object, in its joint's frame (the bounds' kernel)
+        centres, radii, joints, counts, box_centres, box_radii = [], [], [], [], [], []
+        for obj in objects:
+            c, r = covering_spheres(obj.geometry)
+            centres.append(c @ np.array(obj.placement.rotation).T + obj.placement.translation)
+            radii.append(r)
+            joints += [obj.parentJoint] * len(r)
+            counts.append(len(r))
+            obj.geometry.computeLocalAABB()
+            box_centres.append(np.array(obj.geometry.aabb_center))
+            box_radii.append(float(obj.geometry.aabb_radius))
+        self._sphere_in_joint = np.vstack(centres)
+        self._sphere_radius = np.concatenate(radii)
+        self._sphere_joint = np.array(joints, dtype=np.int64)
+        self._object_spheres = np.r_[0, np.cumsum(counts)].astype(np.int64)
+        self._object_joint = np.array([o.parentJoint for o in objects], dtype=np.int64)
+        # each object's bounding sphere (its local AABB's): a deep penetration's fallback
+        self._box_centre, self._box_radius = np.array(box_centres), np.array(box_radii)
+        try:
+            self._chain = KinematicChain.from_robot(robot)
+        except RobotModelError:  # a root the compiled kinematics do not take: numpy bounds
+            self.compiled, self._chain = False, None
+        if self._chain is not None:
+            self._moved_by = moved_by_matrix(self._chain)
+        self._chain_placements = compiled_chain_placements if self.compiled else \
+            reference_chain_placements
+        self._normal_rows = _compiled_normal_rows if self.compiled else normal_velocity_rows
+        self._placement_buffers = None
+        self._bounds = np.empty(len(self.pairs))
+        self._within = np.empty(2)
+        self._candidate_rows = np.empty((2, len(self.pairs)), dtype=np.int64)
+        # the motion bound's state (self_pair_bounds_kernel): the previous check's sphere
+        # centres and joint rotations, each pair's last coal distance and travel since
+        self._previous_world = np.zeros_like(self._sphere_in_joint)
+        self._previous_R = np.full((len(self._chain.parents) if self.compiled else 1, 3, 3), np.nan)
+        self._last_distance = np.full(len(self.pairs), -np.inf)
+        self._travel = np.zeros(len(self.pairs))
+
+    # ------------------------------------------------------------------ the cost's queries
+    def horizon(self, Q: np.ndarray, gradients: bool = True):
+        """Every pair closer than the cutoff at every configuration of Q (K, nq):
+        ``(node (P,), distance (P,) [m], gradient (P, nv) or None, pair (P,))`` with ``pair``
+        the index into :attr:`pairs`, node by node and pair by pair. Where coal's EPA fails on
+        a deep penetration (it returns -DBL_MAX) the pair's distance is minus the smaller
+        bounding radius, along the line between the two objects' centres."""
+        Q = np.ascontiguousarray(Q, dtype=float)
+        cutoff = (self.cutoff, self.cutoff)
+        nodes, which, values, normals, on_a, on_b = [], [], [], [], [], []
+        table, oMg = self._pair_table, self.geom_data.oMg
+        for k in range(len(Q)):
+            _, groups = self.candidates(Q[k], cutoff)
+            rows = sorted(groups[0] + groups[1])
+            if not rows:
+                continue
+            pin.updateGeometryPlacements(self.model, self.data, self.geom, self.geom_data, Q[k])
+            for p in rows:
+                result = pin.computeDistance(self.geom, self.geom_data, p)
+                d = result.min_distance
+                if not d > -1e3:  # EPA failed: a deep penetration
+                    ia, ib = table[p, 0], table[p, 1]
+                    pa = oMg[ia].act(self._box_centre[ia])
+                    pb = oMg[ib].act(self._box_centre[ib])
+                    n = (pb - pa) / max(np.linalg.norm(pb - pa), 1e-12)
+                    d = -float(min(self._box_radius[ia], self._box_radius[ib]))
+                else:  # copies: the result's arrays are overwritten by the next query
+                    n = np.array(result.normal)
+                    pa, pb = np.array(result.getNearestPoint1()), np.array(result.getNearestPoint2())
+                if d >= self.cutoff:
+                    continue
+                nodes.append(k)
+                which.append(p)
+                values.append(d)
+                normals.append(n)
+                on_a.append(pa)
+                on_b.append(pb)
+        node, pair = np.array(nodes, dtype=int), np.array(which, dtype=int)
+        if not gradients:
+            return node, np.array(values), None, pair
+        if not nodes:
+            return node, np.zeros(0), np.zeros((0, self.nv)), pair
+        if self._chain is None:
+            raise RobotModelError("self-distance gradients need a free-flyer root at the origin")
+        oR, op = self._chain_placements(self._chain, Q, self._placement_buffers)
+        self._placement_buffers = (oR, op)
+        n = np.array(normals)
+        joint = self._object_joint
+        # both objects' rows in one call: d grows as B moves along n and A against it
+        rows = self._normal_rows(self._chain, self._moved_by, oR, op, np.concatenate([node, node]),
+                                 np.concatenate([joint[table[pair, 1]], joint[table[pair, 0]]]),
+                                 np.array(on_b + on_a), np.concatenate([n, n]))
+        grad = rows[:len(node)] - rows[len(node):]
+        return node, np.array(values), grad, pair
+
+    # ------------------------------------------------------------------ the checks' queries
+    def pair_bounds(self, q: np.ndarray) -> np.ndarray:
+        """(P,) lower bounds [m] of the pairs' distances at configuration q (order of
+        :attr:`pairs`): ``min |c_s - c_t| - r_s - r_t`` over the spheres s covering one object
+        and t covering the other. A positive bound is a true lower bound of the distance
+        (compiled: :func:`~wbmpc.model.scene_kernels.self_pair_bounds_kernel`; else numpy and
+        pinocchio's forward kinematics, its reference)."""
+        q = np.ascontiguousarray(q, dtype=float)
+        if self.compiled:
+            self._candidates_compiled(q, (np.inf, np.inf), False)
+            return self._bounds.copy()
+        pin.forwardKinematics(self.model, self.data, q)
+        R = np.array([self.data.oMi[int(j)].rotation for j in self._sphere_joint]).reshape(-1, 3, 3)
+        t = np.array([self.data.oMi[int(j)].translation for j in self._sphere_joint]).reshape(-1, 3)
+        world = np.einsum("sij,sj->si", R, self._sphere_in_joint) + t
+        out = np.empty(len(self.pairs))
+        for p, (a, b, _) in enumerate(self._pair_table):
+            sa = slice(self._object_spheres[a], self._object_spheres[a + 1])
+            sb = slice(self._object_spheres[b], self._object_spheres[b + 1])
+            gap = (np.linalg.norm(world[sa, None] - world[None, sb], axis=-1)
+                   - self._sphere_radius[sa, None] - self._sphere_radius[None, sb])
+            out[p] = gap.min()
+        return out
+
+    def candidates(self, q: np.ndarray, within: tuple[float, float],
+                   motion: bool = False) -> tuple[list, list]:
+        """``(bounds, [group 0's candidates, group 1's])`` as floats and ints: :meth:`pair_bounds`
+        at q and per group (arm-base, arm-arm) the pairs whose bound is at most ``within[g]``
+        [m], in ascending order of their bounds (ties: the lower index first). ``motion``
+        (compiled only): each bound is also at least the pair's motion bound, its last coal
+        distance less how far its objects can have moved since
+        (:func:`~wbmpc.model.scene_kernels.self_pair_bounds_kernel`; :meth:`clearances_within`
+        records the distances), and a pair whose motion bound exceeds its threshold has only
+        that bound."""
+        q = np.ascontiguousarray(q, dtype=float)
+        if self.compiled:
+            counts = self._candidates_compiled(q, within, motion)
+            if not (counts[0] or counts[1]):
+                return [], [[], []]
+            return self._bounds.tolist(), [self._candidate_rows[g, :n].tolist()
+                                           for g, n in enumerate(counts)]
+        bounds = self.pair_bounds(q)
+        index = [np.flatnonzero((self._group == g) & (bounds <= within[g])) for g in (0, 1)]
+        return bounds.tolist(), [i[np.argsort(bounds[i], kind="stable")].tolist() for i in index]
+
+    def _candidates_compiled(self, q: np.ndarray, within, motion: bool) -> tuple[int, int]:
+        """The kernel into ``self._bounds`` and ``self._candidate_rows``; returns the counts."""
+        chain = self._chain
+        self._within[0], self._within[1] = within
+        return self_pair_bounds_kernel(q, chain.parents, chain.placement_R, chain.placement_p,
+                                       chain.subspace, chain.kind, chain.q_index,
+                                       self._sphere_joint, self._sphere_in_joint,
+                                       self._sphere_radius, self._object_spheres, self._pair_table,
+                                       self._within, self._bounds, self._candidate_rows, motion,
+                                       self._previous_world, self._previous_R,
+                                       self._last_distance, self._travel)
+
+    def _distances(self, q: np.ndarray) -> np.ndarray:
+        pin.computeDistances(self.model, self.data, self.geom, self.geom_data, np.asarray(q, float))
+        return np.array([r.min_distance for r in self.geom_data.distanceResults])
+
+    def distances(self, q: np.ndarray) -> np.ndarray:
+        """Signed distance [m] of every checked pair (order of :attr:`pairs`)."""
+        return self._distances(q)
+
+    def link_distances(self, q: np.ndarray) -> dict[tuple[str, str], float]:
+        """Minimum distance [m] per pair of links over their collision objects (the invariant
+        pairs at their constant distance included)."""
+        objects = self.geom.geometryObjects
+        frame = {o.name: self.model.frames[o.parentFrame].name for o in objects}
+        measured = zip(self.pairs, self._distances(q))
+        out: dict[tuple[str, str], float] = {}
+        for (a, b), d in [*measured, *self.invariant_pairs.items()]:
+            key = (frame[a], frame[b])
+            out[key] = min(out.get(key, np.inf), float(d))
+        return out
+
+    def clearances(self, q: np.ndarray) -> Clearances:
+        """The closest arm-base and arm-arm pairs at configuration q (moving pairs only)."""
+        q = np.asarray(q, float)
+        closest = []
+        for part, part_data, names in self._split:
+            if not names:
+                closest += [np.inf, ""]
+                continue
+            index = pin.computeDistances(self.model, self.data, part, part_data, q)
+            closest += [float(part_data.distanceResults[index].min_distance), names[index]]
+        return Clearances(*closest)
+
+    def clearances_within(self, q: np.ndarray, arm_base_within: float = np.inf,
+                          arm_arm_within: float = np.inf) -> Clearances:
+        """:meth:`clearances` where it matters to a running minimum: a group's closest pair when
+        its distance is at most ``*_within`` [m] (or the pair is in contact), else ``inf`` and
+        ``""``. Only pairs whose lower bound (:meth:`pair_bounds`) is at most
+        ``max(within, 0)`` are queried with coal, in the order of their bounds, until the next
+        bound exceeds the closest distance found, or 0 once a pair penetrates (the spheres
+        bound a distance, not a penetration depth); ties go to the lower pair index, as in
+        :meth:`clearances`. A caller keeping the running minimum m of each group passes
+        m; a check then queries only the pairs that come near their minimum (none, where the
+        robot moves away from it).
+        """
+        within = (max(arm_base_within, 0.0), max(arm_arm_within, 0.0))
+        q = np.ascontiguousarray(q, dtype=float)
+        bounds, candidates = self.candidates(q, within, motion=True)
+        if not (candidates[0] or candidates[1]):
+            return _NOTHING_WITHIN
+        return self._closest_of(q, bounds, candidates)
+
+    def scan(self, Q: np.ndarray, running: RunningClearances) -> None:
+        """:meth:`clearances_within` at every row of Q (K, nq) in turn, at the running minima of
+        ``running``, which takes each answer (:meth:`RunningClearances.update`): a trial's
+        checks, the same answers, with one kernel call per check that needs coal
+        (:func:`~wbmpc.model.scene_kernels.self_pair_bounds_scan_kernel`) instead of one per
+        check."""
+        Q = np.ascontiguousarray(Q, dtype=float)
+        if not self.compiled:
+            for q in Q:
+                running.update(self.clearances_within(q, running.arm_base, running.arm_arm))
+            return
+        chain, within = self._chain, self._within
+        k = 0
+        while k < len(Q):
+            within[0], within[1] = max(running.arm_base, 0.0), max(running.arm_arm, 0.0)
+            k, n0, n1 = self_pair_bounds_scan_kernel(
+                Q, k, chain.parents, chain.placement_R, chain.placement_p, chain.subspace,
+                chain.kind, chain.q_index, self._sphere_joint, self._sphere_in_joint,
+                self._sphere_radius, self._object_spheres, self._pair_table, within, self._bounds,
+                self._candidate_rows, True, self._previous_world, self._previous_R,
+                self._last_distance, self._travel)
+            if k == len(Q):
+                return
+            rows = self._candidate_rows
+            running.update(self._closest_of(Q[k], self._bounds.tolist(),
+                                            [rows[0, :n0].tolist(), rows[1, :n1].tolist()]))
+            k += 1
+
+    def _closest_of(self, q: np.ndarray, bounds: list, candidates: list) -> Clearances:
+        """The branch and bound of :meth:`clearances_within` over the candidates at q."""
+        pin.updateGeometryPlacements(self.model, self.data, self.geom, self.geom_data, q)
+        last, travel = self._last_distance, self._travel
+        closest = []
+        for rows in candidates:
+            best, best_pair = np.inf, -1
+            for p in rows:
+                if bounds[p] > max(best, 0.0):  # a penetration depth has no sphere bound
+                    break
+                d = pin.computeDistance(self.geom, self.geom_data, p).min_distance
+                last[p] = d  # the motion bound's new origin
+                travel[p] = 0.0
+                if d < best or (d == best and p < best_pair):
+                    best, best_pair = d, p
+            closest += [float(best), self._names[best_pair] if best_pair >= 0 else ""]
+        return Clearances(*closest)
+
+    def clearance(self, q: np.ndarray) -> float:
+        """Minimum signed distance [m] over the checked (moving) pairs at configuration q."""
+        # computeDistances returns the index of the closest pair
+        index = pin.computeDistances(self.model, self.data, self.geom, self.geom_data,
+                                     np.asarray(q, float))
+        return float(self.geom_data.distanceResults[index].min_distance)
