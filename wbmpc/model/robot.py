@@ -20,7 +20,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
-import yaml
 
 from ..errors import RobotModelError
 from ..resources import bundled_robot_names, robots_dir
@@ -53,6 +52,7 @@ def resolve_robot_spec_path(robot: str | Path, relative_to: Path | None = None) 
 
 
 def _read_spec(path: Path) -> RobotSpec:
+    import yaml
     from pydantic import ValidationError
 
     from .robot_spec import RobotSpec

@@ -16,7 +16,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from scipy.spatial.transform import Rotation, Slerp
 
 from ..jit import choose, helper, kernel
 from ..model.lie_kernels import quat_exp3, quat_to_rot
@@ -349,6 +348,8 @@ class WaypointSegment(_TimedPoses):
 
     def __post_init__(self):
         super().__post_init__()
+        from scipy.spatial.transform import Rotation, Slerp  # 0.5 s to import: on first use
+
         self._slerp = Slerp(self.times, Rotation.from_quat(np.asarray(self.quaternions, float)))
 
     def positions(self, tau):
@@ -388,6 +389,8 @@ class SplineSegment(_TimedPoses):
 
     def __post_init__(self):
         super().__post_init__()
+        from scipy.spatial.transform import Rotation
+
         rotations = Rotation.from_quat(np.asarray(self.quaternions, float))
         self._R0 = rotations[0]
         vectors = (self._R0.inv() * rotations).as_rotvec()
@@ -413,7 +416,7 @@ class SplineSegment(_TimedPoses):
 
     def rotations(self, tau):
         r = self._rotvec(np.clip(np.asarray(tau, float), 0.0, self.duration))
-        return (self._R0 * Rotation.from_rotvec(r)).as_matrix()
+        return (self._R0 * type(self._R0).from_rotvec(r)).as_matrix()
 
 
 @dataclass
@@ -451,6 +454,8 @@ class GoalSegment(Segment):
         if self.transition == "ramp" and not 0 < self.ramp_time <= self.duration:
             raise ValueError("a goal ramp needs 0 < ramp_time <= time_limit")
         R0 = np.asarray(self.start_rotation, float)
+        from scipy.spatial.transform import Rotation
+
         omega = Rotation.from_matrix(R0.T @ np.asarray(self.goal_rotation, float)).as_rotvec()
         if self.turn_axis is not None:
             axis_local = R0.T @ (np.asarray(self.turn_axis, float)
@@ -477,6 +482,8 @@ class GoalSegment(Segment):
         s = np.clip(self._progress(tau), 0.0, 1.0)
         if self.transition == "jump":
             return np.broadcast_to(np.asarray(self.goal_rotation, float), (len(s), 3, 3)).copy()
+        from scipy.spatial.transform import Rotation
+
         turns = Rotation.from_rotvec(s[:, None] * self.turn[None, :]).as_matrix()
         return np.einsum("ij,njk->nik", np.asarray(self.start_rotation, float), turns)
 
