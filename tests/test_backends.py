@@ -3,10 +3,12 @@
 import base64
 import hashlib
 import json
+import os
 import subprocess
 import sys
 import zipfile
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -29,12 +31,52 @@ def built(which, build):
     with use_implementation(which):
         return build()
 
+#: The open-source backends of wbmpc[all-solvers]: with WBMPC_REQUIRE_BACKENDS=1 (CI) one that
+#: cannot run here fails the suite instead of skipping.
+OPEN_SOURCE = {"proxqp", "piqp", "osqp", "clarabel", "scs", "qpalm", "highs", "cvxopt", "kvxopt",
+               "daqp", "quadprog", "ecos", "pyqpmad", "proxqp-native", "piqp-native",
+               "piqp-multistage", "hpipm", "hpipm-casadi"}
+REQUIRE_BACKENDS = os.environ.get("WBMPC_REQUIRE_BACKENDS") == "1"
+
+
+def _backend_params():
+    """Every registered QP backend as a test parameter; one that cannot run here is a skip
+    naming why (its install hint), unless CI requires it (then the test runs and fails on the
+    SolverUnavailableError that says what is missing)."""
+    params = []
+    for entry in registered_solvers():
+        if entry.kind not in ("qpsolvers", "native"):
+            continue
+        skip = not entry.usable and not (REQUIRE_BACKENDS and entry.name in OPEN_SOURCE)
+        marks = [pytest.mark.skip(reason=f"{entry.name} is {entry.reason}")] if skip else []
+        params.append(pytest.param(entry.name, marks=marks, id=entry.name))
+    return params
+
+
 QP_BACKENDS = [e.name for e in registered_solvers() if e.usable and e.inequalities]
 
-#: Agreement of the first input with the Riccati solution, per backend (default 1e-6). The
-#: first-order and conic backends converge to about their tolerance, not to machine precision:
-#: SCS (operator splitting) and ECOS (the QP as a second-order cone program).
-TOLERANCE = {"scs": 1e-5, "ecos": 1e-4}
+
+class Agreement(NamedTuple):
+    """How closely a backend reproduces the exact solution: the LQ's first input step (states:
+    10x) against Riccati, the steps of a QP with binding hard bounds against an active-set
+    solver's and how far they may cross the bounds, the closed loop's position errors [m] and
+    rotation errors [deg] against the Riccati trial's."""
+
+    lq: float = 1e-7
+    hard: float = 1e-6
+    bound_violation: float = 1e-8
+    loop_position_m: float = 1e-7
+    loop_rotation_deg: float = 5e-6
+
+
+#: Backends that converge less far than the others (the default holds the rest; measured on
+#: the tests' problems: 1.6e-8 in the LQ step, 4e-8 with hard bounds, 8e-10 across a bound,
+#: 9e-9 m and 2.3e-7 deg in the loop at most). ECOS solves the QP as a second-order cone
+#: program (3e-6 in the step, 7e-4 with hard bounds, 3e-8 across one); HiGHS's active-set QP
+#: on the condensed form stops short (9e-8 in the step, 1e-6 with hard bounds, 1e-5 m and
+#: 7e-4 deg in the loop).
+AGREEMENT = {"ecos": Agreement(lq=3e-5, hard=3e-3, bound_violation=1e-7),
+             "highs": Agreement(lq=1e-6, hard=1e-5, loop_position_m=1e-4, loop_rotation_deg=5e-3)}
 
 #: The nine backends a full install (wbmpc[all-solvers]) must offer.
 REQUIRED = ["riccati", "slq", "proxqp", "piqp", "osqp", "clarabel", "daqp", "quadprog", "highs"]
@@ -67,14 +109,14 @@ def test_full_install_offers_the_required_solvers():
     assert not missing, f"not usable here: {missing} (install wbmpc[all-solvers])"
 
 
-@pytest.mark.parametrize("backend", QP_BACKENDS)
+@pytest.mark.parametrize("backend", _backend_params())
 def test_backend_matches_riccati_on_the_lq_subproblem(mabi, backend):
     ocp, lq, _, _ = _lq(mabi, _config())
     reference = RiccatiSolver(ocp.horizon_steps, ocp.nx, ocp.nu).solve(lq.copy())
     dU0, dX_ref = reference.dU[0].copy(), reference.dX.copy()
     solver = make_solver(backend, ocp, SolverSettings())
     solution = solver.solve_lq(lq)
-    tol = TOLERANCE.get(backend, 1e-6)
+    tol = AGREEMENT.get(backend, Agreement()).lq
     assert np.abs(dU0).max() > 1e-3  # a non-trivial step
     np.testing.assert_allclose(solution.dU[0], dU0, atol=tol, rtol=0)
     np.testing.assert_allclose(solution.dX, dX_ref, atol=10 * tol, rtol=0)
@@ -126,17 +168,19 @@ def test_hard_limits_are_active_and_all_inequality_backends_agree(mabi):
         solver = make_solver(backend, ocp, SolverSettings())
         sol = solver.solve_lq(lq)
         solutions[backend] = (sol.dU.copy(), sol.dX.copy())
-    dU_ref, dX_ref = solutions["clarabel"]
+    # the reference: an active-set solver's exact solution (quadprog, or daqp)
+    dU_ref, dX_ref = solutions["quadprog" if "quadprog" in solutions else "daqp"]
     active_u = np.isclose(dU_ref, hb.input_upper, atol=1e-6) | np.isclose(dU_ref, hb.input_lower, atol=1e-6)
     active_q = np.isclose(dX_ref[1:, -6:], lq.dq_upper[1:], atol=1e-6) | \
         np.isclose(dX_ref[1:, -6:], lq.dq_lower[1:], atol=1e-6)
     assert active_u.sum() >= 3 and active_q.sum() >= 1, "the bounds must bind"
     for backend, (dU, dX) in solutions.items():
-        tol = 10 * TOLERANCE.get(backend, 1e-6)
-        assert np.all(dU <= hb.input_upper + tol) and np.all(dU >= hb.input_lower - tol), backend
-        assert np.all(dX[1:, -6:] <= lq.dq_upper[1:] + tol), backend
-        assert np.all(dX[1:, -6:] >= lq.dq_lower[1:] - tol), backend
-        np.testing.assert_allclose(dU, dU_ref, atol=tol, rtol=0, err_msg=backend)
+        agreement = AGREEMENT.get(backend, Agreement())
+        slack = agreement.bound_violation
+        assert np.all(dU <= hb.input_upper + slack) and np.all(dU >= hb.input_lower - slack), backend
+        assert np.all(dX[1:, -6:] <= lq.dq_upper[1:] + slack), backend
+        assert np.all(dX[1:, -6:] >= lq.dq_lower[1:] - slack), backend
+        np.testing.assert_allclose(dU, dU_ref, atol=agreement.hard, rtol=0, err_msg=backend)
 
 
 def test_hard_limits_refuse_solvers_without_inequalities(mabi):
@@ -198,16 +242,18 @@ def riccati_stroke(mabi):
     return run_trial(cfg, cfg.trajectories[0], "riccati", robot=mabi)
 
 
-@pytest.mark.parametrize("backend", QP_BACKENDS)
+@pytest.mark.parametrize("backend", _backend_params())
 def test_closed_loop_with_every_backend_matches_riccati(mabi, backend, riccati_stroke):
     """Same QPs, same closed loop: every backend reproduces the Riccati trial's errors."""
     cfg = ExperimentConfig.model_validate(STROKE)
     trial = run_trial(cfg, cfg.trajectories[0], backend, robot=mabi)
     assert trial.status == "ok"
     assert trial.qp_failures == 0
-    tol = 10 * TOLERANCE.get(backend, 1e-6)
-    np.testing.assert_allclose(trial.position_errors, riccati_stroke.position_errors, atol=tol)
-    np.testing.assert_allclose(trial.rotation_errors, riccati_stroke.rotation_errors, atol=1e3 * tol)
+    agreement = AGREEMENT.get(backend, Agreement())
+    np.testing.assert_allclose(trial.position_errors, riccati_stroke.position_errors, rtol=0,
+                               atol=agreement.loop_position_m)
+    np.testing.assert_allclose(trial.rotation_errors, riccati_stroke.rotation_errors, rtol=0,
+                               atol=agreement.loop_rotation_deg)
 
 
 def test_failed_qps_are_counted_and_the_trial_goes_on_degraded(mabi):

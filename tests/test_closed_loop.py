@@ -33,8 +33,9 @@ def test_closed_loop_tracks_a_stroke_within_a_millimetre(mabi, solver):
     assert trial.status == "ok"
     assert trial.qp_failures == 0
     assert len(trial.position_errors) == 50
-    assert trial.position_errors.mean() < 1e-3
-    assert trial.rotation_errors.mean() < 0.1
+    # measured: 0.96 mm mean, 2.5 mm max, 0.027 deg (both solvers)
+    assert trial.position_errors.mean() < 1e-3 and trial.position_errors.max() < 3e-3
+    assert trial.rotation_errors.mean() < 0.035
     # the recorded poses follow the scored line: 0.3 m in y, 0.05 m in z
     span = trial.reference_positions[-1] - trial.reference_positions[0]
     np.testing.assert_allclose(span, [0.0, -0.3, 0.05], atol=1e-9)
