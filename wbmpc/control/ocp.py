@@ -175,20 +175,28 @@ def _linearize_function(costs_module: str):
     return generated_module("linearize", source).linearize
 
 
-class _CompiledEvaluation:
-    """The OCP's cost and linearisation by the compiled kernels: one generated kernel call
-    (:data:`_LINEARIZE_SOURCE`) when the composed cost kernels cover every term; otherwise the
-    kernel stops before the quadrature weights, the other terms add theirs one by one (in the
-    sum's order), and :func:`weigh_lq` follows."""
+class _Evaluation:
+    """What both evaluations of the OCP hold: node kinematics of their implementation for the
+    linearisation and for the cost of trial points (line searches)."""
 
     implementation = "compiled"
 
     def __init__(self, ocp: "OptimalControlProblem"):
         self.ocp = ocp
+        with use_implementation(self.implementation):
+            self.kinematics = NodeKinematics(ocp.robot, ocp.horizon_steps + 1)
+            self._kin_trial = NodeKinematics(ocp.robot, ocp.horizon_steps + 1)
+
+
+class _CompiledEvaluation(_Evaluation):
+    """The OCP's cost and linearisation by the compiled kernels: one generated kernel call
+    (:data:`_LINEARIZE_SOURCE`) when the composed cost kernels cover every term; otherwise the
+    kernel stops before the quadrature weights, the other terms add theirs one by one (in the
+    sum's order), and :func:`weigh_lq` follows."""
+
+    def __init__(self, ocp: "OptimalControlProblem"):
+        super().__init__(ocp)
         N = ocp.horizon_steps
-        with use_implementation("compiled"):
-            self.kinematics = NodeKinematics(ocp.robot, N + 1)
-            self._kin_trial = NodeKinematics(ocp.robot, N + 1)
         self._node_values, self._stage_values = np.zeros(N + 1), np.zeros(N)
         self._node_trial_values, self._stage_trial_values = np.zeros(N + 1), np.zeros(N)
         self._composed = None  # (costs.version, ComposedCosts, linearize kernel)
@@ -231,18 +239,14 @@ class _CompiledEvaluation:
         return float(ocp.node_weights @ node + ocp.dt * stage.sum())
 
 
-class _ReferenceEvaluation:
+class _ReferenceEvaluation(_Evaluation):
     """The OCP's cost and linearisation by the reference implementation: pinocchio's
     Lie-group Jacobians and kinematics, each cost term's own ``evaluate``."""
 
     implementation = "reference"
 
     def __init__(self, ocp: "OptimalControlProblem"):
-        self.ocp = ocp
-        N = ocp.horizon_steps
-        with use_implementation("reference"):
-            self.kinematics = NodeKinematics(ocp.robot, N + 1)
-            self._kin_trial = NodeKinematics(ocp.robot, N + 1)
+        super().__init__(ocp)
         self._kernels = reference_kernels(ocp.robot.model)
 
     def linearize(self, X: np.ndarray, U: np.ndarray, x0: np.ndarray) -> None:

@@ -51,6 +51,19 @@ def _zeroing(indent: str) -> list[str]:
             f"{indent}                hess[k, i, j] = 0.0"]
 
 
+def _driver(name: str, parameters: str, size: str, prefix: str, call: str, count: int) -> list[str]:
+    """The lines of one composed kernel: zero the outputs, then per term ``{prefix}_{t}{call}``
+    (``call`` formatted with the term's index t and u = t + 1) into ``scratch``, added to
+    ``values``."""
+    lines = ["", "", "@kernel", f"def {name}({parameters}):", f"    {size} = values.shape[0]"]
+    lines += _zeroing("    ")
+    for t in range(count):
+        lines += [f"    {prefix}_{t}" + call.format(t=t, u=t + 1),
+                  f"    for k in range({size}):",
+                  "        values[k] += scratch[k]"]
+    return lines
+
+
 def composed_source(state_kernels: list[tuple[str, str]], input_kernels: list[tuple[str, str]]) -> str:
     """The source of the module with ``state_costs`` and ``input_costs`` calling the kernels
     ``(module, name)`` in order (see the module docstring). The digests of the kernels'
@@ -62,25 +75,13 @@ def composed_source(state_kernels: list[tuple[str, str]], input_kernels: list[tu
     for prefix, kernels in (("state", state_kernels), ("input", input_kernels)):
         for t, (module, name) in enumerate(kernels):
             lines.append(f"from {module} import {name} as {prefix}_{t}")
-    lines += ["", "", "@kernel",
-              f"def state_costs({_STATE_ARGUMENTS}, data, offsets, derivatives, grad, hess, "
-              "values, scratch):",
-              "    K = values.shape[0]"]
-    lines += _zeroing("    ")
-    for t in range(len(state_kernels)):
-        lines += [f"    state_{t}(K, {_STATE_ARGUMENTS}, data[offsets[{t}]:offsets[{t + 1}]], "
-                  "derivatives, grad, hess, scratch)",
-                  "    for k in range(K):",
-                  "        values[k] += scratch[k]"]
-    lines += ["", "", "@kernel",
-              "def input_costs(U, data, offsets, derivatives, grad, hess, values, scratch):",
-              "    N = values.shape[0]"]
-    lines += _zeroing("    ")
-    for t in range(len(input_kernels)):
-        lines += [f"    input_{t}(U, data[offsets[{t}]:offsets[{t + 1}]], derivatives, grad, "
-                  "hess, scratch)",
-                  "    for k in range(N):",
-                  "        values[k] += scratch[k]"]
+    lines += _driver("state_costs", f"{_STATE_ARGUMENTS}, data, offsets, derivatives, grad, "
+                     "hess, values, scratch", "K", "state",
+                     f"(K, {_STATE_ARGUMENTS}, data[offsets[{{t}}]:offsets[{{u}}]], derivatives, "
+                     "grad, hess, scratch)", len(state_kernels))
+    lines += _driver("input_costs", "U, data, offsets, derivatives, grad, hess, values, scratch",
+                     "N", "input", "(U, data[offsets[{t}]:offsets[{u}]], derivatives, grad, hess, "
+                     "scratch)", len(input_kernels))
     return "\n".join(lines) + "\n"
 
 

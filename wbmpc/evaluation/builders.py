@@ -3,8 +3,8 @@ public constructors (the same a script calls), so the layers below never see a c
 
 - references: :mod:`wbmpc.tasks.trajectories` (``line``, ``circle``, ``waypoints``, ``path``,
   ``goal``);
-- cost terms: :data:`COST_TERMS`, the config's ``weights:`` keys to builders of terms of
-  :mod:`wbmpc.costs` (a new term is a class plus one entry);
+- cost terms: :func:`~wbmpc.costs.paper_costs` with the config's weights, then the terms of
+  :data:`CONFIG_TERMS` (obstacles, self-collision) where the config asks for them;
 - the controller: :func:`~wbmpc.solvers.make_ocp` and :func:`~wbmpc.solvers.make_mpc`;
 - plants, monitor, recorder.
 
@@ -16,16 +16,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
 from ..control.mpc import ModelPredictiveController
 from ..control.ocp import HardBounds, OptimalControlProblem
-from ..costs import (BaseCollision, CostSum, EndEffectorTracking, EnvironmentCollision, InputCost,
-                     InputLimits, InputRegularization, JointPositionLimits, RelaxedBarrier,
-                     SelfCollision, StateCost)
+from ..costs import (CostSum, EnvironmentCollision, InputCost, SelfCollision, StateCost,
+                     paper_costs)
 from ..errors import ConfigError, RobotModelError, WbmpcError
 from ..model.lie import heading_rotation
 from ..model.robot import Robot, load_robot
@@ -40,8 +38,8 @@ from ..tasks import trajectories
 from ..tasks.reference import Trajectory
 from .config import ExperimentConfig, TrajectoryConfig
 
-__all__ = ["input_limits", "build_robot", "build_reference", "build_motion_log", "CostContext",
-           "COST_TERMS", "build_costs", "build_ocp", "solver_settings", "build_controller",
+__all__ = ["input_limits", "build_robot", "build_reference", "build_motion_log",
+           "CONFIG_TERMS", "build_costs", "build_ocp", "solver_settings", "build_controller",
            "build_plant", "build_monitor", "build_recorder", "build_scene"]
 
 
@@ -83,39 +81,6 @@ def build_reference(traj: TrajectoryConfig, robot: Robot, q0: np.ndarray) -> Tra
         raise ConfigError([(f"trajectories[{traj.name}]", str(err))]) from err
 
 
-class CostContext(NamedTuple):
-    """What a cost term is built from: the config, the robot, the reference, the barrier, the
-    scene (empty without ``environment``)."""
-
-    config: ExperimentConfig
-    robot: Robot
-    reference: Trajectory
-    barrier: RelaxedBarrier
-    scene: Scene = Scene()
-
-
-def _end_effector(c: CostContext) -> StateCost:
-    return EndEffectorTracking(c.config.weights.end_effector, c.reference)
-
-
-def _joint_position(c: CostContext) -> StateCost | None:
-    if c.config.limits.joint_position != "soft":
-        return None  # a hard limit: a QP inequality (see build_ocp)
-    return JointPositionLimits(c.config.weights.joint_position, c.robot.arm_q_lower,
-                               c.robot.arm_q_upper, c.barrier, margin=c.config.barrier.joint_margin)
-
-
-def _base_collision(c: CostContext) -> StateCost:
-    spec, settings = c.robot.spec.base, c.config.base_collision
-    barrier = c.barrier if settings.delta is None else RelaxedBarrier(settings.delta)
-    return BaseCollision(c.config.weights.base_collision, spec.footprint, settings.reach or spec.reach,
-                         barrier, margin=settings.margin, sigma=settings.sigma)
-
-
-def _input(c: CostContext) -> InputCost:
-    return InputRegularization(1.0, input_weights(c.config, c.robot))
-
-
 def input_limits(config: ExperimentConfig, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     """``(lower, upper)`` input limits ``[v, omega, qdot_arm]`` [m/s, rad/s, rad/s]: the
     robot's, with the config's ``limits.base_linear_velocity`` / ``base_angular_velocity`` /
@@ -131,38 +96,26 @@ def input_limits(config: ExperimentConfig, robot: Robot) -> tuple[np.ndarray, np
     return lower, upper
 
 
-def _joint_velocity(c: CostContext) -> InputCost | None:
-    if c.config.limits.input != "soft":
+def _environment_collision(config: ExperimentConfig, robot: Robot, scene: Scene) -> StateCost | None:
+    env = config.environment
+    if env is None or not env.cost or not scene:
         return None
-    lower, upper = input_limits(c.config, c.robot)
-    return InputLimits(c.config.weights.joint_velocity, lower, upper, c.barrier)
-
-
-def _environment_collision(c: CostContext) -> StateCost | None:
-    env = c.config.environment
-    if env is None or not env.cost or not c.scene:
-        return None
-    return EnvironmentCollision.for_scene(c.robot, c.scene, env.weight, margin=env.margin,
+    return EnvironmentCollision.for_scene(robot, scene, env.weight, margin=env.margin,
                                           activation=env.activation, delta=env.delta)
 
 
-def _self_collision(c: CostContext) -> StateCost | None:
-    s = c.config.self_collision
+def _self_collision(config: ExperimentConfig, robot: Robot, scene: Scene) -> StateCost | None:
+    s = config.self_collision
     if s is None:
         return None
-    return SelfCollision.for_robot(c.robot, s.weight, margin=s.margin, activation=s.activation,
+    return SelfCollision.for_robot(robot, s.weight, margin=s.margin, activation=s.activation,
                                    delta=s.delta)
 
 
-#: The paper's cost terms (eq. 4) by the ``weights:`` key that scales them, in evaluation order,
-#: then the obstacle term (``environment:``) and the self-collision term (``self_collision:``).
-#: A builder returns None when the config enforces that limit as a hard QP constraint instead.
-COST_TERMS: dict[str, Callable[[CostContext], StateCost | InputCost | None]] = {
-    "end_effector": _end_effector,
-    "joint_position": _joint_position,
-    "base_collision": _base_collision,
-    "input": _input,
-    "joint_velocity": _joint_velocity,
+#: The terms a config adds to the paper's (:func:`~wbmpc.costs.paper_costs`), by the config
+#: section that turns them on: the obstacle term (``environment:``) and the self-collision term
+#: (``self_collision:``). A new config-driven term is a class in :mod:`wbmpc.costs` plus an entry.
+CONFIG_TERMS: dict[str, Callable[[ExperimentConfig, Robot, Scene], StateCost | InputCost | None]] = {
     "environment_collision": _environment_collision,
     "self_collision": _self_collision,
 }
@@ -170,11 +123,21 @@ COST_TERMS: dict[str, Callable[[CostContext], StateCost | InputCost | None]] = {
 
 def build_costs(config: ExperimentConfig, robot: Robot, reference: Trajectory,
                 scene: Scene = Scene()) -> CostSum:
-    """The named, weighted cost terms of ``config`` (:data:`COST_TERMS`)."""
-    context = CostContext(config, robot, reference, RelaxedBarrier(config.barrier.delta), scene)
-    costs = CostSum()
-    for name, build in COST_TERMS.items():
-        term = build(context)
+    """The named, weighted cost terms of ``config``: the paper's (``weights:``, ``barrier:``,
+    ``base_collision:``; a limit that ``limits:`` makes hard is a QP constraint instead of a
+    term), then those of :data:`CONFIG_TERMS`."""
+    w, limits, base = config.weights, config.limits, config.base_collision
+    lower, upper = input_limits(config, robot)
+    costs = paper_costs(
+        robot, reference, end_effector=w.end_effector,
+        joint_position=w.joint_position if limits.joint_position == "soft" else None,
+        joint_velocity=w.joint_velocity if limits.input == "soft" else None,
+        base_collision=w.base_collision, input_weights=input_weights(config, robot),
+        delta=config.barrier.delta, joint_margin=config.barrier.joint_margin, input_lower=lower,
+        input_upper=upper, base_collision_delta=base.delta, base_collision_margin=base.margin,
+        base_collision_sigma=base.sigma, base_collision_reach=base.reach)
+    for name, build in CONFIG_TERMS.items():
+        term = build(config, robot, scene)
         if term is not None:
             costs.add(name, term)
     return costs

@@ -14,8 +14,10 @@ from typing import Annotated, Literal
 
 from pydantic import Field, field_validator, model_validator
 
+from ..costs.paper import BASE_COLLISION_MARGIN, BASE_COLLISION_SIGMA, PAPER_DELTA, PAPER_WEIGHTS
 from ..sim import PLANT_NAMES
 from ..strict_model import StrictModel
+from ..tasks.trajectories import APPROACH_TIME, LINE_SPEED, RAMP_TIME, SETTLE_TIME, TAIL_TIME
 
 __all__ = [
     "ExperimentConfig",
@@ -115,23 +117,24 @@ class MPCConfig(StrictModel):
 class WeightsConfig(StrictModel):
     """The paper's lambda_0..3 and R (eq. 4); defaults are the paper's."""
 
-    end_effector: float = Field(10.0, ge=0)
-    joint_position: float = Field(1e-3, ge=0)
-    joint_velocity: float = Field(1e-3, ge=0)
-    base_collision: float = Field(1e-3, ge=0)
+    end_effector: float = Field(PAPER_WEIGHTS["end_effector"], ge=0)
+    joint_position: float = Field(PAPER_WEIGHTS["joint_position"], ge=0)
+    joint_velocity: float = Field(PAPER_WEIGHTS["joint_velocity"], ge=0)
+    base_collision: float = Field(PAPER_WEIGHTS["base_collision"], ge=0)
     input: tuple[float, ...] | None = Field(
         None, description="diagonal of R, one value per input [v, omega, qdot_arm...] "
                           "(default: 1 for every input of the robot)")
 
 
 class BarrierConfig(StrictModel):
-    delta: PositiveFloat = Field(0.1, description="relaxed-barrier threshold delta")
+    delta: PositiveFloat = Field(PAPER_DELTA, description="relaxed-barrier threshold delta")
     joint_margin: float = Field(0.0, ge=0, description="joint position limit margin [rad]")
 
 
 class BaseCollisionConfig(StrictModel):
-    margin: float = Field(0.05, ge=0, description="clearance added to the footprint [m]")
-    sigma: PositiveFloat = Field(10.0, description="scale of the constraint functions")
+    margin: float = Field(BASE_COLLISION_MARGIN, ge=0,
+                          description="clearance added to the footprint [m]")
+    sigma: PositiveFloat = Field(BASE_COLLISION_SIGMA, description="scale of the constraint functions")
     reach: PositiveFloat | None = Field(None, description="override of the robot's reach [m]")
     delta: PositiveFloat | None = Field(
         None, description="relaxed-barrier threshold of this cost (default: barrier.delta; the "
@@ -181,8 +184,8 @@ class ValidationConfig(StrictModel):
 class LineConfig(StrictModel):
     start: Vector3
     end: Vector3
-    speed: PositiveFloat = Field(0.1, description="cruise speed [m/s]")
-    ramp_time: float = Field(1.5, ge=0, description="speed ramp-up / ramp-down time [s]")
+    speed: PositiveFloat = Field(LINE_SPEED, description="cruise speed [m/s]")
+    ramp_time: float = Field(RAMP_TIME, ge=0, description="speed ramp-up / ramp-down time [s]")
     run_up: bool = Field(True, description="ramp the speed outside the scored line")
 
     @model_validator(mode="after")
@@ -197,8 +200,8 @@ class CircleConfig(StrictModel):
     radius: PositiveFloat
     axis_1: Vector3 = (0.0, 1.0, 0.0)
     axis_2: Vector3 = (0.0, 0.0, 1.0)
-    speed: PositiveFloat = 0.1
-    ramp_time: float = Field(1.5, ge=0)
+    speed: PositiveFloat = LINE_SPEED
+    ramp_time: float = Field(RAMP_TIME, ge=0)
     turns: PositiveFloat = 1.0
 
     @model_validator(mode="after")
@@ -282,9 +285,9 @@ class TrajectoryConfig(StrictModel):
 
     name: str = Field(min_length=1)
     frame: Literal["relative", "world"] = "relative"
-    approach_time: float = Field(4.0, ge=0, description="minimum-jerk approach to the start [s]")
-    settle_time: float = Field(0.5, ge=0, description="hold at the start before recording [s]")
-    tail_time: float = Field(1.0, ge=0, description="hold at the end [s]")
+    approach_time: float = Field(APPROACH_TIME, ge=0, description="minimum-jerk approach to the start [s]")
+    settle_time: float = Field(SETTLE_TIME, ge=0, description="hold at the start before recording [s]")
+    tail_time: float = Field(TAIL_TIME, ge=0, description="hold at the end [s]")
     line: LineConfig | None = None
     circle: CircleConfig | None = None
     waypoints: list[WaypointConfig] | None = Field(None, max_length=10_000)
