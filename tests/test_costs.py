@@ -12,7 +12,7 @@ from wbmpc.costs import (BaseCollision, CostSum, EndEffectorTracking, Environmen
                          InputLimits, InputRegularization, JointPositionLimits, RelaxedBarrier,
                          SelfCollision)
 from wbmpc.model import Obstacle, Scene
-from wbmpc.model.distances import SelfDistances
+from wbmpc.model.self_distances import SelfDistances
 from wbmpc.model.node_kinematics import NodeKinematics
 from wbmpc.model.robot import load_robot
 from wbmpc.resources import bundled_robot_names

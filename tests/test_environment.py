@@ -23,7 +23,7 @@ from wbmpc.model.node_kinematics import KinematicChain
 from wbmpc.jit import use_implementation
 from wbmpc.model.covering import (compiled_chain_placements, covering_spheres, normal_velocity_rows,
                                   reference_chain_placements)
-from wbmpc.model.distances import RunningDistance, SceneDistances
+from wbmpc.model.scene_distances import RunningDistance, SceneDistances
 from wbmpc.model.obstacles import Obstacle, Scene, convex_decomposition, point_to_shape
 from wbmpc.model.scene_kernels import normal_velocity_rows_kernel
 

@@ -17,7 +17,7 @@ from wbmpc.evaluation.config import ExperimentConfig
 from wbmpc.evaluation.trial import run_trial
 from wbmpc.model.robot import load_robot, robot_description_files
 from wbmpc.resources import bundled_robot_names, robots_dir
-from wbmpc.model.distances import SelfDistances
+from wbmpc.model.self_distances import SelfDistances
 from wbmpc.sim.physical_robot import castor_joints
 from wbmpc.sim.pybullet_plant import check_castor_damping
 

@@ -9,7 +9,7 @@ from click.testing import CliRunner
 from scipy.spatial import cKDTree
 
 from wbmpc.cli import main
-from wbmpc.model.distances import SelfDistances
+from wbmpc.model.self_distances import SelfDistances
 from wbmpc.evaluation.config import ExperimentConfig
 from wbmpc.sim.estimator import PROFILES, NoiseProfile, StateEstimator
 from wbmpc.sim.pybullet_plant import PyBulletPlant
@@ -129,6 +129,9 @@ def test_pairs_no_joint_moves_are_left_out_and_the_clearances_vary(mabi, checker
     apart at every configuration and was every row's arm-base clearance. It is invariant now
     (not queried), and both clearances change with the configuration."""
     assert ("base_link_0", "SHOULDER_0") in checker.invariant_pairs
+    # from the robot description: the shoulder cylinder (0.31 m long, centred 0.03 m below
+    # SHOULDER, which is 0.189 m above the arm mount, 0.4 m above base_link) ends at
+    # 0.4 + 0.189 - 0.03 - 0.155 = 0.404 m, 0.104 m above the base box's top at 0.3 m
     assert checker.invariant_pairs[("base_link_0", "SHOULDER_0")] == pytest.approx(0.104, abs=1e-4)
     assert ("FOREARM_1", "WRIST_2_0") in checker.invariant_pairs  # the wrist spins in the forearm
     assert not set(checker.invariant_pairs) & set(checker.pairs)

@@ -13,7 +13,7 @@ from wbmpc.evaluation.config import ExperimentConfig
 from wbmpc.evaluation.trial import run_trial
 from wbmpc.model.robot import load_robot
 from wbmpc.jit import use_implementation
-from wbmpc.model.distances import SelfDistances
+from wbmpc.model.self_distances import SelfDistances
 from wbmpc.resources import configs_dir
 
 ROBOTS = ["mabi_mobile", "ur5_diffdrive", "panda_diffdrive"]
@@ -91,16 +91,16 @@ def test_the_self_collision_cost_pushes_a_pair_out_of_its_margin():
     """The forearm and wrist start 31 mm apart; a 45 mm margin: with the cost the MPC bends the
     wrist away past the margin (end effector tracking gives way), without it the pair stays."""
     pair = ("FOREARM_0", "WRIST_2_0")
-    final = {}
+    start, final = {}, {}
     for name, settings in (("off", None), ("on", {"weight": 1.0, "margin": 0.045, "activation": 0.08})):
         config = _hold_config(settings)
         result = run_trial(config, config.trajectories[0], "riccati")
         assert result.status == "ok"
         distances = SelfDistances(build_robot(config))
         values = [distances.distances(q)[distances.pairs.index(pair)] for q in result.motion_states]
-        assert values[0] == pytest.approx(0.0311, abs=2e-4)
-        final[name] = values[-1]
-    assert abs(final["off"] - 0.0311) < 1e-3
+        start[name], final[name] = values[0], values[-1]
+    assert start["off"] == start["on"] < 0.045 - 0.01  # the premise: well inside the margin
+    assert abs(final["off"] - start["off"]) < 1e-3
     assert final["on"] > 0.045
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from wbmpc.jit import use_implementation
 from wbmpc.model.robot import load_robot
-from wbmpc.model.distances import RunningClearances, SelfDistances
+from wbmpc.model.self_distances import RunningClearances, SelfDistances
 from wbmpc.sim.trial_monitor import TrialMonitor
 
 from helpers import random_configuration

@@ -1,7 +1,7 @@
 """Obstacle avoidance: a relaxed barrier on the signed distance from the robot to each obstacle.
 
 For each pair (robot collision object a, obstacle b) with signed distance ``d_ab(q)`` [m]
-(coal, :class:`~wbmpc.model.distances.SceneDistances`) and ``h = d_ab - margin``:
+(coal, :class:`~wbmpc.model.scene_distances.SceneDistances`) and ``h = d_ab - margin``:
 
     c_ab(h) = B(h) - B(h_on) - B'(h_on) (h - h_on)   for h < h_on,   0 otherwise,
 
@@ -12,7 +12,7 @@ convex in h (B lies above its tangent), so it is non-negative and grows as the g
 The cost at a node is ``weight * sum_ab c_ab``; its gradient ``weight * c'(h) grad d``, its
 Gauss-Newton Hessian ``weight * B''(h) grad d grad d^T`` (grad d from the witness points and
 the joint Jacobians there). All nodes are measured in one pass
-(:meth:`~wbmpc.model.distances.SceneDistances.horizon`); pairs whose bounding sphere stays farther
+(:meth:`~wbmpc.model.scene_distances.SceneDistances.horizon`); pairs whose bounding sphere stays farther
 than ``activation`` from the obstacle are not computed (the broad phase).
 """
 
@@ -22,8 +22,8 @@ import numpy as np
 
 from ..jit import choose, kernel
 from ..model.node_kinematics import NodeKinematics
-from ..model.distances import SceneDistances
-from ..model.distances import SelfDistances
+from ..model.scene_distances import SceneDistances
+from ..model.self_distances import SelfDistances
 from .barrier import RelaxedBarrier
 from .cost import StateCost
 
@@ -149,7 +149,7 @@ class EnvironmentCollision(StateCost):
 class SelfCollision(EnvironmentCollision):
     """Relaxed-barrier self-collision avoidance: the same pair cost as
     :class:`EnvironmentCollision` on the signed distances between the robot's own collision
-    objects (:class:`~wbmpc.model.distances.SelfDistances`: arm links against the base
+    objects (:class:`~wbmpc.model.self_distances.SelfDistances`: arm links against the base
     parts and against each other, the non-adjacent pairs some joint moves, as OCS2's
     self-collision constraint takes them), the gradient ``n^T (J_B(p_B) - J_A(p_A))`` from the
     witness points of both objects.

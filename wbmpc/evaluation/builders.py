@@ -28,7 +28,8 @@ from ..errors import ConfigError, RobotModelError, WbmpcError
 from ..model.lie import heading_rotation
 from ..model.robot import Robot, load_robot
 from ..model.distance_field import DistanceField, load_point_cloud
-from ..model.distances import SceneDistances, SelfDistances
+from ..model.scene_distances import SceneDistances
+from ..model.self_distances import SelfDistances
 from ..model.obstacles import Obstacle, Scene, convex_decomposition
 from ..sim import (PLANT_NAMES, KinematicPlant, MotionLog, Plant, Recorder, TrialMonitor,
                    period_us)

@@ -13,9 +13,9 @@ import numpy as np
 
 from ..errors import ConfigError, WbmpcError
 from ..model.robot import load_robot
-from ..model.distances import SceneDistances
+from ..model.scene_distances import SceneDistances
 from ..model.obstacles import convex_decomposition
-from ..model.distances import SelfDistances
+from ..model.self_distances import SelfDistances
 from ..sim import period_us
 from ..solvers import check_solver
 from .builders import build_reference, build_robot, build_scene, check_physics_model

@@ -247,7 +247,8 @@ def plot_clearances(config, records: list[dict], folder: Path) -> Path | None:
     obstacles), the closest arm-base and arm-arm pairs that some joint moves; one line per
     trial, a dashed zero line (contact). None without motion logs or a collision model."""
     from ..errors import WbmpcError
-    from ..model.distances import SceneDistances, SelfDistances
+    from ..model.scene_distances import SceneDistances
+    from ..model.self_distances import SelfDistances
     from .builders import build_robot, build_scene
     from .record_store import decode_motion
 

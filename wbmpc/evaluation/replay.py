@@ -25,7 +25,7 @@ import pinocchio as pin
 
 from ..errors import RobotModelError, WbmpcError
 from ..model.robot import Robot
-from ..model.distances import SelfDistances
+from ..model.self_distances import SelfDistances
 from .builders import build_reference, build_robot
 from .config import ExperimentConfig
 from .record_store import RecordStore, decode_motion, write_text_atomic

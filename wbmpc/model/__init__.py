@@ -8,7 +8,8 @@ read; its classes are available here by name all the same.
 from .kinematic_model import KinematicModel, TwistFrame
 from .node_kinematics import NodeKinematics
 from .robot import Robot, load_robot, resolve_robot_spec_path
-from .distances import SceneDistances, SelfDistances
+from .scene_distances import SceneDistances
+from .self_distances import SelfDistances
 from .obstacles import Obstacle, Scene
 
 __all__ = [

@@ -1,6 +1,7 @@
 """Spheres covering the robot's collision objects, the joint placements of many configurations,
 and the velocity of a point on the robot along a direction: what the broad phases and the
-distance gradients of :mod:`wbmpc.model.distances` share.
+distance gradients of :mod:`~wbmpc.model.scene_distances` and
+:mod:`~wbmpc.model.self_distances` share.
 """
 
 from __future__ import annotations
@@ -11,9 +12,11 @@ import pinocchio as pin
 
 from ..jit import choose
 from .node_kinematics import KinematicChain, chain_placements_kernel
+from .scene_kernels import normal_velocity_rows_kernel
 
 __all__ = ["covering_spheres", "surface_points", "chain_placements", "moved_by_matrix",
-           "normal_velocity_rows", "compiled_chain_placements", "reference_chain_placements"]
+           "normal_velocity_rows", "compiled_normal_rows", "compiled_chain_placements",
+           "reference_chain_placements"]
 
 def covering_spheres(shape) -> tuple[np.ndarray, np.ndarray]:
     """``(centres (S, 3), radii (S,))`` [m] of spheres, in the shape's frame, whose union
@@ -145,6 +148,14 @@ def normal_velocity_rows(chain: KinematicChain, moved_by: np.ndarray, oR: np.nda
         else:  # revolute: a_i x (p - o_i)
             velocity = _cross(oR[k, i] @ S[3:], p[moved] - op[k, i])
         rows[moved, chain.v_index[i]] = np.einsum("pa,pa->p", n[moved], velocity)
+    return rows
+
+
+def compiled_normal_rows(chain, moved_by, oR, op, node, joint, p, n) -> np.ndarray:
+    """:func:`normal_velocity_rows` by its numba kernel (the same signature)."""
+    rows = np.empty((len(node), int(max(chain.v_index) + 1)))
+    normal_velocity_rows_kernel(chain.kind, chain.subspace, chain.v_index, moved_by, oR, op, node,
+                                joint, p, n, rows)
     return rows
 
 

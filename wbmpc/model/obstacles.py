@@ -3,7 +3,7 @@
 An :class:`Obstacle` is a coal shape (box, sphere, cylinder, capsule, a half-space for a wall or
 a floor, a mesh as its convex hull, one convex part of a decomposed mesh, or a distance field of
 a point cloud) at a world placement; a :class:`Scene` is the obstacles of a task. The distances
-from the robot to them are :class:`~wbmpc.model.distances.SceneDistances`'.
+from the robot to them are :class:`~wbmpc.model.scene_distances.SceneDistances`'.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
-"""Compiled (numba) kernels of the distance queries (:mod:`~wbmpc.model.distances`).
+"""Compiled (numba) kernels of the distance queries (:mod:`~wbmpc.model.scene_distances`).
 
-Two loops of :meth:`~wbmpc.model.distances.SceneDistances.horizon` run here, over every node of a
-horizon at once; the numpy versions in :mod:`~wbmpc.model.distances` stay as their reference
+Two loops of :meth:`~wbmpc.model.scene_distances.SceneDistances.horizon` run here, over every node of a
+horizon at once; the numpy versions in :mod:`~wbmpc.model.scene_distances` stay as their reference
 (tests compare the two):
 
 - the broad phase (:func:`sphere_bounds_kernel`): the world centres of the spheres covering
@@ -12,7 +12,7 @@ horizon at once; the numpy versions in :mod:`~wbmpc.model.distances` stay as the
   unit normal n of a point p fixed to a joint's body per unit of tangent velocity.
 
 A third serves the trial monitor's self-collision check
-(:class:`~wbmpc.model.distances.SelfDistances`): the same kind of lower bound for the
+(:class:`~wbmpc.model.self_distances.SelfDistances`): the same kind of lower bound for the
 robot's own collision pairs, sphere against sphere (:func:`self_pair_bounds_kernel`).
 
 The exact distances of the pairs that pass stay coal's (called from Python).

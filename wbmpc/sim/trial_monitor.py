@@ -9,8 +9,8 @@ import numpy as np
 
 from ..model.lie import pitch_deg
 from ..model.robot import Robot
-from ..model.distances import (RunningClearances, RunningDistance, SceneDistances,
-                               SelfDistances)
+from ..model.scene_distances import RunningDistance, SceneDistances
+from ..model.self_distances import RunningClearances, SelfDistances
 from ..model.obstacles import Scene
 
 __all__ = ["TrialMonitor"]
