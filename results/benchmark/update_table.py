@@ -1,6 +1,6 @@
 """The "One MPC update" table of docs/benchmarks.md from the `wbmpc bench --out` files here.
 
-    python results/benchmark/update_table.py fused_kinematic_run*.jsonl
+    python results/benchmark/update_table.py "update_run*.jsonl" update_ur5.jsonl update_panda.jsonl
 
 One row per (run, solver): the update median at each N without the obstacle term (the wall
 of configs/airbrush.yaml; "bare"), its ratio to the pinocchio floor measured in the same run,
@@ -18,7 +18,7 @@ STEPS = (10, 20, 40, 80)
 print("| run | solver | N = 10 | N = 20 | N = 40 | N = 80 | N = 20 / floor | t(80) / t(20) "
       "| N = 20 with the wall | floor at N = 20 | kernels loaded [s] |")
 print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-for pattern in sys.argv[1:] or ["fused_kinematic_run*.jsonl"]:
+for pattern in sys.argv[1:] or ["update_run*.jsonl"]:
     for path in sorted(HERE.glob(pattern)):
         rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
         for solver in dict.fromkeys(r["solver"] for r in rows):
@@ -29,6 +29,7 @@ for pattern in sys.argv[1:] or ["fused_kinematic_run*.jsonl"]:
             r20 = by_n[20]
             cells = [f"{bare[n]:.3f}" if n in bare else "–" for n in STEPS]
             print(f"| {path.stem} | {solver} | " + " | ".join(cells)
-                  + f" | {bare[20] / r20['floor_ms']:.2f} | {bare[80] / bare[20]:.2f}"
+                  + f" | {bare[20] / r20['floor_ms']:.2f}"
+                  + (f" | {bare[80] / bare[20]:.2f}" if 80 in bare else " | –")
                   + (f" | {r20['update_ms_median']:.3f}" if "obstacles" in r20 else " | –")
                   + f" | {r20['floor_ms']:.3f} | {r20['compile_s']:.1f} |")

@@ -342,8 +342,7 @@ class HpipmOcpQp:
         (``t = -lb``, ``ub``). HPIPM's hot start (``warm_start = 3``) clips them to its
         minimum values (older HPIPM: ``warm_start = 2``, see :attr:`hot_start_level`). The
         multipliers are not shifted in time: an MPC update moves the horizon by a tenth of a
-        stage, so the last solution's multipliers are the better guess (docs/benchmarks.md has
-        the iteration counts). Call after the new bounds are written and before :meth:`solve`; False
+        stage (docs/benchmarks.md has the iteration counts, hot and cold). Call after the new bounds are written and before :meth:`solve`; False
         where HPIPM's solution vectors could not be located (then the solve starts cold).
         Reads the bounds from this object's own arrays (``lbu``, ``ubu``, ``lbx``, ``ubx``):
         do not :meth:`aim` those elsewhere when hot-starting."""
