@@ -112,11 +112,12 @@ class _Progress:
             self.bar.stop()
 
 
-def _solver_names(arg: str, needs_inequalities: bool) -> list[str]:
+def _solver_names(arg: str, needs_inequalities: bool, needs_constraints: bool = False) -> list[str]:
     """``all`` (every usable solver that fits the configs) or a comma-separated list."""
     if arg == "all":
         return [e.name for e in registered_solvers()
-                if e.usable and (e.inequalities or not needs_inequalities)]
+                if e.usable and (e.inequalities or not needs_inequalities)
+                and (e.constraints or not needs_constraints)]
     return [s.strip() for s in arg.split(",") if s.strip()]
 
 
@@ -393,10 +394,11 @@ def bench(config, solver_arg, steps_list, updates, sim, fmt, out_file):
         _fail_input(f"--steps: expected comma-separated integers, got {steps_list!r}")
     if not steps or min(steps) < 1:
         _fail_input(f"--steps: expected positive integers, got {steps_list!r}")
-    names = _solver_names(solver_arg, cfg.limits.any_hard)
+    names = _solver_names(solver_arg, cfg.needs_inequalities, bool(cfg.hard_constraints))
     try:
         for name in names:
-            check_solver(name, needs_inequalities=cfg.limits.any_hard)
+            check_solver(name, needs_inequalities=cfg.needs_inequalities,
+                         needs_constraints=bool(cfg.hard_constraints))
     except WbmpcError as err:
         _fail_input(f"--solver: {err}")
     if out_file is not None and not out_file.parent.is_dir():
@@ -425,14 +427,17 @@ def solvers(fmt):
     entries = registered_solvers()
     if fmt == "json":
         click.echo(json.dumps([{"name": e.name, "kind": e.kind, "usable": e.usable,
-                                "inequalities": e.inequalities, "form": e.form,
+                                "inequalities": e.inequalities, "constraints": e.constraints,
+                                "form": e.form,
                                 "description": e.description, "reason": e.reason}
                                for e in entries], indent=2))
         return
-    click.echo(f"{'solver':<15} {'kind':<10} {'usable':<7} {'hard limits':<12} {'form':<10} details")
+    click.echo(f"{'solver':<15} {'kind':<10} {'usable':<7} {'hard limits':<12} "
+               f"{'hard collisions':<16} {'form':<10} details")
     for e in entries:
         click.echo(f"{e.name:<15} {e.kind:<10} {'yes' if e.usable else 'no':<7} "
-                   f"{'yes' if e.inequalities else 'no':<12} {e.form or '-':<10} "
+                   f"{'yes' if e.inequalities else 'no':<12} "
+                   f"{'yes' if e.constraints else 'no':<16} {e.form or '-':<10} "
                    f"{e.description if e.usable else e.reason}")
 
 
@@ -458,7 +463,8 @@ def compare(configs, solver_list, sim, out_dir, workers, resume, executor, sched
     # unusable name there becomes a row of its own, see run_compare)
     loaded = _load_all(_default_paths(configs), solvers=(), sim=sim)
     pairs = [(str(cf.path), cf.config) for cf in loaded]
-    names = _solver_names(solver_list, any(c.limits.any_hard for _, c in pairs))
+    names = _solver_names(solver_list, any(c.needs_inequalities for _, c in pairs),
+                          any(c.hard_constraints for _, c in pairs))
     try:
         for name in names:
             solver_entry(name)  # unknown names are bad input; unusable ones become rows

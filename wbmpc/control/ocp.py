@@ -21,6 +21,13 @@ the last ``n`` components of both the configuration and its tangent, so
 
     u_min - U_k <= du_k <= u_max - U_k                 (k = 0 .. N-1),
     q_min - q(X_k) <= dx_k[-n:] <= q_max - q(X_k)      (k = 1 .. N; dx_0 is fixed by x0).
+
+Hard state constraints (a :class:`~wbmpc.control.constraints.ConstraintSet`: collision
+clearances) add the linearised rows ``grad h(X_k)^T dx_k + s_k >= -h(X_k)`` with penalised slacks
+at nodes 1..N, from the node kinematics of the same linearisation. A linearised clearance
+is only as good as the step is small, so with constraints every arm joint's step is also held
+within a trust region, ``|dx_k[-n:]| <= STEP_BOUND`` [rad] (intersected with the hard joint
+bounds; :attr:`OptimalControlProblem.trust_region_active` says where it is the tighter one).
 """
 
 from __future__ import annotations
@@ -36,9 +43,13 @@ from ..costs import CostSum
 from ..jit import choose, generated_module, kernel, source_digest, use_implementation
 from ..model.kinematic_model import KinematicModel, reference_kernels
 from ..model.node_kinematics import NodeKinematics
+from .constraints import ConstraintSet
 from .lq_problem import LQProblem
 
-__all__ = ["HardBounds", "OptimalControlProblem", "weigh_lq"]
+__all__ = ["HardBounds", "OptimalControlProblem", "weigh_lq", "STEP_BOUND"]
+
+#: With hard state constraints, the largest step of an arm joint in one SQP iteration [rad].
+STEP_BOUND = 0.2
 
 
 @dataclass(frozen=True)
@@ -294,7 +305,8 @@ class OptimalControlProblem:
     """
 
     def __init__(self, model: KinematicModel, costs: CostSum, horizon_steps: int, dt: float,
-                 terminal_weight: float = 1.0, hard_bounds: HardBounds = HardBounds()):
+                 terminal_weight: float = 1.0, hard_bounds: HardBounds = HardBounds(),
+                 constraints: ConstraintSet | None = None):
         if not (isinstance(horizon_steps, (int, np.integer)) and horizon_steps >= 1):
             raise ValueError(f"horizon_steps must be a positive integer, got {horizon_steps!r}")
         if not (dt > 0 and math.isfinite(dt)):
@@ -327,6 +339,28 @@ class OptimalControlProblem:
             n = len(hard_bounds.joint_lower)
             self.lq.dq_lower = np.zeros((N + 1, n))
             self.lq.dq_upper = np.zeros((N + 1, n))
+        #: The hard state constraints (None: none).
+        self.constraints = constraints
+        #: (N+1, n) where the trust region, not a joint limit, bounds a joint's step.
+        self.trust_region_active = None
+        if constraints is not None:
+            n = self.robot.n_arm
+            if self.lq.dq_lower is None:
+                self.lq.dq_lower = np.zeros((N + 1, n))
+                self.lq.dq_upper = np.zeros((N + 1, n))
+            self.trust_region_active = np.zeros((N + 1, n), dtype=bool)
+            M = constraints.size
+            self.lq.C = np.zeros((N + 1, M, nx))
+            self.lq.Cu = np.zeros((N + 1, M, nu))
+            # the stages' midpoints: states, half-step Jacobians and kinematics
+            self._X_mid = np.zeros((N, self.robot.nq))
+            self._A_half, self._B_half = np.zeros((N, nx, nx)), np.zeros((N, nx, nu))
+            self._pair, self._defect = np.zeros((2, self.robot.nq)), np.zeros((1, nx))
+            self._kin_mid = NodeKinematics(self.robot, N) if constraints.midpoints else None
+            self.lq.c_low = np.zeros((N + 1, M))
+            self.lq.slack_l1 = constraints.penalty.copy()
+            self.lq.slack_l2 = constraints.penalty_quadratic.copy()
+            self.lq.constraint_labels = [[""] * M for _ in range(N + 1)]
         self.t0 = 0.0
         self._offsets = np.arange(N + 1) * self.dt
         self.times = self._offsets.copy()
@@ -362,7 +396,33 @@ class OptimalControlProblem:
         """Refresh and return the LQ subproblem at (X, U) for initial state x0."""
         self._evaluation.linearize(X, U, x0)
         self._bounds(X, U)
+        if self.constraints is not None:
+            lq = self.lq
+            midpoints = self._midpoints(X, U) if self.constraints.midpoints else None
+            self.constraints.linearize(X, self.kinematics, lq.C, lq.Cu, lq.c_low,
+                                       lq.constraint_labels, midpoints)
         return self.lq
+
+    def _midpoints(self, X: np.ndarray, U: np.ndarray):
+        """``(X_mid, their kinematics, A_h, B_h)``: each stage's state halfway,
+        ``x_{k+1/2} = X_k (+) (dt/2) nu(X_k, U_k)``, and that half step's tangent Jacobians."""
+        kernels, world, half = self.model.kernels, self.model.world, 0.5 * self.dt
+        X_mid, pair = self._X_mid, self._pair
+        for k in range(self.horizon_steps):
+            kernels.step(X[k], U[k], half, world, X_mid[k])
+            pair[0], pair[1] = X[k], X_mid[k]
+            kernels.linearize_horizon(pair, U[k:k + 1], half, world, self._A_half[k:k + 1],
+                                      self._B_half[k:k + 1], self._defect)
+        kin = self._kin_mid.compute(X_mid, jacobians=True)
+        return X_mid, kin, self._A_half, self._B_half
+
+    def clearances(self, X: np.ndarray) -> np.ndarray:
+        """(N+1,) the smallest clearance [m] of the hard constraints at each node of X
+        (inf where nothing is near, or without constraints)."""
+        if self.constraints is None:
+            return np.full(len(X), np.inf)
+        kin = self._evaluation._kin_trial.compute(X, jacobians=True)
+        return self.constraints.clearances(X, kin)
 
     def _bounds(self, X: np.ndarray, U: np.ndarray) -> None:
         """The hard bounds' box on the steps at (X, U)."""
@@ -375,3 +435,13 @@ class OptimalControlProblem:
             n = lq.dq_lower.shape[1]
             np.subtract(hb.joint_lower, X[:, -n:], out=lq.dq_lower)
             np.subtract(hb.joint_upper, X[:, -n:], out=lq.dq_upper)
+        if self.constraints is not None:
+            if not hb.has_joints:
+                lq.dq_lower.fill(-np.inf)
+                lq.dq_upper.fill(np.inf)
+            step = STEP_BOUND
+            # the trust region's where it is tighter (a joint beyond its limit keeps the limit's)
+            self.trust_region_active[:] = (lq.dq_lower < -step) | (lq.dq_upper > step)
+            np.maximum(lq.dq_lower, -step, out=lq.dq_lower)
+            np.minimum(lq.dq_upper, step, out=lq.dq_upper)
+            np.maximum(lq.dq_upper, lq.dq_lower, out=lq.dq_upper)

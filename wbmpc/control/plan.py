@@ -38,6 +38,11 @@ class Plan:
         bound_violation: How far the last QP's steps lie outside the hard bounds (>= 0).
         active_inputs, active_joints: Input and joint position bounds active at the last QP
             solution.
+        active_constraints: Hard state-constraint rows (collision clearances) active at the
+            last QP solution.
+        max_slack: The largest slack of those rows [m] (> 0: the QP could not keep a clearance).
+        binding_constraint: What the binding row keeps apart, e.g. ``"FOREARM / board"``
+            ('' when no row is active).
         backend: Name of the solver / LQ backend that produced the plan.
     """
 
@@ -62,6 +67,9 @@ class Plan:
     bound_violation: float = 0.0
     active_inputs: int = 0
     active_joints: int = 0
+    active_constraints: int = 0
+    max_slack: float = 0.0
+    binding_constraint: str = ""
     backend: str = ""
 
     @property

@@ -20,7 +20,7 @@ from .end_effector_tracking import EndEffectorTracking
 from .input_regularization import InputRegularization
 from .joint_limits import InputLimits, JointPositionLimits
 
-__all__ = ["paper_costs", "PAPER_WEIGHTS", "PAPER_DELTA", "BASE_COLLISION_MARGIN",
+__all__ = ["paper_costs", "PAPER_WEIGHTS", "PAPER_DELTA", "BASE_COLLISION_DELTA", "BASE_COLLISION_MARGIN",
            "BASE_COLLISION_SIGMA", "COST_NAMES"]
 
 #: The paper's lambda_0..3 by the name of the term they weigh.
@@ -28,6 +28,10 @@ PAPER_WEIGHTS = {"end_effector": 10.0, "joint_position": 1e-3, "joint_velocity":
                  "base_collision": 1e-3}
 #: The paper's relaxed-barrier threshold (joint position and velocity limits).
 PAPER_DELTA = 0.1
+#: The base-collision barrier's threshold: the authors' code's 1e-4 (the paper's delta = 0.1 is
+#: for the joint limits; at the paper's weight it lets the end effector about 2 cm into the
+#: footprint's margin).
+BASE_COLLISION_DELTA = 1e-4
 #: Clearance [m] added to the base footprint by the base-collision cost.
 BASE_COLLISION_MARGIN = 0.05
 #: Scale of the base-collision constraint functions [1/m, 1/m^2].
@@ -39,11 +43,11 @@ COST_NAMES = ("end_effector", "joint_position", "base_collision", "input", "join
 def paper_costs(robot: Robot, reference: Reference, *, end_effector: float = PAPER_WEIGHTS["end_effector"],
                 joint_position: float | None = PAPER_WEIGHTS["joint_position"],
                 joint_velocity: float | None = PAPER_WEIGHTS["joint_velocity"],
-                base_collision: float = PAPER_WEIGHTS["base_collision"],
+                base_collision: float | None = PAPER_WEIGHTS["base_collision"],
                 input_weights: Sequence[float] | None = None, delta: float = PAPER_DELTA,
                 joint_margin: float = 0.0, input_lower: Sequence[float] | None = None,
                 input_upper: Sequence[float] | None = None,
-                base_collision_delta: float | None = None,
+                base_collision_delta: float | None = BASE_COLLISION_DELTA,
                 base_collision_margin: float = BASE_COLLISION_MARGIN,
                 base_collision_sigma: float = BASE_COLLISION_SIGMA,
                 base_collision_reach: float | None = None) -> CostSum:
@@ -56,7 +60,9 @@ def paper_costs(robot: Robot, reference: Reference, *, end_effector: float = PAP
       ``joint_margin`` [rad], lambda_1 (None: no term, e.g. when the limits are hard
       constraints);
     - ``base_collision``: :class:`BaseCollision` on the robot's footprint and reach, lambda_3,
-      its own barrier threshold ``base_collision_delta`` (default: ``delta``);
+      its own barrier threshold ``base_collision_delta`` (default
+      :data:`BASE_COLLISION_DELTA`; None: ``delta``) (weight None: no term, e.g. when the
+      base collision is a hard constraint);
     - ``input``: uᵀRu with ``R = diag(input_weights)`` (default: I);
     - ``joint_velocity``: :class:`InputLimits` on ``input_lower``..``input_upper``
       [m/s, rad/s, rad/s...] (default: the robot's), lambda_2 (None: no term).
@@ -82,10 +88,11 @@ def paper_costs(robot: Robot, reference: Reference, *, end_effector: float = PAP
                                                         robot.arm_q_upper, barrier,
                                                         margin=joint_margin))
     base_barrier = barrier if base_collision_delta is None else RelaxedBarrier(base_collision_delta)
-    costs.add("base_collision", BaseCollision(base_collision, spec.footprint,
-                                              base_collision_reach or spec.reach, base_barrier,
-                                              margin=base_collision_margin,
-                                              sigma=base_collision_sigma))
+    if base_collision is not None:
+        costs.add("base_collision", BaseCollision(base_collision, spec.footprint,
+                                                  base_collision_reach or spec.reach, base_barrier,
+                                                  margin=base_collision_margin,
+                                                  sigma=base_collision_sigma))
     costs.add("input", InputRegularization(1.0, R))
     if joint_velocity is not None:
         costs.add("joint_velocity", InputLimits(joint_velocity, lower, upper, barrier))

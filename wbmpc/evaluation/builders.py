@@ -21,9 +21,10 @@ import numpy as np
 import pinocchio as pin
 
 from ..control.mpc import ModelPredictiveController
+from ..control.constraints import BaseCollisionConstraint, CollisionConstraint, ConstraintSet
 from ..control.ocp import HardBounds, OptimalControlProblem
-from ..costs import (CostSum, EnvironmentCollision, InputCost, SelfCollision, StateCost,
-                     paper_costs)
+from ..costs import (BaseCollision, CostSum, EnvironmentCollision, InputCost, RelaxedBarrier,
+                     SelfCollision, StateCost, paper_costs)
 from ..errors import ConfigError, RobotModelError, WbmpcError
 from ..model.lie import heading_rotation
 from ..model.robot import Robot, load_robot
@@ -40,7 +41,7 @@ from ..tasks.reference import Trajectory
 from .config import ExperimentConfig, TrajectoryConfig
 
 __all__ = ["input_limits", "build_robot", "build_reference", "build_motion_log",
-           "CONFIG_TERMS", "build_costs", "build_ocp", "solver_settings", "build_controller",
+           "CONFIG_TERMS", "build_costs", "build_constraints", "build_ocp", "solver_settings", "build_controller",
            "build_plant", "build_monitor", "build_recorder", "build_scene"]
 
 
@@ -99,7 +100,7 @@ def input_limits(config: ExperimentConfig, robot: Robot) -> tuple[np.ndarray, np
 
 def _environment_collision(config: ExperimentConfig, robot: Robot, scene: Scene) -> StateCost | None:
     env = config.environment
-    if env is None or not env.cost or not scene:
+    if env is None or not env.cost or not scene or env.constraint == "hard":
         return None
     return EnvironmentCollision.for_scene(robot, scene, env.weight, margin=env.margin,
                                           activation=env.activation, delta=env.delta)
@@ -107,7 +108,7 @@ def _environment_collision(config: ExperimentConfig, robot: Robot, scene: Scene)
 
 def _self_collision(config: ExperimentConfig, robot: Robot, scene: Scene) -> StateCost | None:
     s = config.self_collision
-    if s is None:
+    if s is None or s.constraint == "hard":
         return None
     return SelfCollision.for_robot(robot, s.weight, margin=s.margin, activation=s.activation,
                                    delta=s.delta)
@@ -133,7 +134,8 @@ def build_costs(config: ExperimentConfig, robot: Robot, reference: Trajectory,
         robot, reference, end_effector=w.end_effector,
         joint_position=w.joint_position if limits.joint_position == "soft" else None,
         joint_velocity=w.joint_velocity if limits.input == "soft" else None,
-        base_collision=w.base_collision, input_weights=input_weights(config, robot),
+        base_collision=w.base_collision if base.constraint == "soft" else None,
+        input_weights=input_weights(config, robot),
         delta=config.barrier.delta, joint_margin=config.barrier.joint_margin, input_lower=lower,
         input_upper=upper, base_collision_delta=base.delta, base_collision_margin=base.margin,
         base_collision_sigma=base.sigma, base_collision_reach=base.reach)
@@ -150,6 +152,28 @@ def _hard_bounds(config: ExperimentConfig, robot: Robot) -> HardBounds:
                                inputs=config.limits.input == "hard",
                                joint_margin=config.barrier.joint_margin, input_lower=lower,
                                input_upper=upper)
+
+
+def build_constraints(config: ExperimentConfig, robot: Robot,
+                      scene: Scene = Scene()) -> ConstraintSet | None:
+    """The hard collision constraints of the sections with ``constraint: hard``
+    (:mod:`wbmpc.control.constraints`), or None."""
+    items = []
+    env, own, base = config.environment, config.self_collision, config.base_collision
+    if env is not None and env.cost and env.constraint == "hard" and scene:
+        items.append(CollisionConstraint.for_scene(robot, scene, margin=env.margin,
+                                                   activation=env.activation, rows=env.rows,
+                                                   penalty=env.penalty))
+    if own is not None and own.constraint == "hard":
+        items.append(CollisionConstraint.for_robot(robot, margin=own.margin,
+                                                   activation=own.activation, rows=own.rows,
+                                                   penalty=own.penalty))
+    if base.constraint == "hard":
+        spec = robot.spec.base
+        geometry = BaseCollision(0.0, spec.footprint, base.reach or spec.reach,
+                                 RelaxedBarrier(base.delta), margin=base.margin, sigma=base.sigma)
+        items.append(BaseCollisionConstraint(geometry, penalty=base.penalty))
+    return ConstraintSet(items) if items else None
 
 
 def input_weights(config: ExperimentConfig, robot: Robot) -> np.ndarray:
@@ -174,7 +198,8 @@ def build_ocp(config: ExperimentConfig, robot: Robot, reference: Trajectory,
     input_weights(config, robot)
     return make_ocp(robot, build_costs(config, robot, reference, scene), horizon=mpc.horizon,
                     steps=mpc.steps, twist_frame=mpc.twist_frame,
-                    terminal_weight=mpc.terminal_weight, hard_bounds=_hard_bounds(config, robot))
+                    terminal_weight=mpc.terminal_weight, hard_bounds=_hard_bounds(config, robot),
+                    constraints=build_constraints(config, robot, scene))
 
 
 def solver_settings(config: ExperimentConfig, **overrides) -> SolverSettings:

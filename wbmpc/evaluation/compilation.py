@@ -55,9 +55,8 @@ def _warm_up_trials(pairs: list[tuple[ExperimentConfig, str]]) -> None:
     seen = set()
     for config, requested in pairs:
         solver = "slq" if requested == "slq" else "riccati"
-        if config.limits.any_hard and solver == "riccati":
-            config = config.model_copy(update={"limits": config.limits.model_copy(
-                update={"joint_position": "soft", "input": "soft"})})
+        if config.needs_inequalities and solver == "riccati":
+            config = config.softened()
         if (config.robot, solver) in seen:
             continue
         seen.add((config.robot, solver))

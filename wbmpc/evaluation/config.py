@@ -14,7 +14,10 @@ from typing import Annotated, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from ..costs.paper import BASE_COLLISION_MARGIN, BASE_COLLISION_SIGMA, PAPER_DELTA, PAPER_WEIGHTS
+from ..control.constraints import PENALTY
+from .blocked import BLOCKED_TOLERANCE
+from ..costs.paper import (BASE_COLLISION_DELTA, BASE_COLLISION_MARGIN, BASE_COLLISION_SIGMA,
+                           PAPER_DELTA, PAPER_WEIGHTS)
 from ..sim import PLANT_NAMES
 from ..strict_model import StrictModel
 from ..tasks.trajectories import APPROACH_TIME, LINE_SPEED, RAMP_TIME, SETTLE_TIME, TAIL_TIME
@@ -136,10 +139,16 @@ class BaseCollisionConfig(StrictModel):
                           description="clearance added to the footprint [m]")
     sigma: PositiveFloat = Field(BASE_COLLISION_SIGMA, description="scale of the constraint functions")
     reach: PositiveFloat | None = Field(None, description="override of the robot's reach [m]")
-    delta: PositiveFloat | None = Field(
-        None, description="relaxed-barrier threshold of this cost (default: barrier.delta; the "
-                          "paper's delta = 0.1 is for the joint limits, the authors' code uses "
-                          "1e-4 for base avoidance)")
+    delta: PositiveFloat = Field(
+        BASE_COLLISION_DELTA, description="relaxed-barrier threshold of this cost (the paper's "
+                                          "delta = 0.1 is for the joint limits and lets the arm "
+                                          "about 2 cm into the margin; the authors' code uses "
+                                          "1e-4 for base avoidance)")
+    constraint: Literal["soft", "hard"] = Field(
+        "soft", description="soft: the relaxed-barrier cost; hard: the end effector kept outside "
+                            "the footprint (plus margin) and within reach as QP constraints")
+    penalty: PositiveFloat = Field(PENALTY, description="hard: L1 penalty of a constraint's slack "
+                                                        "[cost per m]")
 
 
 class SimulationConfig(StrictModel):
@@ -436,6 +445,13 @@ class EnvironmentConfig(StrictModel):
     activation: PositiveFloat = Field(
         0.25, description="a robot-obstacle pair enters the cost closer than this [m]")
     delta: PositiveFloat = Field(0.01, description="relaxed-barrier threshold of the cost [m]")
+    constraint: Literal["soft", "hard"] = Field(
+        "soft", description="soft: the relaxed-barrier cost (weight, delta); hard: every pair "
+                            "within activation keeps the margin as a QP constraint")
+    rows: int = Field(12, ge=1, le=200, description="hard: constraint rows per node (the closest "
+                                                    "pairs)")
+    penalty: PositiveFloat = Field(PENALTY, description="hard: L1 penalty of a constraint's slack "
+                                                        "[cost per m]")
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -459,6 +475,13 @@ class SelfCollisionConfig(StrictModel):
     activation: PositiveFloat = Field(
         0.06, description="a pair enters the cost closer than this [m]")
     delta: PositiveFloat = Field(0.01, description="relaxed-barrier threshold of the cost [m]")
+    constraint: Literal["soft", "hard"] = Field(
+        "soft", description="soft: the relaxed-barrier cost (weight, delta); hard: every pair "
+                            "within activation keeps the margin as a QP constraint")
+    rows: int = Field(8, ge=1, le=200, description="hard: constraint rows per node (the closest "
+                                                   "pairs)")
+    penalty: PositiveFloat = Field(PENALTY, description="hard: L1 penalty of a constraint's slack "
+                                                        "[cost per m]")
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -479,6 +502,12 @@ class GatesConfig(StrictModel):
         0.05, ge=0, le=1, description="a trial with more than this share of failed MPC updates "
                                       "is degraded (and fails the run unless allowed)")
     allow_degraded: bool = Field(False, description="degraded trials do not fail the run")
+    blocked_tolerance_m: PositiveFloat = Field(
+        BLOCKED_TOLERANCE, description="with hard collision constraints: a pose farther than "
+                                       "this from its reference while a constraint is active "
+                                       "is blocked [m]")
+    allow_blocked: bool = Field(False, description="blocked trials (a stroke given up to keep a "
+                                                   "clearance) do not fail the run")
     regression: RegressionConfig = Field(
         RegressionConfig(), description="tolerances against a baseline (--baseline, wbmpc diff)")
 
@@ -508,8 +537,9 @@ class ExperimentConfig(StrictModel):
     trajectories: list[TrajectoryConfig] = Field(min_length=1, max_length=MAX_TRAJECTORIES)
     environment: EnvironmentConfig | None = None
     self_collision: SelfCollisionConfig | None = Field(
-        None, description="the self-collision cost (absent: none; the validation checks the "
-                          "same pairs either way)")
+        SelfCollisionConfig(), description="arm-base and arm-arm collision avoidance (on by "
+                                           "default; null turns it off; the validation checks "
+                                           "the same pairs either way)")
     gates: GatesConfig = GatesConfig()
 
     @model_validator(mode="after")
@@ -523,6 +553,36 @@ class ExperimentConfig(StrictModel):
         return self
 
 
+    @property
+    def hard_constraints(self) -> list[str]:
+        """The sections whose collisions are hard QP constraints (``constraint: hard``)."""
+        out = []
+        if self.environment is not None and self.environment.cost and \
+                self.environment.constraint == "hard":
+            out.append("environment")
+        if self.self_collision is not None and self.self_collision.constraint == "hard":
+            out.append("self_collision")
+        if self.base_collision.constraint == "hard":
+            out.append("base_collision")
+        return out
+
+    def softened(self) -> "ExperimentConfig":
+        """This config with every hard limit and hard collision constraint made soft (what
+        the built-in solvers can run: the warm-up, ``term_cost.py --soften``)."""
+        update = {"limits": self.limits.model_copy(update={"joint_position": "soft", "input": "soft"}),
+                  "base_collision": self.base_collision.model_copy(update={"constraint": "soft"})}
+        if self.environment is not None:
+            update["environment"] = self.environment.model_copy(update={"constraint": "soft"})
+        if self.self_collision is not None:
+            update["self_collision"] = self.self_collision.model_copy(update={"constraint": "soft"})
+        return self.model_copy(update=update)
+
+    @property
+    def needs_inequalities(self) -> bool:
+        """Whether the MPC's QP has inequalities (hard limits or hard constraints)."""
+        return self.limits.any_hard or bool(self.hard_constraints)
+
+
 def config_hash(config: ExperimentConfig) -> str:
     """Stable short hash of a validated config (its canonical JSON)."""
     blob = json.dumps(canonical_dump(config), sort_keys=True).encode()
@@ -531,8 +591,9 @@ def config_hash(config: ExperimentConfig) -> str:
 
 def canonical_dump(config: ExperimentConfig) -> dict:
     """The config as JSON data for hashing: optional keys that are not set (``environment``,
-    ``initial_arm_configuration``, ``self_collision``, ``base_collision.delta``, the
-    ``limits`` velocity overrides) are left out, so that a config
+    ``initial_arm_configuration``, ``self_collision``, ``base_collision.delta`` where it is the
+    joint barrier's, the ``limits`` velocity overrides, the collision sections' ``constraint``,
+    ``rows`` and ``penalty`` at their defaults) are left out, so that a config
     without them hashes as it did before they existed."""
     data = config.model_dump(mode="json")
     for key in ("environment", "initial_arm_configuration", "self_collision"):
@@ -544,8 +605,24 @@ def canonical_dump(config: ExperimentConfig) -> dict:
             obstacle.pop("decomposition_threshold")
         if obstacle.get("voxel") is None:
             obstacle.pop("voxel", None)
-    if data["base_collision"].get("delta") is None:
-        data["base_collision"].pop("delta", None)
+    base = data["base_collision"]
+    if base.get("delta") is None or base.get("delta") == data["barrier"]["delta"]:
+        base.pop("delta", None)  # the old default (the joint barrier's): the hash as before
+    for section, rows in (("base_collision", None), ("environment", 12), ("self_collision", 8)):
+        part = data.get(section)
+        if part is None:
+            continue
+        if part.get("constraint") == "soft":
+            part.pop("constraint", None)  # keys added later, at their defaults: hash as before
+        if part.get("penalty") == PENALTY:
+            part.pop("penalty", None)
+        if rows is not None and part.get("rows") == rows:
+            part.pop("rows", None)
+    gates = data["gates"]
+    if gates.get("blocked_tolerance_m") == BLOCKED_TOLERANCE:
+        gates.pop("blocked_tolerance_m")
+    if gates.get("allow_blocked") is False:
+        gates.pop("allow_blocked")
     for key in ("base_linear_velocity", "base_angular_velocity", "arm_joint_velocity"):
         if data["limits"].get(key) is None:
             data["limits"].pop(key, None)

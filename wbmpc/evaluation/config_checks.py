@@ -81,17 +81,18 @@ def validate_config_file(cf: ConfigFile, solvers: list[str] | None = None,
     of the robot for ``sim`` (default: ``simulation.engine``).
     """
     config, issues = cf.config, []
-    hard = config.limits.any_hard
+    hard = config.needs_inequalities
+    constrained = bool(config.hard_constraints)
     if solvers is None:
         for i, name in enumerate(config.solvers):
             try:
-                check_solver(name, needs_inequalities=hard)
+                check_solver(name, needs_inequalities=hard, needs_constraints=constrained)
             except WbmpcError as err:
                 issues.append((cf.location(("solvers", i)), str(err)))
     else:
         for name in solvers:
             try:
-                check_solver(name, needs_inequalities=hard)
+                check_solver(name, needs_inequalities=hard, needs_constraints=constrained)
             except WbmpcError as err:
                 issues.append((cf.location(("solvers",)), f"--solver {name}: {err}"))
     for key in ("rate_hz", "policy_rate_hz"):

@@ -79,12 +79,15 @@ def table_from_records(records: list[dict]) -> pd.DataFrame:
 
 
 def failed_rows(table: pd.DataFrame, configs: list[ExperimentConfig]) -> pd.DataFrame:
-    """The rows that fail a run (exit 3): every status but ``ok``, except ``degraded`` rows of a
-    config that allows them (``gates.allow_degraded``)."""
-    allowed = {c.name for c in configs if c.gates.allow_degraded}
+    """The rows that fail a run (exit 3): every status but ``ok``, except ``degraded`` and
+    ``blocked`` rows of a config that allows them (``gates.allow_degraded``,
+    ``gates.allow_blocked``)."""
     bad = table["status"] != "ok"
-    if allowed:
-        bad &= ~((table["status"] == "degraded") & table["config"].isin(allowed))
+    for status, allows in (("degraded", lambda c: c.gates.allow_degraded),
+                           ("blocked", lambda c: c.gates.allow_blocked)):
+        allowed = {c.name for c in configs if allows(c)}
+        if allowed:
+            bad &= ~((table["status"] == status) & table["config"].isin(allowed))
     return table[bad]
 
 
@@ -269,11 +272,12 @@ def compare(configs, solvers: list[str], **evaluate_kwargs) -> tuple[pd.DataFram
     solver's trials. An unusable solver gets a row with ``usable = False`` and the reason.
     """
     pairs = [c if isinstance(c, tuple) else ("<memory>", c) for c in configs]
-    needs_ineq = any(c.limits.any_hard for _, c in pairs)
+    needs_ineq = any(c.needs_inequalities for _, c in pairs)
+    needs_constraints = any(c.hard_constraints for _, c in pairs)
     usable, reasons = [], {}
     for name in solvers:
         try:
-            check_solver(name, needs_inequalities=needs_ineq)
+            check_solver(name, needs_inequalities=needs_ineq, needs_constraints=needs_constraints)
             usable.append(name)
         except WbmpcError as err:
             reasons[name] = str(err)

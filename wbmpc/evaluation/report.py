@@ -85,6 +85,17 @@ def _clearance_markdown(table: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
+def _hard_markdown(table: pd.DataFrame) -> str:
+    lines = ["| trajectory | solver | seed | blocked [s] | longest span [s] | held by | largest slack [mm] | status |",
+             "|---|---|---|---:|---|---|---:|---|"]
+    for _, r in table.iterrows():
+        span = "-" if not r["blocked_s"] > 0 else f"{r['blocked_from_s']:.2f}-{r['blocked_to_s']:.2f}"
+        lines.append(f"| {r['trajectory']} | {r['solver']} | {r['seed']} | {_fmt(r['blocked_s'], 1, 2)} | "
+                     f"{span} | {r['blocked_by'] or '-'} | {_fmt(r['max_slack_m'], 1e3, 3)} | "
+                     f"{r['status']} |")
+    return "\n".join(lines)
+
+
 def _timing_markdown(records: list[dict]) -> str:
     lines = ["| solver | trials | MPC step median [ms] | MPC step p95 [ms] | QP median [ms] | QP failures |",
              "|---|---:|---:|---:|---:|---:|"]
@@ -226,6 +237,15 @@ def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failure
                         "and any obstacle over the trial (negative: penetration), the pair that "
                         "came closest, and the policy steps in contact.", "",
                         _environment_markdown(scene), ""]
+        if "blocked_s" in rows:
+            hard = rows[rows["blocked_s"].notna()]
+            if len(hard):
+                out += [f"### Hard constraints: {name}", "",
+                        "Time during which the end effector was farther than the blocked tolerance "
+                        "from its reference while a hard collision constraint was active (the "
+                        "clearance kept, the stroke given up), the longest such span and the pair "
+                        "that held it, and the largest constraint slack of any MPC update "
+                        "(> 0: the QP could not keep a clearance).", "", _hard_markdown(hard), ""]
         if "goal_success" in rows:
             goals = rows[rows["goal_pos_axis_m"].notna()] if "goal_pos_axis_m" in rows else rows[:0]
             if len(goals):

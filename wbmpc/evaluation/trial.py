@@ -11,6 +11,7 @@ from ..model.lie import heading_rotation
 from ..model.robot import Robot
 from ..sim import run_closed_loop
 from ..tasks.reference import GoalSegment
+from .blocked import blocked_metrics, blocked_spans
 from .builders import (build_controller, build_monitor, build_motion_log, build_plant,
                        build_recorder, build_reference, build_robot, build_scene)
 from .config import ExperimentConfig, TrajectoryConfig
@@ -26,7 +27,9 @@ class TrialResult:
     Attributes:
         trajectory, solver: Identify the trial.
         status: ``ok``, ``degraded`` (more than ``gates.degraded_share`` of the MPC updates
-            failed and kept the previous plan) or the reason it did not complete (see
+            failed and kept the previous plan), ``blocked`` (with hard collision constraints:
+            the end effector left the reference by more than ``gates.blocked_tolerance_m``
+            while a constraint held it, :mod:`~wbmpc.evaluation.blocked`) or the reason it did not complete (see
             :class:`~wbmpc.sim.closed_loop.ClosedLoopResult`).
         record_times: (M,) times of the scored poses [s] (the ``recording.poses`` samples of
             the scored window; the final pose after the tail is in ``extra_metrics``).
@@ -38,8 +41,9 @@ class TrialResult:
             alone; see :class:`~wbmpc.control.Plan`).
         gains_ms, transcription_ms: For a QP backend, the parts of solve_ms spent on the
             policy's gains and on refreshing the QP [ms].
-        qp_stats: (updates, 7) per MPC update: solved, QP iterations, primal residual, duality
-            gap, bound violation, active input and joint bounds
+        qp_stats: (updates, 9) per MPC update: solved, QP iterations, primal residual, duality
+            gap, bound violation, active input and joint bounds, active constraint rows and
+            their largest slack
             (:data:`~wbmpc.sim.closed_loop.QP_STATS`).
         qp_failures: Updates whose solve failed (the previous plan was kept).
         sim_time_s: Simulated duration [s]; wall_time_s: wall-clock duration [s].
@@ -76,7 +80,8 @@ class TrialResult:
     extra_metrics: dict = field(default_factory=dict)
     gains_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))
     transcription_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    qp_stats: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
+    qp_stats: np.ndarray = field(default_factory=lambda: np.zeros((0, 9)))
+    blocked_spans: list = field(default_factory=list)
 
 
 def heading_frame(robot: Robot, x0: np.ndarray) -> np.ndarray:
@@ -146,6 +151,15 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
     status = loop.status
     if status == "ok" and len(timing) and loop.qp_failures / len(timing) > config.gates.degraded_share:
         status = "degraded"  # the MPC kept stale plans too often for the figures to mean much
+    spans = []
+    if config.hard_constraints:
+        stats = loop.qp_stats
+        spans = blocked_spans(times[:n_scored], pos_err[:n_scored], loop.update_times_s,
+                              stats[:, 7], loop.binding_constraints,
+                              tolerance=config.gates.blocked_tolerance_m)
+        metrics.update(blocked_metrics(spans, float(np.nanmax(stats[:, 8], initial=0.0))))
+        if status == "ok" and spans:
+            status = "blocked"  # the constraint held: the clearance kept, the stroke given up
     return TrialResult(
         trajectory=trajectory.name, solver=solver, status=status,
         record_times=times[:n_scored], position_errors=pos_err[:n_scored],
@@ -155,7 +169,8 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
         motion_states=motion.states.copy() if motion is not None else np.zeros((0, robot.nq)),
         update_ms=timing[:, 0], linearize_ms=timing[:, 1], solve_ms=timing[:, 2],
         qp_ms=timing[:, 3], gains_ms=timing[:, 4], transcription_ms=timing[:, 5],
-        qp_stats=loop.qp_stats if loop.qp_stats is not None else np.zeros((0, 7)),
+        qp_stats=loop.qp_stats if loop.qp_stats is not None else np.zeros((0, 9)),
+        blocked_spans=spans,
         qp_failures=loop.qp_failures, sim_time_s=loop.sim_time_s,
         wall_time_s=wall, heading_frame=heading_frame(robot, loop.x0), ee_positions_est=ee_est,
         extra_metrics=metrics,

@@ -205,7 +205,7 @@ def qp_summary(trial) -> dict:
     with an active joint bound (and any), and the medians of the gains' and the QP refresh's
     times [ms]. NaN where a figure does not exist (the built-in solvers have no QP)."""
     stats = trial.qp_stats
-    solved = stats[stats[:, 0] > 0] if len(stats) else np.zeros((0, 7))
+    solved = stats[stats[:, 0] > 0] if len(stats) else np.zeros((0, 9))
 
     def largest(column: int) -> float:
         values = solved[:, column]
@@ -223,6 +223,8 @@ def qp_summary(trial) -> dict:
         "input_active_updates": int((solved[:, 5] > 0).sum()),
         "joint_active_updates": int((solved[:, 6] > 0).sum()),
         "active_updates": int(((solved[:, 5] + solved[:, 6]) > 0).sum()),
+        "constraint_active_updates": int((solved[:, 7] > 0).sum()),
+        "max_slack_m": largest(8),
         "gains_ms_median": median(trial.gains_ms),
         "transcription_ms_median": median(trial.transcription_ms),
     }
@@ -274,6 +276,7 @@ def run_task(task: TrialTask) -> dict:
             "update_ms": np.round(trial.update_ms, 4).tolist(),
             "qp_ms": np.round(trial.qp_ms, 4).tolist(),
             "qp_solved": [int(v) for v in trial.qp_stats[:, 0]] if len(trial.qp_stats) else [],
+            "blocked_spans": [list(span) for span in trial.blocked_spans],
         },
         "motion": (encode_motion(config.recording.motion_hz, trial.motion_times, trial.motion_states)
                    if len(trial.motion_times) else None),

@@ -179,6 +179,9 @@ class SceneDistances:
         self._request.enable_signed_distance = True
         self._request.gjk_tolerance = 1e-10  # distances exact enough for their gradients
         self._result = coal.DistanceResult()
+        #: ``(robot object slot (P,), obstacle index (P,))`` of the pairs the last
+        #: :meth:`horizon` returned (names: :attr:`robot_objects`, :attr:`obstacles`).
+        self.last_pairs = (np.zeros(0, dtype=int), np.zeros(0, dtype=int))
 
     def _placements(self, q: np.ndarray) -> None:
         """Joint placements at q, the robot objects' world placements and the bounding-sphere
@@ -521,6 +524,7 @@ class SceneDistances:
         # obstacle by obstacle, node by node, object by object: the order the pairs are summed in
         pair_b, pair_k, pair_a = np.nonzero(self._horizon_bounds(oR, op) < self.cutoff)
         if not len(pair_k) and not self._has_fields:  # nothing near: what the full pass returns
+            self.last_pairs = (np.zeros(0, dtype=int), np.zeros(0, dtype=int))
             return np.zeros(0, dtype=int), np.zeros(0), np.zeros((0, nv)) if gradients else None
         # the objects' world placements, batched (numpy's matmul rounds a stack as it rounds
         # each matrix: the same bits as one product per pair)
@@ -552,6 +556,7 @@ class SceneDistances:
             distance[i] = d
         close = distance < self.cutoff
         nodes, values, objects = [pair_k[close]], [distance[close]], [pair_a[close]]
+        obstacles_of = [pair_b[close]]
         normals = [normal_out[close]]
         points = [np.array(witness).reshape(-1, 3)[close]] if gradients else []
         if self._has_fields:
@@ -567,10 +572,12 @@ class SceneDistances:
             nodes.append(node_of)
             values.append(d[flat])
             objects.append(self._sphere_owner[sphere_of])
+            obstacles_of.append(np.full(len(flat), b))
             normals.append(normal[flat])
             points.append(flat_centres[flat])
         node = np.concatenate(nodes).astype(int)
         value = np.concatenate(values)
+        self.last_pairs = (np.concatenate(objects).astype(int), np.concatenate(obstacles_of).astype(int))
         if not gradients:
             return node, value, None
         if not len(node):

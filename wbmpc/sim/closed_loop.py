@@ -50,10 +50,13 @@ class ClosedLoopResult:
         timings_ms: (updates, 6) wall time [ms] of each MPC update: the whole update, its
             linearisation, its solve, the LQ solve itself (a QP backend: its call alone), the
             policy's gains and the QP's refresh (:class:`~wbmpc.control.Plan`).
-        qp_stats: (updates, 7) per update (:data:`QP_STATS`): solved (1/0), the QP backend's
+        qp_stats: (updates, 9) per update (:data:`QP_STATS`): solved (1/0), the QP backend's
             iterations (-1: not reported), primal residual, duality gap, bound violation of
-            the plan, active input bounds, active joint bounds (nan / 0 for solvers without a
-            QP).
+            the plan, active input bounds, active joint bounds, active hard-constraint rows and
+            their largest slack [m] (nan / 0 for solvers without a QP).
+        update_times_s: (updates,) the simulated time of each MPC update [s].
+        binding_constraints: Per update, what its binding hard-constraint row kept apart
+            ('' where none was active).
         qp_failures: Updates whose solve failed (the previous plan was kept).
         sim_time_s: Simulated duration [s]; wall_time_s: wall-clock duration of the loop [s].
     """
@@ -66,11 +69,13 @@ class ClosedLoopResult:
     sim_time_s: float
     wall_time_s: float
     qp_stats: np.ndarray | None = None
+    update_times_s: np.ndarray | None = None
+    binding_constraints: list | None = None
 
 
 #: Columns of :attr:`ClosedLoopResult.qp_stats`.
 QP_STATS = ("solved", "qp_iterations", "primal_residual", "duality_gap", "bound_violation",
-            "active_inputs", "active_joints")
+            "active_inputs", "active_joints", "active_constraints", "max_slack")
 
 
 def run_closed_loop(controller: ModelPredictiveController, plant: Plant, duration: float, *,
@@ -110,6 +115,8 @@ def run_closed_loop(controller: ModelPredictiveController, plant: Plant, duratio
     policy = controller.affine_policy(plan)
     updates: list[tuple[float, ...]] = []
     qp_stats: list[tuple[float, ...]] = []
+    update_times: list[float] = []
+    binding: list[str] = []
     pending: list[tuple[int, object]] = []  # (tick it applies at, plan) with apply_after_compute
     status = "ok"
     for tick in range(n_ticks + 1):
@@ -131,7 +138,10 @@ def run_closed_loop(controller: ModelPredictiveController, plant: Plant, duratio
                             new_plan.gains_s, new_plan.transcription_s))
             qp_stats.append((float(new_plan.ok), new_plan.qp_iterations, new_plan.primal_residual,
                              new_plan.duality_gap, new_plan.bound_violation, new_plan.active_inputs,
-                             new_plan.active_joints))
+                             new_plan.active_joints, new_plan.active_constraints,
+                             new_plan.max_slack))
+            update_times.append(t)
+            binding.append(new_plan.binding_constraint)
             if apply_after_compute:
                 pending.append((tick + int(math.ceil(elapsed * 1e6 / step_us)), controller.plan))
             else:
@@ -158,6 +168,7 @@ def run_closed_loop(controller: ModelPredictiveController, plant: Plant, duratio
     timings = np.array(updates) * 1e3 if updates else np.zeros((0, 6))
     return ClosedLoopResult(status=status, x0=x0, recorder=recorder, timings_ms=timings,
                             qp_stats=np.array(qp_stats, dtype=float).reshape(-1, len(QP_STATS)),
+                            update_times_s=np.array(update_times), binding_constraints=binding,
                             qp_failures=controller.failures, sim_time_s=n_ticks * step_us * 1e-6,
                             wall_time_s=time.perf_counter() - wall0)
 

@@ -21,6 +21,10 @@ implies, are handled) and ``E^+`` its pseudo-inverse,
     K_k = K_0 + Z K_v,
     P_k = Qxx + Qux^T K_k + K_k^T Qux + K_k^T Quu K_k.
 
+An active state-constraint row ``c^T dx_{k+1} >= c_low`` (:mod:`wbmpc.control.constraints`)
+with a zero slack is an equality on ``(x_k, u_k)`` as a joint bound is: ``E`` row ``c^T B_k``,
+``D`` row ``c^T A_k`` (:func:`active_set_gains`' ``state_rows``).
+
 Without active bounds this is the Riccati gain ``-Quu^-1 Qux``; after the last stage with an
 active bound the gains and value Hessians are the unconstrained pass's, so the recursion starts
 there.
@@ -146,7 +150,8 @@ def active_set_kernels() -> ActiveSetKernels:
 
 
 def active_set_gains(lq: LQProblem, P: np.ndarray, K: np.ndarray, active_inputs: np.ndarray,
-                     active_joints: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
+                     active_joints: np.ndarray, rcond: float = 1e-10,
+                     state_rows: dict[int, np.ndarray] | None = None) -> np.ndarray:
     """Gains (N, nu, nx) of the LQ with the active bounds as equalities (module docstring),
     by numpy (the reference of :func:`active_set_gains_kernel`).
 
@@ -156,10 +161,14 @@ def active_set_gains(lq: LQProblem, P: np.ndarray, K: np.ndarray, active_inputs:
             pass (used after the last stage with an active bound).
         active_inputs, active_joints: :func:`active_bounds`.
         rcond: Relative singular-value threshold of E's rank.
+        state_rows: ``{k: (m, nx) rows c^T}`` of the state constraints active at node k + 1.
     """
     N, nu, nx = K.shape
     nb = active_joints.shape[1]
-    stages = np.flatnonzero(active_inputs.any(axis=1) | active_joints.any(axis=1))
+    state_rows = state_rows or {}
+    constrained = active_inputs.any(axis=1) | active_joints.any(axis=1)
+    constrained[list(state_rows)] = True
+    stages = np.flatnonzero(constrained)
     gains = K.copy()
     if not len(stages):
         return gains
@@ -172,6 +181,8 @@ def active_set_gains(lq: LQProblem, P: np.ndarray, K: np.ndarray, active_inputs:
         Qxx = lq.Q[k] + A.T @ PA
         rows = [(np.eye(nu)[i], np.zeros(nx)) for i in np.flatnonzero(active_inputs[k])]
         rows += [(B[nx - nb + j], A[nx - nb + j]) for j in np.flatnonzero(active_joints[k])]
+        if k in state_rows:
+            rows += [(c @ B, c @ A) for c in state_rows[k]]
         if rows:
             E = np.array([e for e, _ in rows])
             D = np.array([d for _, d in rows])

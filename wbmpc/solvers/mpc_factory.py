@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from ..control.mpc import ModelPredictiveController
+from ..control.constraints import ConstraintSet
 from ..control.ocp import HardBounds, OptimalControlProblem
 from ..costs import CostSum, EnvironmentCollision, paper_costs
 from ..model.kinematic_model import KinematicModel, TwistFrame
@@ -26,13 +27,17 @@ INITIAL_SOLVE = dict(max_iterations=50, tolerance=1e-8, line_search=True)
 
 def make_ocp(robot: Robot, costs: CostSum, *, horizon: float = 2.0, steps: int = 20,
              twist_frame: TwistFrame = "world", terminal_weight: float = 1.0,
-             hard_bounds: HardBounds = HardBounds()) -> OptimalControlProblem:
+             hard_bounds: HardBounds = HardBounds(),
+             constraints: ConstraintSet | None = None) -> OptimalControlProblem:
     """The OCP of ``costs`` for ``robot`` over ``horizon`` [s] in ``steps`` stages (the paper:
-    2 s, 20 stages of 0.1 s), eq. (1) with the yaw rate about world z (``twist_frame``)."""
+    2 s, 20 stages of 0.1 s), eq. (1) with the yaw rate about world z (``twist_frame``);
+    ``hard_bounds`` and ``constraints`` (hard collision constraints) make its QP inequality
+    constrained."""
     if not horizon > 0:
         raise ValueError(f"horizon must be positive [s], got {horizon}")
     return OptimalControlProblem(KinematicModel(robot, twist_frame), costs, steps, horizon / steps,
-                                 terminal_weight=terminal_weight, hard_bounds=hard_bounds)
+                                 terminal_weight=terminal_weight, hard_bounds=hard_bounds,
+                                 constraints=constraints)
 
 
 def make_mpc(ocp: OptimalControlProblem, solver: str = "riccati",

@@ -57,6 +57,8 @@ class OCPSolver(ABC):
     name: str = "solver"
     #: Whether the solver enforces hard limits (QP inequalities); see :class:`~wbmpc.control.HardBounds`.
     supports_inequalities: bool = False
+    #: Whether the solver enforces hard state constraints (:mod:`wbmpc.control.constraints`).
+    supports_constraints: bool = False
     description: str = ""
 
     def __init__(self, ocp: OptimalControlProblem, settings: SolverSettings = SolverSettings()):
@@ -64,6 +66,10 @@ class OCPSolver(ABC):
             raise SolverUnavailableError(
                 f"solver {self.name!r} cannot enforce hard limits; use an inequality-capable "
                 "backend (see `wbmpc solvers`)")
+        if getattr(ocp, "constraints", None) is not None and not self.supports_constraints:
+            raise SolverUnavailableError(
+                f"solver {self.name!r} cannot enforce hard collision constraints; use a QP "
+                "backend that takes them (see `wbmpc solvers`)")
         self.ocp = ocp
         self.settings = settings
 

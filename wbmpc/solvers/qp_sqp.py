@@ -14,6 +14,12 @@ merit line search); only the subproblem solve differs:
    those bounds as equalities (:mod:`~wbmpc.solvers.active_set`). Without active bounds the
    QP's solution *is* the Riccati solution and these are its exact gains.
 
+With hard state constraints (:mod:`wbmpc.control.constraints`) the QP carries their rows
+and slacks; a row active at the solution with a zero slack is one more equality of the
+active-set gains, and the diagnostics say how many rows were active, the largest slack [m]
+and what the binding row keeps apart (the active row nearest in time, the one with the largest
+slack where any is positive).
+
 Each step is timed apart (:class:`LQTimes`): ``qp_s`` is the backend call alone. Each solve
 also leaves :class:`QPDiagnostics` (iterations, primal residual, duality gap, the plan's bound
 violation, active bounds), which the plans carry to the reports.
@@ -26,8 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import NoSolutionError
-from .active_set import active_set_kernels
+from ..errors import NoSolutionError, SolverUnavailableError
+from .active_set import active_set_gains, active_set_kernels
 from .ocp_solver import SolverSettings
 from .qp.backend import QPBackend, QPResult, duality_gap, primal_residual
 from .qp.transcription import (CondensedTranscription, SparseTranscription,
@@ -67,6 +73,15 @@ class QPDiagnostics:
     bound_violation: float = 0.0
     active_inputs: int = 0
     active_joints: int = 0
+    active_constraints: int = 0
+    max_slack: float = 0.0
+    binding_constraint: str = ""
+
+
+#: A state-constraint row is active when its linearised clearance is within this of zero [m].
+CONSTRAINT_ACTIVE_TOLERANCE = 1e-6
+#: A slack above this [m] is a constraint the QP could not satisfy.
+SLACK_TOLERANCE = 1e-6
 
 
 class QPSQPSolver(SQPSolver):
@@ -81,25 +96,33 @@ class QPSQPSolver(SQPSolver):
     """
 
     supports_inequalities = True
+    supports_constraints = True
 
     def __init__(self, ocp, settings: SolverSettings, backend: QPBackend):
         self.name = backend.name
         super().__init__(ocp, settings)
         self.backend = backend
         hb = ocp.hard_bounds
-        self.n_bounded_joints = n_joints = len(hb.joint_lower) if hb.has_joints else 0
+        lq = ocp.lq
+        self.n_bounded_joints = n_joints = 0 if lq.dq_lower is None else lq.dq_lower.shape[1]
         N, nx, nu = ocp.horizon_steps, ocp.nx, ocp.nu
+        M = 0 if getattr(ocp, "constraints", None) is None else ocp.constraints.size
+        if M and not getattr(backend, "state_constraints", True):
+            raise SolverUnavailableError(
+                f"QP backend {backend.name!r} does not take state constraints (hard collision "
+                "constraints); see `wbmpc solvers` for the ones that do")
+        self.n_constraint_rows = M
         if hasattr(backend, "configure"):
             backend.configure(N, nx, nu)
         if backend.form == "sparse":
             self.transcription = SparseTranscription(
                 N, nx, nu, hb.has_inputs, n_joints,
                 upper_triangular_cost=backend.upper_triangular_cost,
-                bounds_as_box=backend.bounds_as_box)
+                bounds_as_box=backend.bounds_as_box, n_constraint_rows=M)
         elif backend.form == "condensed":
-            self.transcription = CondensedTranscription(N, nx, nu, hb.has_inputs, n_joints)
+            self.transcription = CondensedTranscription(N, nx, nu, hb.has_inputs, n_joints, M)
         elif backend.form == "stagewise":
-            self.transcription = StagewiseTranscription(N, nx, nu, hb.has_inputs, n_joints)
+            self.transcription = StagewiseTranscription(N, nx, nu, hb.has_inputs, n_joints, M)
         else:
             raise ValueError(f"unknown QP form {backend.form!r}; valid forms: sparse, condensed, "
                              "stagewise")
@@ -128,9 +151,20 @@ class QPSQPSolver(SQPSolver):
         self.riccati.backward(lq)
         inputs, joints = self._active_inputs, self._active_joints
         violation = self._active_set.bounds(lq, dX, dU, self.n_bounded_joints, inputs, joints)
+        trust = getattr(self.ocp, "trust_region_active", None)
+        if trust is not None:  # a step at the trust region is free to move with the state
+            joints &= ~trust[1:]
         n_active = int(inputs.sum() + joints.sum())
         gains = self.riccati.K
-        if n_active:
+        rows, n_rows, max_slack, binding = {}, 0, 0.0, ""
+        if self.n_constraint_rows:
+            rows, n_rows, max_slack, binding, excess = self._constraint_rows(
+                lq, dX, dU, self.transcription.slacks(result.x), self.ocp.constraints.node_rows)
+            violation = max(violation, excess)
+        if rows:
+            gains = active_set_gains(lq, self.riccati.P, self.riccati.K, inputs, joints,
+                                     state_rows=rows)
+        elif n_active:
             gains = self._active_set.gains(lq, self.riccati.P, self.riccati.K, inputs, joints)
         self.lq_times.gains_s = time.perf_counter() - done
         if stagewise:
@@ -144,5 +178,32 @@ class QPSQPSolver(SQPSolver):
             iterations=-1 if result.iterations is None else int(result.iterations),
             primal_residual=residual, duality_gap=gap,
             bound_violation=violation, active_inputs=int(inputs.sum()),
-            active_joints=int(joints.sum()))
+            active_joints=int(joints.sum()), active_constraints=n_rows, max_slack=max_slack,
+            binding_constraint=binding)
         return LQSolution(dX, dU, gains, self.riccati.kff)
+
+    @staticmethod
+    def _constraint_rows(lq, dX: np.ndarray, dU: np.ndarray, slacks: np.ndarray, node_rows: int):
+        """The state-constraint rows at a QP solution: ``(rows for the gains {k: (m, nx)}
+        (node rows active with a zero slack, on node k + 1; the midpoint rows are left to the
+        node rows around them), active rows, largest slack [m], binding row's label, largest
+        violation of a row by the steps and slacks [m])``."""
+        C, low = lq.C, lq.c_low
+        value = np.einsum("kmi,ki->km", C, dX) + slacks - low  # >= 0 where the row holds
+        value[:-1] += np.einsum("kmi,ki->km", lq.Cu[:-1], dU)
+        used = low > -1e2
+        active = used & (value <= CONSTRAINT_ACTIVE_TOLERANCE)
+        excess = float(np.maximum(-value[used], 0.0).max(initial=0.0))
+        max_slack = float(np.where(used, slacks, 0.0).max(initial=0.0))
+        binding = ""
+        if max_slack > SLACK_TOLERANCE:
+            k, m = np.unravel_index(int(np.argmax(np.where(used, slacks, -1.0))), slacks.shape)
+            binding = lq.constraint_labels[k][m]
+        elif active.any():
+            k, m = np.argwhere(active)[0]
+            binding = lq.constraint_labels[k][m]
+        hard = active & (slacks <= SLACK_TOLERANCE)
+        hard[:, node_rows:] = False
+        hard[0] = False
+        rows = {int(k) - 1: C[k, hard[k]] for k in np.flatnonzero(hard.any(axis=1))}
+        return rows, int(active.sum()), max_slack, binding, excess

@@ -68,6 +68,8 @@ class SolverEntry:
         form: QP form given to the backend (``sparse``, ``condensed`` or ``stagewise``), or
             ``""``.
         factory: ``factory(ocp, settings) -> OCPSolver`` (None when not usable).
+        constraints: Whether it takes hard state constraints (collision clearances with
+            slacks, :mod:`wbmpc.control.constraints`).
     """
 
     name: str
@@ -78,6 +80,7 @@ class SolverEntry:
     inequalities: bool
     form: str = ""
     factory: Callable[..., OCPSolver] | None = None
+    constraints: bool = False
 
 
 def _install_hint(name: str, package: str) -> str:
@@ -111,7 +114,8 @@ def _qpsolvers_entries() -> list[SolverEntry]:
         entries.append(SolverEntry(
             name=name, kind="qpsolvers", description=f"SQP + {name} via qpsolvers ({kind})",
             usable=usable, reason="" if usable else _install_hint(name, package),
-            inequalities=True, form=form, factory=factory if usable else None))
+            inequalities=True, form=form, factory=factory if usable else None,
+            constraints=True))
     return entries
 
 
@@ -133,7 +137,7 @@ def _native_entries() -> list[SolverEntry]:
 
         out.append(SolverEntry(name, "native", text, usable,
                                "" if usable else _install_hint(name, module), True, cls.form,
-                               factory if usable else None))
+                               factory if usable else None, bool(cls.state_constraints)))
     return out
 
 
@@ -178,7 +182,7 @@ def _qp_plugin_entry(name: str, cls: type) -> SolverEntry:
         return QPSQPSolver(ocp, settings, backend)
 
     return SolverEntry(name, "qp-plugin", f"SQP + {cls.description or cls.__name__} (QP backend plugin)",
-                       True, "", True, cls.form, factory)
+                       True, "", True, cls.form, factory, bool(cls.state_constraints))
 
 
 def _solver_plugin_entry(name: str, cls: type) -> SolverEntry:
@@ -190,7 +194,8 @@ def _solver_plugin_entry(name: str, cls: type) -> SolverEntry:
         return solver
 
     return SolverEntry(name, "plugin", cls.description or f"plugin {cls.__name__}", True, "",
-                       bool(cls.supports_inequalities), "", factory)
+                       bool(cls.supports_inequalities), "", factory,
+                       bool(getattr(cls, "supports_constraints", False)))
 
 
 @functools.lru_cache(maxsize=1)
@@ -234,17 +239,24 @@ def solver_entry(name: str) -> SolverEntry:
             f"unknown solver {name!r}; valid solvers: {', '.join(solver_names())}") from None
 
 
-def check_solver(name: str, needs_inequalities: bool = False) -> SolverEntry:
+def check_solver(name: str, needs_inequalities: bool = False,
+                 needs_constraints: bool = False) -> SolverEntry:
     """The usable entry ``name``, or an error that says why not and what fixes it.
 
     Raises:
         SolverNotFoundError: unknown name (lists the valid ones).
         SolverUnavailableError: registered but not installed (names the extra), or it cannot
-            enforce hard limits while the config asks for them (lists the ones that can).
+            enforce hard limits or hard collision constraints while the config asks for them
+            (lists the ones that can).
     """
     entry = solver_entry(name)
     if not entry.usable:
         raise SolverUnavailableError(f"solver {name!r} is {entry.reason}")
+    if needs_constraints and not entry.constraints:
+        valid = [e.name for e in registered_solvers() if e.usable and e.constraints]
+        raise SolverUnavailableError(
+            f"solver {name!r} cannot enforce hard collision constraints (QP inequalities with "
+            f"slacks); with `constraint: hard` use one of: {', '.join(valid)}")
     if needs_inequalities and not entry.inequalities:
         valid = [e.name for e in registered_solvers() if e.usable and e.inequalities]
         raise SolverUnavailableError(
@@ -255,5 +267,7 @@ def check_solver(name: str, needs_inequalities: bool = False) -> SolverEntry:
 
 def make_solver(name: str, ocp, settings: SolverSettings = SolverSettings()) -> OCPSolver:
     """Instantiate the solver ``name`` for ``ocp`` (errors as :func:`check_solver`)."""
-    entry = check_solver(name, needs_inequalities=ocp.hard_bounds.any)
+    constrained = getattr(ocp, "constraints", None) is not None
+    entry = check_solver(name, needs_inequalities=ocp.hard_bounds.any or constrained,
+                         needs_constraints=constrained)
     return entry.factory(ocp, settings)

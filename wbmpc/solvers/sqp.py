@@ -195,7 +195,9 @@ class SQPSolver(OCPSolver):
             return {}
         return {"qp_iterations": d.iterations, "primal_residual": d.primal_residual,
                 "duality_gap": d.duality_gap, "bound_violation": d.bound_violation,
-                "active_inputs": d.active_inputs, "active_joints": d.active_joints}
+                "active_inputs": d.active_inputs, "active_joints": d.active_joints,
+                "active_constraints": d.active_constraints, "max_slack": d.max_slack,
+                "binding_constraint": d.binding_constraint}
 
     def _line_search(self, lq, sol, X, U):
         ocp, settings = self.ocp, self.settings

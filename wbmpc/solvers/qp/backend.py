@@ -135,6 +135,9 @@ class QPBackend:
     - ``upper_triangular_cost``: the sparse form's P holds its upper triangle only;
     - ``bounds_as_box``: hard bounds as ``lb <= x <= ub`` (infinite entries for the free
       variables) instead of ``G x <= h`` rows;
+    - ``state_constraints``: it takes hard state constraints (collision clearances): in the
+      sparse and condensed forms they are more G rows and slack variables (after the steps);
+      a stage-wise backend must return the slacks after the steps itself;
     - :meth:`solve` takes the (validated) :class:`~wbmpc.solvers.qp.transcription.QPData`
       (form ``stagewise``: the validated LQ), refreshed in place each MPC update (same
       sparsity pattern every time), and returns a :class:`QPResult`. It never raises for a
@@ -149,6 +152,8 @@ class QPBackend:
     upper_triangular_cost = False
     #: Hard bounds as lb/ub with infinite entries (True) or as finite G rows (False).
     bounds_as_box = False
+    #: Whether the backend takes hard state constraints (their rows and slacks).
+    state_constraints = True
     description = ""
 
     def __init__(self, settings: QPSettings = QPSettings()):

@@ -34,6 +34,8 @@ class HpipmBackend(QPBackend):
 
     name = "hpipm"
     form = "stagewise"
+    #: General constraints with soft slacks are not wired into HPIPM here.
+    state_constraints = False
     bounds_as_box = True
     #: HPIPM's mode: ``speed_abs``, ``speed``, ``balance`` or ``robust``.
     mode = "speed"

@@ -28,6 +28,8 @@ class HpipmCasadiBackend(QPBackend):
 
     name = "hpipm-casadi"
     form = "sparse"
+    #: CasADi's conic interface is given the OCP structure without the constraint slacks.
+    state_constraints = False
     bounds_as_box = True
     #: HPIPM's mode: ``speed_abs``, ``speed``, ``balance`` or ``robust``.
     mode = "speed"

@@ -139,10 +139,14 @@ class SparseTranscription:
 
     def __init__(self, N: int, nx: int, nu: int, hard_inputs: bool = False,
                  n_bounded_joints: int = 0, upper_triangular_cost: bool = False,
-                 bounds_as_box: bool = False):
+                 bounds_as_box: bool = False, n_constraint_rows: int = 0):
         self.N, self.nx, self.nu = N, nx, nu
         ns = nx + nu
         self.n = n = N * ns + nx
+        #: M, the state-constraint rows per stage; their (N+1) M slacks follow the steps in z.
+        self.n_constraint_rows = M = n_constraint_rows
+        self.n_slacks = n_slacks = (N + 1) * M
+        n_all = n + n_slacks
         self.x_offsets = np.arange(N + 1) * ns
         self.u_offsets = np.arange(N) * ns + nx
         self.upper_triangular_cost = upper_triangular_cost
@@ -154,9 +158,10 @@ class SparseTranscription:
             rows.append(r), cols.append(c)
         r, c = _block_entries(N * ns, N * ns, nx, nx)
         rows.append(r), cols.append(c)
+        rows.append(n + np.arange(n_slacks)), cols.append(n + np.arange(n_slacks))  # diag(l2)
         rows, cols = np.concatenate(rows), np.concatenate(cols)
         self._cost_keep = np.ones(len(rows), bool) if not upper_triangular_cost else rows <= cols
-        P, self._P_order = _pattern_csc(rows[self._cost_keep], cols[self._cost_keep], (n, n))
+        P, self._P_order = _pattern_csc(rows[self._cost_keep], cols[self._cost_keep], (n_all, n_all))
         self._H = np.zeros((N, ns, ns))
         self._cost_values = np.zeros(len(rows))  # H blocks then Q_N, in pattern-entry order
 
@@ -166,7 +171,7 @@ class SparseTranscription:
             r, c = _block_entries((k + 1) * nx, k * ns, nx, ns)  # [A_k B_k]
             rows.append(r), cols.append(c)
             rows.append(np.arange(nx) + (k + 1) * nx), cols.append(np.arange(nx) + (k + 1) * ns)
-        A, self._A_order = _pattern_csc(np.concatenate(rows), np.concatenate(cols), ((N + 1) * nx, n))
+        A, self._A_order = _pattern_csc(np.concatenate(rows), np.concatenate(cols), ((N + 1) * nx, n_all))
         self._AB = np.zeros((N, nx, ns))
         self._A_values = np.zeros(A.nnz)
 
@@ -181,18 +186,50 @@ class SparseTranscription:
         self.bounds_as_box = bounds_as_box
         G = h = lb = ub = None
         self._selected = None
+        m = 0
+        g_rows, g_cols, g_values = [], [], []  # G's entries (constant ones given, C's marked nan)
         if selected:
             sel = np.concatenate(selected)
             m = len(sel)
             self._selected = sel
             self._n_selected = m
             if bounds_as_box:  # lb <= z <= ub with infinite entries for the free variables
-                lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
+                lb, ub = np.full(n_all, -np.inf), np.full(n_all, np.inf)
+                m = 0
             else:  # +-selection rows: G z <= h with finite right-hand sides only
-                G = spa.csc_matrix((np.r_[np.ones(m), -np.ones(m)], (np.arange(2 * m), np.r_[sel, sel])),
-                                   shape=(2 * m, n))
-                h = np.zeros(2 * m)
-        self.qp = QPData(P=P, q=np.zeros(n), A=A, b=np.zeros((N + 1) * nx), G=G, h=h, lb=lb, ub=ub)
+                g_rows += [np.arange(2 * m)]
+                g_cols += [np.r_[sel, sel]]
+                g_values += [np.r_[np.ones(m), -np.ones(m)]]
+        self._g_selection = m  # the selection rows' count (2 m rows)
+        if M:
+            # -C_k dx_k - Cu_k du_k - s_k <= -c_low_k (k = 0..N; (dx_k, du_k) are adjacent in
+            # z), then s >= 0 as rows or as box bounds
+            first = 2 * m
+            for k in range(N + 1):
+                width = nx + nu if k < N else nx
+                r, c = _block_entries(first + k * M, self.x_offsets[k], M, width)
+                g_rows += [r, first + k * M + np.arange(M)]
+                g_cols += [c, n + k * M + np.arange(M)]
+                g_values += [np.full(M * width, np.nan), -np.ones(M)]
+            self._CCu = np.zeros((N, M, nx + nu))
+            if bounds_as_box:
+                if lb is None:
+                    lb, ub = np.full(n_all, -np.inf), np.full(n_all, np.inf)
+                lb[n:] = 0.0
+            else:
+                g_rows += [first + n_slacks + np.arange(n_slacks)]
+                g_cols += [n + np.arange(n_slacks)]
+                g_values += [-np.ones(n_slacks)]
+        if g_rows:
+            g_values = np.concatenate(g_values)
+            G, self._G_order = _pattern_csc(np.concatenate(g_rows), np.concatenate(g_cols),
+                                            (int(np.concatenate(g_rows).max()) + 1, n_all))
+            self._G_values = g_values
+            self._G_constraint = np.isnan(g_values)  # the C entries, in entry order
+            G.data[:] = np.nan_to_num(g_values)[self._G_order]
+            h = np.zeros(G.shape[0])
+        self.qp = QPData(P=P, q=np.zeros(n_all), A=A, b=np.zeros((N + 1) * nx), G=G, h=h,
+                         lb=lb, ub=ub)
 
     def update(self, lq: LQProblem) -> QPData:
         """Refresh the QP's values from ``lq`` (same pattern, no allocation of matrices)."""
@@ -204,7 +241,10 @@ class SparseTranscription:
         H[:, nx:, nx:] = lq.R
         values = self._cost_values
         values[:H.size] = H.ravel()
-        values[H.size:] = lq.Q[N].ravel()
+        values[H.size:H.size + nx * nx] = lq.Q[N].ravel()
+        M = self.n_constraint_rows
+        if M:
+            values[H.size + nx * nx:] = np.tile(lq.slack_l2, N + 1)
         qp = self.qp
         if self.upper_triangular_cost:
             qp.P.data[:] = values[self._cost_keep][self._P_order]
@@ -216,7 +256,9 @@ class SparseTranscription:
             o = k * (nx + nu)
             q[o:o + nx] = lq.q[k]
             q[o + nx:o + nx + nu] = lq.r[k]
-        q[N * (nx + nu):] = lq.q[N]
+        q[N * (nx + nu):self.n] = lq.q[N]
+        if M:
+            q[self.n:] = np.tile(lq.slack_l1, N + 1)
 
         AB = self._AB
         np.negative(lq.A, out=AB[:, :, :nx])
@@ -242,43 +284,74 @@ class SparseTranscription:
                 qp.lb[self._selected] = np.concatenate(lower)
             else:
                 qp.h[:m] = np.concatenate(upper)
-                qp.h[m:] = -np.concatenate(lower)
+                qp.h[m:2 * m] = -np.concatenate(lower)
+        if M:
+            first = 2 * self._g_selection
+            CCu = self._CCu
+            np.negative(lq.C[:N], out=CCu[:, :, :nx])
+            np.negative(lq.Cu[:N], out=CCu[:, :, nx:])
+            blocks = self._G_values[self._G_constraint]
+            blocks[:CCu.size] = CCu.ravel()
+            blocks[CCu.size:] = -lq.C[N].ravel()
+            self._G_values[self._G_constraint] = blocks
+            qp.G.data[:] = self._G_values[self._G_order]
+            qp.h[first:first + (N + 1) * M] = -lq.c_low.ravel()
         return qp
+
+    def slacks(self, z: np.ndarray) -> np.ndarray:
+        """(N+1, M) the state constraints' slacks of a solution z."""
+        return z[self.n:].reshape(self.N + 1, self.n_constraint_rows)
 
     def unpack(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Steps dX (N+1, nx) and dU (N, nu) of a solution z."""
         ns = self.nx + self.nu
         body = z[:self.N * ns].reshape(self.N, ns)
-        dX = np.vstack((body[:, :self.nx], z[self.N * ns:][None, :]))
+        dX = np.vstack((body[:, :self.nx], z[self.N * ns:self.n][None, :]))
         return dX, body[:, self.nx:].copy()
 
 
 class CondensedTranscription:
-    """Dense QP in the inputs only (see the module docstring)."""
+    """Dense QP in the inputs only (see the module docstring); with state constraints the
+    variables are ``(dU, s)``, the slacks' rows ``-C_k (Gamma_k dU + e_k) - s_k <= -c_low_k``
+    and ``s >= 0``."""
 
     form = "condensed"
 
     def __init__(self, N: int, nx: int, nu: int, hard_inputs: bool = False,
-                 n_bounded_joints: int = 0):
+                 n_bounded_joints: int = 0, n_constraint_rows: int = 0):
         self.N, self.nx, self.nu = N, nx, nu
         self.n = n = N * nu
         self.hard_inputs = hard_inputs
         self.n_bounded_joints = nb = n_bounded_joints
+        self.n_constraint_rows = M = n_constraint_rows
+        self.n_slacks = n_slacks = (N + 1) * M
+        n_all = n + n_slacks
         self.Gamma = np.zeros((N + 1, nx, n))
         self.e = np.zeros((N + 1, nx))
         self._QG = np.zeros((N + 1, nx, n))
         self._SG = np.zeros((N, nu, n))
         self._w = np.zeros((N + 1, nx))
+        self._H = np.zeros((n, n))
+        self._g = np.zeros(n)
+        n_rows = 2 * N * nb + (2 * n_slacks if M else 0)
         G = h = None
-        if nb:
-            G = np.zeros((2 * N * nb, n))
-            h = np.zeros(2 * N * nb)
-        self.qp = QPData(P=np.zeros((n, n)), q=np.zeros(n), G=G, h=h,
-                         lb=np.zeros(n) if hard_inputs else None,
-                         ub=np.zeros(n) if hard_inputs else None)
+        if n_rows:
+            G = np.zeros((n_rows, n_all))
+            h = np.zeros(n_rows)
+            if M:  # the slacks' columns: -I in their rows and in s >= 0
+                first = 2 * N * nb
+                G[first + np.arange(n_slacks), n + np.arange(n_slacks)] = -1.0
+                G[first + n_slacks + np.arange(n_slacks), n + np.arange(n_slacks)] = -1.0
+        lb = ub = None
+        if hard_inputs:
+            lb, ub = np.zeros(n_all), np.zeros(n_all)
+            ub[n:] = 1e20  # the slacks: bounded below by their rows
+            lb[n:] = -1e20
+        self.qp = QPData(P=np.zeros((n_all, n_all)), q=np.zeros(n_all), G=G, h=h, lb=lb, ub=ub)
 
     def update(self, lq: LQProblem) -> QPData:
         N, nx, nu = self.N, self.nx, self.nu
+        n, M = self.n, self.n_constraint_rows
         Gamma, e = self.Gamma, self.e
         e[0] = lq.dx0
         for k in range(N):
@@ -290,7 +363,7 @@ class CondensedTranscription:
         qp = self.qp
         G2 = Gamma.reshape((N + 1) * nx, -1)
         np.matmul(lq.Q, Gamma, out=self._QG)
-        H = qp.P
+        H = self._H
         np.matmul(G2.T, self._QG.reshape((N + 1) * nx, -1), out=H)
         np.matmul(lq.S, Gamma[:N], out=self._SG)
         SG = self._SG.reshape(N * nu, -1)
@@ -300,24 +373,48 @@ class CondensedTranscription:
             H[k * nu:(k + 1) * nu, k * nu:(k + 1) * nu] += lq.R[k]
         np.einsum("kij,kj->ki", lq.Q, e, out=self._w)
         self._w += lq.q
-        g = qp.q
+        g = self._g
         np.matmul(G2.T, self._w.ravel(), out=g)
         g += (lq.r + np.einsum("kij,kj->ki", lq.S, e[:N])).ravel()
+        if M:
+            qp.P[:n, :n] = H
+            slack = n + np.arange((N + 1) * M)
+            qp.P[slack, slack] = np.tile(lq.slack_l2, N + 1)
+            qp.q[:n] = g
+            qp.q[n:] = np.tile(lq.slack_l1, N + 1)
+        else:
+            qp.P[:] = H
+            qp.q[:] = g
         if self.hard_inputs:
-            qp.lb[:] = lq.du_lower.ravel()
-            qp.ub[:] = lq.du_upper.ravel()
+            qp.lb[:n] = lq.du_lower.ravel()
+            qp.ub[:n] = lq.du_upper.ravel()
         nb = self.n_bounded_joints
         if nb:
             m = N * nb
             rows = Gamma[1:, nx - nb:, :].reshape(m, -1)
-            qp.G[:m] = rows
-            qp.G[m:] = -rows
+            qp.G[:m, :n] = rows
+            qp.G[m:2 * m, :n] = -rows
             e_b = e[1:, nx - nb:].ravel()
             qp.h[:m] = lq.dq_upper[1:].ravel() - e_b
-            qp.h[m:] = e_b - lq.dq_lower[1:].ravel()
+            qp.h[m:2 * m] = e_b - lq.dq_lower[1:].ravel()
+        if M:
+            first = 2 * N * nb
+            rows = first + (N + 1) * M
+            block = qp.G[first:rows, :n].reshape(N + 1, M, n)
+            np.matmul(lq.C, Gamma, out=block)  # C_k dx_k = C_k (Gamma_k dU + e_k)
+            for k in range(N):
+                block[k, :, k * nu:(k + 1) * nu] += lq.Cu[k]
+            np.negative(block, out=block)
+            qp.G[first:rows, :n] = block.reshape((N + 1) * M, n)
+            qp.h[first:rows] = (np.einsum("kmi,ki->km", lq.C, e) - lq.c_low).ravel()
         return qp
 
-    def unpack(self, dU_flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def slacks(self, z: np.ndarray) -> np.ndarray:
+        """(N+1, M) the state constraints' slacks of a solution z."""
+        return z[self.n:].reshape(self.N + 1, self.n_constraint_rows)
+
+    def unpack(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        dU_flat = z[:self.n]
         dX = np.einsum("kij,j->ki", self.Gamma, dU_flat) + self.e
         return dX, dU_flat.reshape(self.N, self.nu).copy()
 
@@ -382,11 +479,14 @@ class StagewiseTranscription:
     form = "stagewise"
 
     def __init__(self, N: int, nx: int, nu: int, hard_inputs: bool = False,
-                 n_bounded_joints: int = 0):
+                 n_bounded_joints: int = 0, n_constraint_rows: int = 0):
         self.N, self.nx, self.nu = N, nx, nu
         self.n = N * (nx + nu) + nx
         self.hard_inputs = hard_inputs
         self.n_bounded_joints = n_bounded_joints
+        #: M, the state-constraint rows per node; the backend's slacks follow the steps in z
+        #: (N * M of them, nodes 1..N), as in the sparse form.
+        self.n_constraint_rows = n_constraint_rows
         #: Checks and diagnostics through the compiled kernels or numpy (:mod:`wbmpc.jit`).
         self.implementation = implementation()
         self._validate, self._residual, self._gap = choose(
@@ -410,8 +510,12 @@ class StagewiseTranscription:
         """Steps dX (N+1, nx) and dU (N, nu) of a solution z (sparse order)."""
         ns = self.nx + self.nu
         body = z[:self.N * ns].reshape(self.N, ns)
-        dX = np.vstack((body[:, :self.nx], z[self.N * ns:][None, :]))
+        dX = np.vstack((body[:, :self.nx], z[self.N * ns:self.n][None, :]))
         return dX, body[:, self.nx:].copy()
+
+    def slacks(self, z: np.ndarray) -> np.ndarray:
+        """(N+1, M) the state constraints' slacks of a solution z."""
+        return z[self.n:].reshape(self.N + 1, self.n_constraint_rows)
 
     def primal_residual(self, z: np.ndarray) -> float:
         """``max |A z - b|_inf`` and the bound excess of z, the sparse form's

@@ -1,0 +1,59 @@
+# Collision study, tracking weight 10x the paper's, soft collisions.
+# The MabiMobile in its spraying pose sprays two 0.6 m lines to the initial end-effector pose:
+# x forward, y left, z up; metres) in a scene that makes them hard or impossible to follow without contact: to the right, under a 5 cm board
+# whose underside is 0.10 m above the nozzle and which reaches back over the forearm's path; to
+# the left, past a pillar just ahead of the base's front-left corner, which the arm would
+# sweep through to reach the end of the line. Soft: the relaxed-barrier
+# costs of the paper and the obstacle and self-collision terms; whether the robot hits the
+# board depends on the tracking weight.
+name: collisions_soft_x10
+description: Under a board and past a pillar, MabiMobile, tracking weight 10x, soft collision avoidance.
+robot: mabi_mobile
+initial_arm_configuration: spray_forward
+solvers: [riccati]
+mpc:
+  horizon: 2.0
+  steps: 20
+  rate_hz: 100
+  policy_rate_hz: 250
+  twist_frame: world
+  terminal_weight: 50.0
+  max_iterations: 1
+weights:
+  end_effector: 100.0
+  joint_position: 1.0e-3
+  joint_velocity: 1.0e-3
+  base_collision: 1.0e-3
+limits:
+  input: soft
+base_collision:
+  constraint: soft
+self_collision:
+  constraint: soft
+simulation:
+  engine: pybullet
+  noise: ideal
+  seeds: [0]
+recording:
+  poses: 200
+environment:
+  cost: true
+  constraint: soft
+  weight: 1.0e-2
+  margin: 0.05
+  activation: 0.15
+  delta: 0.01
+  obstacles:
+    # 0.5 m deep (x), 0.75 m wide (y), 5 cm thick; its underside 0.10 m above the nozzle,
+    # from 0.25 m right of the start to 1.0 m right
+    - {name: board, shape: box, size: [0.5, 0.75, 0.05], position: [-0.2, -0.625, 0.125], frame: relative}
+    # a 10 cm pillar from the floor to 2 m, just ahead of the base's front-left corner (the
+    # base's front face is 0.55 m behind the nozzle, its left side 0.39 m left of it)
+    - {name: pillar, shape: cylinder, size: [0.05, 2.0], position: [-0.40, 0.42, -0.2], frame: relative}
+trajectories:
+  - name: under_the_board
+    line: {start: [0.0, 0.0, 0.0], end: [0.0, -0.6, 0.0], speed: 0.05, ramp_time: 2.0}
+  - name: past_the_pillar
+    line: {start: [0.0, 0.0, 0.0], end: [0.0, 0.6, 0.0], speed: 0.05, ramp_time: 2.0}
+gates:
+  qp_failures: 0
