@@ -84,5 +84,3 @@ gates:
     position_m: 0.0005
     rotation_deg: 0.02
     relative: 0.25
-# the committed results predate the default self-collision term; null keeps them as they are
-self_collision: null

@@ -58,5 +58,3 @@ gates:
   mu_pos_m: 0.05
   mu_rot_deg: 1.0
   qp_failures: 0
-# the committed results predate the default self-collision term; null keeps them as they are
-self_collision: null

@@ -42,8 +42,6 @@ trajectories:
 gates:
   goal_success: true
   qp_failures: 0
-# the committed results predate the default self-collision term; null keeps them as they are
-self_collision: null
 # the joint barrier's delta, as the committed results were made (the default is 1e-4)
 base_collision:
   delta: 0.1

@@ -48,8 +48,6 @@ trajectories:
     line: {start: [0.2, 0.0, -0.1], end: [0.7, 0.0, -0.1], speed: 0.05, ramp_time: 2.0}
 gates:
   qp_failures: 0
-# the committed results predate the default self-collision term; null keeps them as they are
-self_collision: null
 # the joint barrier's delta, as the committed results were made (the default is 1e-4)
 base_collision:
   delta: 0.1

@@ -322,12 +322,13 @@ def test_base_collision_cost_keeps_the_arm_off_the_base(tmp_path):
     ground at x = 0.4 m, the base held still): without the cost the wrists and forearm hit the
     base (coal: -4 cm, status collision, exit 3, flagged in the report); at the paper's weight
     (1e-3) with the base-collision cost's own delta of 1e-4 (the authors' value for base
-    avoidance) the arm stays clear (1.4 mm here). With the joint limits' delta = 0.1 the same
-    weight still lets the arm 2 cm into the base."""
+    avoidance, the default) the arm stays clear (1.4 mm here). With the joint limits' delta =
+    0.1 the same weight still lets the arm 2 cm into the base."""
     off = dict(OVER_BASE, weights={**OVER_BASE["weights"], "base_collision": 0.0})
     on = dict(OVER_BASE, weights={**OVER_BASE["weights"], "base_collision": 1e-3},
               base_collision={"delta": 1e-4})
-    shared_delta = ExperimentConfig.model_validate(dict(on, base_collision={}))
+    shared_delta = ExperimentConfig.model_validate(dict(on, base_collision={"delta": 0.1}))
+    assert ExperimentConfig.model_validate(dict(on, base_collision={})).base_collision.delta == 1e-4
     loose = run_trial(shared_delta, shared_delta.trajectories[0], "riccati")
     assert loose.status == "collision" and loose.extra_metrics["min_arm_base_clearance_m"] < -0.01
     for data, name in ((off, "off.yaml"), (on, "on.yaml")):

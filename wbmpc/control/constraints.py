@@ -114,11 +114,13 @@ class CollisionConstraint(StateConstraint):
 
     @classmethod
     def for_robot(cls, robot, margin: float = 0.02, activation: float = 0.06, rows: int = 8,
-                  **penalties) -> "CollisionConstraint":
+                  clear_at_start: bool = False, **penalties) -> "CollisionConstraint":
         """Keep ``robot``'s arm ``margin`` [m] off its base and itself (the pairs some joint
-        moves by at least the margin)."""
-        return cls("self_collision", SelfDistances(robot, min_variation=margin), margin,
-                   activation, rows, **penalties)
+        moves by at least the margin; with ``clear_at_start`` less those inside the margin at
+        the initial configuration)."""
+        distances = SelfDistances.clear_at_start(robot, margin) if clear_at_start else \
+            SelfDistances(robot, min_variation=margin)
+        return cls("self_collision", distances, margin, activation, rows, **penalties)
 
     def clearances(self, X, kin, gradients=True):
         found = self.distances.horizon(X, gradients=gradients)

@@ -162,9 +162,12 @@ class SelfCollision(EnvironmentCollision):
 
     @classmethod
     def for_robot(cls, robot, weight: float = 1e-2, margin: float = 0.02,
-                  activation: float = 0.06, delta: float = 0.01) -> "SelfCollision":
+                  activation: float = 0.06, delta: float = 0.01,
+                  clear_at_start: bool = False) -> "SelfCollision":
         """The term keeping ``robot``'s arm ``margin`` [m] off its base and itself (the pairs
-        whose distance some joint changes by at least the margin); pairs enter within
+        whose distance some joint changes by at least the margin; with ``clear_at_start``
+        less those inside the margin at the initial configuration); pairs enter within
         ``activation`` [m]."""
-        return cls(weight, SelfDistances(robot, min_variation=margin), RelaxedBarrier(delta),
-                   margin=margin, activation=activation)
+        distances = SelfDistances.clear_at_start(robot, margin) if clear_at_start else \
+            SelfDistances(robot, min_variation=margin)
+        return cls(weight, distances, RelaxedBarrier(delta), margin=margin, activation=activation)

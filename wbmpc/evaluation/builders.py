@@ -111,7 +111,13 @@ def _self_collision(config: ExperimentConfig, robot: Robot, scene: Scene) -> Sta
     if s is None or s.constraint == "hard":
         return None
     return SelfCollision.for_robot(robot, s.weight, margin=s.margin, activation=s.activation,
-                                   delta=s.delta)
+                                   delta=s.delta, clear_at_start=_default_self_collision(config))
+
+
+def _default_self_collision(config: ExperimentConfig) -> bool:
+    """Whether the self-collision section is the default one (not in the config file): its
+    pairs that start inside the margin are left out rather than an error."""
+    return "self_collision" not in config.model_fields_set
 
 
 #: The terms a config adds to the paper's (:func:`~wbmpc.costs.paper_costs`), by the config
@@ -167,7 +173,8 @@ def build_constraints(config: ExperimentConfig, robot: Robot,
     if own is not None and own.constraint == "hard":
         items.append(CollisionConstraint.for_robot(robot, margin=own.margin,
                                                    activation=own.activation, rows=own.rows,
-                                                   penalty=own.penalty))
+                                                   penalty=own.penalty,
+                                                   clear_at_start=_default_self_collision(config)))
     if base.constraint == "hard":
         spec = robot.spec.base
         geometry = BaseCollision(0.0, spec.footprint, base.reach or spec.reach,

@@ -537,9 +537,8 @@ class ExperimentConfig(StrictModel):
     trajectories: list[TrajectoryConfig] = Field(min_length=1, max_length=MAX_TRAJECTORIES)
     environment: EnvironmentConfig | None = None
     self_collision: SelfCollisionConfig | None = Field(
-        SelfCollisionConfig(), description="arm-base and arm-arm collision avoidance (on by "
-                                           "default; null turns it off; the validation checks "
-                                           "the same pairs either way)")
+        None, description="the self-collision cost or constraint (absent: none; the validation "
+                          "checks the same pairs either way)")
     gates: GatesConfig = GatesConfig()
 
     @model_validator(mode="after")

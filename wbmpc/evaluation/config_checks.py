@@ -138,7 +138,7 @@ def validate_config_file(cf: ConfigFile, solvers: list[str] | None = None,
         issues.append((where, f"--sim {engine}: {err}" if sim else str(err)))
     if config.environment is not None:
         issues += _obstacles_clear_of_the_robot(cf, robot)
-    if config.self_collision is not None:
+    if config.self_collision is not None and "self_collision" in config.model_fields_set:
         issues += _self_collision_margin_clear_at_the_start(cf, robot)
     span = min(u - lo for lo, u in zip(robot.arm_q_lower, robot.arm_q_upper))
     if 2 * config.barrier.joint_margin >= span:

@@ -110,7 +110,8 @@ class SelfDistances:
     the initial configuration and pairs whose distance no joint changes (invariant: kept with
     their distance in :attr:`invariant_pairs`, never queried); ``min_variation`` [m] leaves out
     the pairs whose distance varies by less over the sampled configurations (the cost keeps
-    pairs at a margin; a pair no joint moves by more than the margin cannot be kept there).
+    pairs at a margin; a pair no joint moves by more than the margin cannot be kept there);
+    ``without`` leaves out the pairs named in it (``(name_a, name_b)``).
 
     Attributes:
         pairs: ``(name_a, name_b)`` of every pair (the moving pairs, queried when they could
@@ -126,12 +127,14 @@ class SelfDistances:
             kinematics do not take).
     """
 
-    def __init__(self, robot: Robot, cutoff: float = np.inf, min_variation: float = 0.0):
+    def __init__(self, robot: Robot, cutoff: float = np.inf, min_variation: float = 0.0,
+                 without: frozenset = frozenset()):
         self.compiled = is_compiled()
         self.cutoff = float(cutoff)
         found = collision_pairs(robot)
         model, geom = found.model, found.geom
-        keep = found.variation >= min_variation
+        keep = (found.variation >= min_variation) & np.array(
+            [tuple(name) not in without for name in found.names], dtype=bool).reshape(-1)
         if not keep.all():
             kept = [pin.CollisionPair(p.first, p.second)
                     for p, k in zip(geom.collisionPairs, keep) if k]
@@ -204,6 +207,19 @@ class SelfDistances:
         self._previous_R = np.full((len(self._chain.parents) if self.compiled else 1, 3, 3), np.nan)
         self._last_distance = np.full(len(self.pairs), -np.inf)
         self._travel = np.zeros(len(self.pairs))
+
+    @classmethod
+    def clear_at_start(cls, robot: Robot, margin: float) -> "SelfDistances":
+        """The pairs that keep ``margin`` [m]: those some joint moves by at least the margin,
+        less those already closer than the margin at the robot's initial configuration (a
+        default self-collision term must not push from the first step: the UR5's hull pairs
+        start 13.6 mm apart)."""
+        distances = cls(robot, min_variation=margin)
+        if not distances.pairs:
+            return distances
+        at_start = distances.distances(robot.initial_configuration())
+        inside = frozenset(tuple(p) for p, d in zip(distances.pairs, at_start) if d <= margin)
+        return cls(robot, min_variation=margin, without=inside) if inside else distances
 
     # ------------------------------------------------------------------ the cost's queries
     def horizon(self, Q: np.ndarray, gradients: bool = True):

@@ -1,0 +1,62 @@
+# The obstacles of configs/obstacles.yaml with every clearance a hard QP constraint: the arm and
+# the base keep 5 cm off the pillar, the shelf and the counter (coal's signed distances,
+# linearised at each node and halfway through each stage), the arm 2 cm off the base and itself,
+# and the end effector off the base's footprint, whatever the tracking weight; where a line
+# cannot be followed without breaking a clearance the trial is blocked, with the pair that held
+# it. The QP backend must take constraints (riccati and slq cannot); the velocity limits are
+# bounds too, so that a plan never asks the base for more than it can do.
+name: obstacles_hard
+description: Lines past a pillar, under a shelf and over a counter, hard collision constraints, MabiMobile, PyBullet.
+robot: mabi_mobile
+solvers: [piqp-native]
+mpc:
+  horizon: 2.0
+  steps: 20
+  rate_hz: 100
+  policy_rate_hz: 250
+  twist_frame: world
+  terminal_weight: 50.0
+  max_iterations: 1
+limits:
+  input: hard
+weights:
+  end_effector: 10.0
+  joint_position: 1.0e-3
+  joint_velocity: 1.0e-3
+  base_collision: 1.0e-3
+simulation:
+  engine: pybullet
+  noise: ideal
+  seeds: [0]
+recording:
+  poses: 100
+environment:
+  cost: true
+  constraint: hard
+  weight: 1.0e-2
+  margin: 0.05        # clearance the barrier keeps [m]
+  activation: 0.15    # a robot-obstacle pair enters the cost closer than this [m]
+  delta: 0.01
+  obstacles:
+    # a 10 cm pillar from the floor to 2 m, 30 cm behind the wall plane, half a metre right
+    - {name: pillar, shape: cylinder, size: [0.05, 2.0], position: [-0.3, -0.5, -0.2], frame: relative}
+    # a 5 cm shelf board over the elbow's path on the left, its underside 3 cm below the elbow's top
+    - {name: shelf, shape: box, size: [0.3, 0.2, 0.05], position: [-0.35, 0.4, 0.335], frame: relative}
+    # a counter 0.8 m high (the floor is 1.057 m below the nozzle), its front 0.35 m ahead of
+    # the base: the base must stop at it and the arm reach over it
+    - {name: counter, shape: box, size: [0.6, 1.2, 0.8], position: [0.5, 0.0, -0.657], frame: relative}
+trajectories:
+  - name: past_the_pillar
+    line: {start: [0.0, 0.0, 0.0], end: [0.0, -0.6, 0.0], speed: 0.05, ramp_time: 2.0}
+  - name: under_the_shelf
+    line: {start: [0.0, 0.0, 0.0], end: [0.0, 0.6, 0.0], speed: 0.05, ramp_time: 2.0}
+  # forward over the counter, the nozzle (pointing down) 0.16 m above its top
+  - name: over_the_counter
+    line: {start: [0.2, 0.0, -0.1], end: [0.7, 0.0, -0.1], speed: 0.05, ramp_time: 2.0}
+gates:
+  qp_failures: 0
+  allow_blocked: true
+self_collision:
+  constraint: hard
+base_collision:
+  constraint: hard
