@@ -55,6 +55,9 @@ def robot(request):
 def _config(robot):
     return ExperimentConfig.model_validate({
         "name": "compiled", "robot": robot.spec.name, "weights": {"input": [1.0] * robot.nu},
+        # the joint barrier's delta: the base barrier's default 1e-4 (curvature 1e8 inside it)
+        # at these random guesses would test rounding, not the implementations
+        "base_collision": {"delta": 0.1},
         "trajectories": [
             {"name": "line", "line": {"start": [0, 0.3, 0], "end": [0, -0.3, 0.1], "speed": 0.1}},
             {"name": "circle", "circle": {"center": [0, 0, 0], "radius": 0.2}}]})
