@@ -26,6 +26,13 @@ class HpipmBackend(QPBackend):
     becomes +-:attr:`infinity`). Mode :attr:`mode`; after a solved QP the next one is
     hot-started from its multipliers (:attr:`hot_start`).
 
+    Hard state constraints (``lq.C``, ``lq.Cu``, ``lq.c_low``) are HPIPM's general constraints
+    ``D_k u_k + C_k x_k >= c_low_k`` (stage 0: ``D_0 u_0 >= c_low_0 - C_0 dx_0``), all soft,
+    the slack of the lower side charged ``slack_l1 s + 1/2 slack_l2 s^2`` and the upper side
+    left at +:attr:`infinity`; the slacks follow the steps in the result, as in the sparse
+    form. Then the mode is :attr:`constrained_mode`, the iteration limit
+    :attr:`constrained_iter_max` (options override both) and the solve starts cold.
+
     Multipliers are returned in the sparse form's convention (see
     :class:`~wbmpc.solvers.qp.transcription.StagewiseTranscription`): ``y_{k+1} = -pi_k`` for the
     dynamics rows, ``y_0 = A_0^T y_1 - (Q_0 dx_0 + S_0^T du_0 + q_0)`` for the eliminated
@@ -34,8 +41,12 @@ class HpipmBackend(QPBackend):
 
     name = "hpipm"
     form = "stagewise"
-    #: General constraints with soft slacks are not wired into HPIPM here.
-    state_constraints = False
+    #: Hard state constraints are HPIPM general constraints with its soft-constraint slacks.
+    state_constraints = True
+    #: HPIPM's mode and iteration limit with state constraints (unless the options set them):
+    #: the exact-penalty slacks make the QP harder than the box-bounded one.
+    constrained_mode = "robust"
+    constrained_iter_max = 100
     bounds_as_box = True
     #: HPIPM's mode: ``speed_abs``, ``speed``, ``balance`` or ``robust``.
     mode = "speed"
@@ -58,7 +69,9 @@ class HpipmBackend(QPBackend):
         # (d_ocp_qp_ipm_arg_set_<name>: the tolerances, and any other the config names)
         options = backend_settings("hpipm", settings)
         self.hot_start = bool(options.pop("hot_start", self.hot_start))
+        self._mode_given = options.get("mode")
         self.mode = options.pop("mode", self.mode)
+        self._iter_max_given = options.get("iter_max")
         self._iter_max = int(options.pop("iter_max", self.default_iter_max))
         self._arguments = options
 
@@ -89,14 +102,26 @@ class HpipmBackend(QPBackend):
         self._N, self._nx, self._nu = N, nx, nu
         self._inputs = lq.du_lower is not None
         self._joints = nb = 0 if lq.dq_lower is None else lq.dq_lower.shape[1]
-        self._z = np.zeros(N * ns + nx)
+        self._rows = M = lq.n_constraint_rows
+        self._z = np.zeros(N * ns + nx + (N + 1) * M)
         base, item = self._z.ctypes.data, self._z.itemsize
         x_out = [base] + [base + k * ns * item for k in range(1, N + 1)]
         u_out = [base + (k * ns + nx) * item for k in range(N)] + [base]
+        ls_out = [base + (N * ns + nx + k * M) * item for k in range(N + 1)]
         idxbu = [np.arange(nu) if self._inputs else np.zeros(0, int)] * N + [np.zeros(0, int)]
         idxbx = [np.zeros(0, int)] + [np.arange(nx - nb, nx)] * N
-        self._hpipm = HpipmOcpQp([0] + [nx] * N, [nu] * N + [0], idxbx, idxbu, mode=self.mode,
-                                 iter_max=self._iter_max, x_out=x_out, u_out=u_out)
+        mode, iter_max = self.mode, self._iter_max
+        if M:
+            mode = self._mode_given or self.constrained_mode
+            iter_max = int(self._iter_max_given or self.constrained_iter_max)
+        self._hpipm = HpipmOcpQp([0] + [nx] * N, [nu] * N + [0], idxbx, idxbu, mode=mode,
+                                 iter_max=iter_max, x_out=x_out, u_out=u_out, ng=M,
+                                 ls_out=ls_out if M else None)
+        if M:
+            h = self._hpipm
+            h.ug[:] = self.infinity
+            h.Zl[:] = h.Zu[:] = lq.slack_l2
+            h.zl[:] = h.zu[:] = lq.slack_l1
         for name, value in self._arguments.items():  # tolerances, then any other HPIPM argument
             self._hpipm.set_arg(name, value)
         # where the bound multipliers go in the sparse form's z_box: stage k's input bounds
@@ -126,6 +151,10 @@ class HpipmBackend(QPBackend):
             h.aim(name, array)
         h.aim("b", c[1:], first_stage=1)
         h.aim("r", r[1:], first_stage=1)
+        if self._rows:
+            self._constraint_arrays = (np.ascontiguousarray(self._lq_C), np.ascontiguousarray(self._lq_Cu))
+            h.aim("C", self._constraint_arrays[0][1:], first_stage=1)
+            h.aim("D", self._constraint_arrays[1])
         self._aimed = arrays  # held: the pointers stay valid while aimed
         self._aimed_ids = [id(a) for a in (lq_arrays if lq_arrays is not None else arrays)]
 
@@ -137,8 +166,13 @@ class HpipmBackend(QPBackend):
                 self._aimed_ids = None
             h, N, nx = self._hpipm, self._N, self._nx
             arrays = (lq.A, lq.B, lq.c, lq.Q, lq.q, lq.S, lq.R, lq.r)
+            if self._rows:
+                self._lq_C, self._lq_Cu = lq.C, lq.Cu
+                arrays = arrays + (lq.C, lq.Cu)
             if list(map(id, arrays)) != self._aimed_ids:
-                self._aim(arrays)
+                self._aim(arrays[:8])
+                if self._rows:
+                    self._aimed_ids = self._aimed_ids + [id(lq.C), id(lq.Cu)]
             # stage 0 without its state: b_0 = A_0 dx_0 + c_0, r_0 = r_0 + S_0 dx_0
             np.matmul(lq.A[0], lq.dx0, out=h.b[0])
             h.b[0] += lq.c[0]
@@ -152,6 +186,10 @@ class HpipmBackend(QPBackend):
             if nb:
                 np.maximum(lq.dq_lower[1:], -big, out=h.lbx[1:, :nb])
                 np.minimum(lq.dq_upper[1:], big, out=h.ubx[1:, :nb])
+            if self._rows:  # lg: stage 0 without its state
+                h.lg[1:] = lq.c_low[1:]
+                np.matmul(lq.C[0], lq.dx0, out=h.lg[0])
+                np.subtract(lq.c_low[0], h.lg[0], out=h.lg[0])
             hot = self.hot_start and self._solved and h.hot_start()
             status = h.solve()
             iterations = h.iterations

@@ -127,7 +127,13 @@ class HpipmOcpQp:
     """One HPIPM OCP QP of fixed dimensions, solved repeatedly with new values.
 
     Stage k = 0..N has ``nx[k]`` states and ``nu[k]`` inputs, bounds on the inputs ``idxbu[k]``
-    and the states ``idxbx[k]``; no general or soft constraints. The data are written into the
+    and the states ``idxbx[k]``, and ``ng`` (default 0) general constraints
+    ``lg_k <= D_k u_k + C_k x_k <= ug_k``, every one of them soft: with slacks ``ls, us >= 0``
+    on either side (``lg - ls <= ... <= ug + us``) charged ``1/2 s^T diag(Z) s + z^T s``
+    (``Zl, Zu, zl, zu``). Arrays ``C (N+1, ng, nx)``, ``D (N+1, ng, nu)`` (row-major, the rows
+    the constraints), ``lg, ug, Zl, Zu, zl, zu (N+1, ng)``; the solution's slacks land in
+    ``ls``, ``us`` and their multipliers in ``lam_lg``, ``lam_ug`` (per stage). Where there are
+    general constraints, :meth:`hot_start` is not available (its maps cover the bounds only). The data are written into the
     arrays this object owns (row-major, shapes below) and :meth:`solve` hands them to HPIPM;
     the solution lands in ``u``, ``x``, ``pi`` (dynamics multipliers, HPIPM's sign: the
     Lagrangian is ``cost + pi_k^T (A_k x_k + B_k u_k + b_k - x_{k+1}) - lam_lb^T (v - lb)
@@ -148,11 +154,12 @@ class HpipmOcpQp:
     """
 
     #: The stage data HPIPM reads, by field.
-    DATA = ("A", "B", "b", "Q", "S", "R", "q", "r", "lbu", "ubu", "lbx", "ubx")
+    DATA = ("A", "B", "b", "Q", "S", "R", "q", "r", "lbu", "ubu", "lbx", "ubx", "C", "D", "lg",
+            "ug", "Zl", "Zu", "zl", "zu", "lls", "lus")
 
     def __init__(self, nx, nu, idxbx, idxbu, mode: str = "speed", iter_max: int = 30,
                  tol: float = 1e-8, library: str | os.PathLike | None = None,
-                 x_out=None, u_out=None):
+                 x_out=None, u_out=None, ng: int = 0, ls_out=None):
         self.lib = lib = hpipm_library(library)
         nx, nu = np.asarray(nx, dtype=np.int32), np.asarray(nu, dtype=np.int32)
         self.N = N = len(nx) - 1
@@ -193,9 +200,24 @@ class HpipmOcpQp:
         def rows(array):  # the address of each stage's row
             return [array.ctypes.data + k * array.strides[0] for k in range(array.shape[0])]
 
-        # dimensions (no general or soft constraints)
-        self._dims = [nx, nu, nbx, nbu, zeros(N + 1, np.int32)]
-        self._dims += [zeros(N + 1, np.int32)] * (3 if lib.wbmpc_soft_dims else 1)
+        # general constraints, all soft (one slack per side and row)
+        self.ng = ng = int(ng)
+        mg = max(ng, 1)
+        self.C, self.D = zeros((N + 1, mg, mx)), zeros((N + 1, mg, mu))
+        for name in ("lg", "ug", "Zl", "Zu", "zl", "zu", "lls", "lus", "ls", "us", "lam_lg",
+                     "lam_ug", "lam_ls", "lam_us"):
+            setattr(self, name, zeros((N + 1, mg)))
+        # dimensions
+        ng_stages = np.full(N + 1, ng, dtype=np.int32)
+        self._dims = [nx, nu, nbx, nbu, ng_stages]
+        if lib.wbmpc_soft_dims:  # nsbx, nsbu, nsg
+            self._dims += [zeros(N + 1, np.int32), zeros(N + 1, np.int32), ng_stages.copy()]
+        else:  # ns
+            self._dims += [ng_stages.copy()]
+        # each stage's soft constraints: the general ones (after the bounds), slack j for row j
+        self._idxs = [nbx[k] + nbu[k] + np.arange(ng, dtype=np.int32) for k in range(N + 1)]
+        self._idxs_rev = [np.r_[np.full(nbx[k] + nbu[k], -1), np.arange(ng)].astype(np.int32)
+                          for k in range(N + 1)]
         self._dim_str, dim = _aligned(lib.d_ocp_qp_dim_strsize())
         self._dim_mem, dim_mem = _aligned(lib.d_ocp_qp_dim_memsize(N))
         lib.d_ocp_qp_dim_create(N, dim, dim_mem)
@@ -228,18 +250,44 @@ class HpipmOcpQp:
         tables = [self.tables[name] for name in ("A", "B", "b", "Q", "S", "R", "q", "r")]
         tables += [P([i.ctypes.data for i in idxbx]), self.tables["lbx"], self.tables["ubx"],
                    P([i.ctypes.data for i in idxbu]), self.tables["lbu"], self.tables["ubu"]]
-        tables += [None] * (11 if lib.wbmpc_soft_dims else 12)  # C D lg ug Zl Zu zl zu idxs [idxs_rev] ls us
+        if ng:  # C D lg ug Zl Zu zl zu idxs [idxs_rev] ls us
+            t = self.tables
+            tables += [t["C"], t["D"], t["lg"], t["ug"], t["Zl"], t["Zu"], t["zl"], t["zu"]]
+            if lib.wbmpc_soft_dims:
+                tables += [P([i.ctypes.data for i in self._idxs])]
+            else:
+                tables += [None, P([i.ctypes.data for i in self._idxs_rev])]
+            tables += [t["lls"], t["lus"]]
+        else:
+            tables += [None] * (11 if lib.wbmpc_soft_dims else 12)
         self._set_args = tables + [self._qp]
         x_out = rows(self.x) if x_out is None else list(x_out)
         u_out = rows(self.u) if u_out is None else list(u_out)
-        self._get_args = [self._sol, P(u_out), P(x_out), None, None,
+        if ng:
+            ls_rows = rows(self.ls) if ls_out is None else list(ls_out)
+            soft = [P(ls_rows), P(rows(self.us))]
+            general = [P(rows(self.lam_lg)), P(rows(self.lam_ug)), P(rows(self.lam_ls)),
+                       P(rows(self.lam_us))]
+        else:
+            soft, general = [None, None], [None] * 4
+        self._get_args = [self._sol, P(u_out), P(x_out), *soft,
                           P(rows(self.pi) + [self._scratch.ctypes.data]),
-                          P(rows(self.lam_lb)), P(rows(self.lam_ub)), None, None, None, None]
+                          P(rows(self.lam_lb)), P(rows(self.lam_ub)), *general]
         self._int = ctypes.c_int(0)
         self._int_ref = ctypes.byref(self._int)
         self._warm_start_next = self._warm_start_set = 0
         self._hot = None
-        self._locate_solution()
+        self._mask_zeros = np.zeros(max(ng, 1))
+        self._mask_off = self._mask_zeros.ctypes.data
+        if ng:
+            for name in ("d_ocp_qp_set_ug_mask", "d_ocp_qp_set_lus_mask"):
+                try:
+                    getattr(lib, name).argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
+                except AttributeError:
+                    raise HpipmUnavailable(f"this libhpipm has no {name} (general soft "
+                                           "constraints need it)") from None
+        if not ng:  # the hot start's maps cover the bounds only
+            self._locate_solution()
         #: HPIPM's ``warm_start`` for a hot start: 3 (keep the start as given, clipped to
         #: ``lam0_min`` / ``t0_min``) since HPIPM's February 2025 versions (casadi >= 3.8),
         #: else 2 (primal and dual start, multipliers and slacks clipped to 0.1).
@@ -379,6 +427,10 @@ class HpipmOcpQp:
         :data:`HPIPM_STATUS`). The solution is in ``x``, ``u``, ``pi``, ``lam_lb``, ``lam_ub``."""
         lib = self.lib
         lib.d_ocp_qp_set_all_rowmaj(*self._set_args)
+        if self.ng:  # the upper side of the general constraints and its slacks: off
+            for k in range(self.N + 1):
+                lib.d_ocp_qp_set_ug_mask(k, self._mask_off, self._qp)
+                lib.d_ocp_qp_set_lus_mask(k, self._mask_off, self._qp)
         if self._warm_start_next != self._warm_start_set:
             self.set_arg("warm_start", self._warm_start_next)
             self._warm_start_set = self._warm_start_next

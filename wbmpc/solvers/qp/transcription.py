@@ -543,6 +543,8 @@ class StagewiseTranscription:
         (``nan`` without multipliers)."""
         if y is None or ((self.hard_inputs or self.n_bounded_joints) and z_box is None):
             return float("nan")
+        if self.n_constraint_rows:  # the general constraints' multipliers are not reported
+            return float("nan")
         return self._gap(self.lq, *self.unpack(z), y, z_box)
 
     def _compiled_gap(self, lq, dX, dU, y, z_box) -> float:
