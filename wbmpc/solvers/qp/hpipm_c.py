@@ -133,7 +133,7 @@ class HpipmOcpQp:
     (``Zl, Zu, zl, zu``). Arrays ``C (N+1, ng, nx)``, ``D (N+1, ng, nu)`` (row-major, the rows
     the constraints), ``lg, ug, Zl, Zu, zl, zu (N+1, ng)``; the solution's slacks land in
     ``ls``, ``us`` and their multipliers in ``lam_lg``, ``lam_ug`` (per stage). Where there are
-    general constraints, :meth:`hot_start` is not available (its maps cover the bounds only). The data are written into the
+    general constraints, :meth:`hot_start` starts them from their last multipliers too. The data are written into the
     arrays this object owns (row-major, shapes below) and :meth:`solve` hands them to HPIPM;
     the solution lands in ``u``, ``x``, ``pi`` (dynamics multipliers, HPIPM's sign: the
     Lagrangian is ``cost + pi_k^T (A_k x_k + B_k u_k + b_k - x_{k+1}) - lam_lb^T (v - lb)
@@ -277,6 +277,7 @@ class HpipmOcpQp:
         self._int_ref = ctypes.byref(self._int)
         self._warm_start_next = self._warm_start_set = 0
         self._hot = None
+        self._memory = None
         self._mask_zeros = np.zeros(max(ng, 1))
         self._mask_off = self._mask_zeros.ctypes.data
         if ng:
@@ -286,8 +287,7 @@ class HpipmOcpQp:
                 except AttributeError:
                     raise HpipmUnavailable(f"this libhpipm has no {name} (general soft "
                                            "constraints need it)") from None
-        if not ng:  # the hot start's maps cover the bounds only
-            self._locate_solution()
+        self._locate_solution()
         #: HPIPM's ``warm_start`` for a hot start: 3 (keep the start as given, clipped to
         #: ``lam0_min`` / ``t0_min``) since HPIPM's February 2025 versions (casadi >= 3.8),
         #: else 2 (primal and dual start, multipliers and slacks clipped to 0.1).
@@ -322,7 +322,9 @@ class HpipmOcpQp:
         vector's size field; False (no hot start) where it does not match."""
         N, nx, nu = self.N, self.nx, self.nu
         nb = self.nbx + self.nbu
-        sizes = {"ux": nu + nx, "pi": nx[1:], "lam": 2 * nb, "t": 2 * nb}
+        ng = ns = np.full(N + 1, self.ng)
+        sizes = {"ux": nu + nx + 2 * ns, "pi": nx[1:], "lam": 2 * (nb + ng + ns),
+                 "t": 2 * (nb + ng + ns)}
         pointer = ctypes.c_void_p
         fields = {name: pointer.from_address(self._sol + 8 * (i + 1)).value
                   for i, name in enumerate(("ux", "pi", "lam", "t"))}
@@ -354,29 +356,48 @@ class HpipmOcpQp:
             return list((address - low) // 8 + np.arange(count))
 
         mx, mu, width = self.x.shape[1], self.u.shape[1], self.lam_lb.shape[1]
-        ux = [o for k in range(N + 1) for o in offsets(addresses["ux"][k], nu[k] + nx[k])]
+        ux = [o for k in range(N + 1) for o in offsets(addresses["ux"][k], nu[k] + nx[k] + 2 * ns[k])]
         pi_dst, pi_src, lam_dst, lam_src, t_dst, t_src = [], [], [], [], [], []
         for k in range(N):
             pi_dst += offsets(addresses["pi"][k], nx[k + 1])
             pi_src += list(k * mx + np.arange(nx[k + 1]))
         n_lam = self.lam_lb.size
         n_bounds = self.lbu.size + self.lbx.size  # the upper bounds' offset in _bounds
+        # the sources: [lam_lb, lam_ub, lam_lg, lam_ug, lam_ls, lam_us] and [lbu, lbx, ubu, ubx,
+        # lg, ug, (the slacks' 0)], flattened in this order (see _hot_sources)
+        mg = self.lg.shape[1]
+        G = self.lg.size
+        lam_g, t_g = 2 * n_lam, 2 * n_bounds  # where the general constraints' part starts
+        t_sign = []
         for k in range(N + 1):
-            m = int(nb[k])
-            lam_dst += offsets(addresses["lam"][k], 2 * m)
-            lam_src += [k * width + j for j in range(m)] + [n_lam + k * width + j for j in range(m)]
-            # slacks of the new bounds at the zero step: t_lb = 0 - lb, t_ub = ub - 0
-            t_dst += offsets(addresses["t"][k], 2 * m)
+            m, g = int(nb[k]), int(ng[k])
+            general = [k * mg + j for j in range(g)]
+            lam_dst += offsets(addresses["lam"][k], 2 * (m + 2 * g))  # [lb lg ub ug ls us]
+            lam_src += [k * width + j for j in range(m)] + [lam_g + i for i in general] + \
+                [n_lam + k * width + j for j in range(m)] + [lam_g + G + i for i in general] + \
+                [lam_g + 2 * G + i for i in general] + [lam_g + 3 * G + i for i in general]
+            # slacks of the new bounds at the zero step: t_lb = 0 - lb, t_ub = ub - 0 (the
+            # general constraints' alike, the soft slacks' at zero)
+            t_dst += offsets(addresses["t"][k], 2 * (m + 2 * g))
             bound = [k * mu + j for j in range(int(self.nbu[k]))] + \
                 [self.lbu.size + k * mx + j for j in range(int(self.nbx[k]))]
-            t_src += bound + [n_bounds + i for i in bound]
+            t_src += bound + [t_g + i for i in general] + [n_bounds + i for i in bound] + \
+                [t_g + G + i for i in general] + [t_g + i for i in general] * 2
+            t_sign += [-np.ones(m + g), np.ones(m + g), np.zeros(2 * g)]
         as_index = lambda v: np.array(v, dtype=np.int64)  # noqa: E731
         self._hot = dict(ux=as_index(ux), pi_dst=as_index(pi_dst), pi_src=as_index(pi_src),
                          lam_dst=as_index(lam_dst), lam_src=as_index(lam_src),
                          t_dst=as_index(t_dst), t_src=as_index(t_src),
-                         t_sign=np.concatenate([np.r_[-np.ones(int(nb[k])), np.ones(int(nb[k]))]
-                                                for k in range(N + 1)]))
+                         t_sign=np.concatenate(t_sign))
         return True
+
+    def _hot_sources(self):
+        """The flat vectors the hot start gathers multipliers and slacks from."""
+        if not self.ng:
+            return self._lam, self._bounds
+        return (np.concatenate([self._lam, self.lam_lg.ravel(), self.lam_ug.ravel(),
+                                self.lam_ls.ravel(), self.lam_us.ravel()]),
+                np.concatenate([self._bounds, self.lg.ravel(), self.ug.ravel()]))
 
     @property
     def hot_start_available(self) -> bool:
@@ -399,8 +420,9 @@ class HpipmOcpQp:
         hot, memory = self._hot, self._memory
         memory[hot["ux"]] = 0.0
         memory[hot["pi_dst"]] = self.pi.ravel()[hot["pi_src"]]
-        memory[hot["lam_dst"]] = self._lam[hot["lam_src"]]
-        memory[hot["t_dst"]] = hot["t_sign"] * self._bounds[hot["t_src"]]
+        lam, bounds = self._hot_sources()
+        memory[hot["lam_dst"]] = lam[hot["lam_src"]]
+        memory[hot["t_dst"]] = hot["t_sign"] * bounds[hot["t_src"]]
         self._warm_start_next = self.hot_start_level
         return True
 
