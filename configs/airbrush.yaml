@@ -84,3 +84,5 @@ gates:
     position_m: 0.0005
     rotation_deg: 0.02
     relative: 0.25
+# the committed results were made without the self-collision term (on by default)
+self_collision: null

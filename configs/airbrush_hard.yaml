@@ -58,3 +58,5 @@ gates:
   mu_pos_m: 0.05
   mu_rot_deg: 1.0
   qp_failures: 0
+# the committed results were made without the self-collision term (on by default)
+self_collision: null

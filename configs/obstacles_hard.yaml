@@ -8,7 +8,7 @@
 name: obstacles_hard
 description: Lines past a pillar, under a shelf and over a counter, hard collision constraints, MabiMobile, PyBullet.
 robot: mabi_mobile
-solvers: [piqp-native]
+solvers: [hpipm]
 mpc:
   horizon: 2.0
   steps: 20

@@ -51,3 +51,5 @@ gates:
 # the joint barrier's delta, as the committed results were made (the default is 1e-4)
 base_collision:
   delta: 0.1
+# the committed results were made without the self-collision term (on by default)
+self_collision: null

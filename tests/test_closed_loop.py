@@ -18,6 +18,7 @@ SHORT = {
     "solvers": ["riccati", "slq"],
     "mpc": {"terminal_weight": 50.0},
     "recording": {"poses": 50},
+    "self_collision": None,  # the paper's cost set
     "trajectories": [
         {"name": "stroke", "approach_time": 2.0, "settle_time": 1.0, "tail_time": 0.3,
          "line": {"start": [0.0, 0.1, 0.0], "end": [0.0, -0.2, 0.05], "speed": 0.05, "ramp_time": 3.0}},

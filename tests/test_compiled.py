@@ -58,6 +58,7 @@ def _config(robot):
         # the joint barrier's delta: the base barrier's default 1e-4 (curvature 1e8 inside it)
         # at these random guesses would test rounding, not the implementations
         "base_collision": {"delta": 0.1},
+        "self_collision": None,  # the paper's terms: the composed kernels cover every one
         "trajectories": [
             {"name": "line", "line": {"start": [0, 0.3, 0], "end": [0, -0.3, 0.1], "speed": 0.1}},
             {"name": "circle", "circle": {"center": [0, 0, 0], "radius": 0.2}}]})

@@ -42,19 +42,12 @@ def _guess(ocp, rng, spread=0.3):
     return x0, ocp.rollout(x0, U), U
 
 
-def _clearance(item, q, label):
+def _clearance(robot, item, q, label):
     """The clearance [m] of the pair ``label`` at configuration q (None: not within reach)."""
-    kin = NodeKinematics(item_robot(item), 1).compute(q[None], jacobians=True)
+    kin = NodeKinematics(robot, 1).compute(q[None], jacobians=True)
     node, h, _, labels = item.clearances(q[None], kin, gradients=False)
     found = [v for v, name in zip(h, labels) if name == label]
     return found[0] if found else None
-
-
-_ROBOTS = {}
-
-
-def item_robot(item):
-    return _ROBOTS[id(item)]
 
 
 def test_constraint_rows_match_finite_differences_of_the_clearances(mabi):
@@ -62,8 +55,6 @@ def test_constraint_rows_match_finite_differences_of_the_clearances(mabi):
     the nodes, and at the stages' midpoints through the half-step Jacobians -- against central
     differences of the clearance it linearises, along random tangent and input directions."""
     ocp = _scene_ocp(mabi)
-    for item in ocp.constraints.items:
-        _ROBOTS[id(item)] = mabi
     rng = np.random.default_rng(4)
     x0, X, U = _guess(ocp, rng)
     lq = ocp.linearize(X, U, x0)
@@ -84,7 +75,7 @@ def test_constraint_rows_match_finite_differences_of_the_clearances(mabi):
             q = pin.integrate(mabi.model, X[k], e * v)
             if m >= node_rows:  # the midpoint of stage k
                 q = ocp.model.step(q, U[k] + e * w, half)
-            return _clearance(item, q, label)
+            return _clearance(mabi, item, q, label)
 
         plus, minus = h(eps), h(-eps)
         if plus is None or minus is None:
@@ -167,7 +158,6 @@ def test_a_constrained_mpc_update_keeps_the_linearised_clearances(mabi):
     plan = solver.solve(x0, X, U)
     assert plan.ok
     assert plan.max_slack < 1e-6
-    lq = ocp.lq
     assert solver.diagnostics.active_constraints == plan.active_constraints
     if plan.active_constraints:
         assert plan.binding_constraint
@@ -192,3 +182,60 @@ def test_blocked_spans_name_the_pair_that_held_them():
     assert spans[0].by == "FOREARM_0 / board"
     # the same errors with no constraint active: not blocked (a tracking error, not a block)
     assert blocked_spans(times, errors, updates, np.zeros_like(updates), [""] * len(updates)) == []
+
+
+def test_hpipm_general_soft_constraints_agree_with_the_sparse_form(mabi):
+    """HPIPM's stage-wise form (general constraints, all soft, the upper side masked off) and
+    the sparse form through piqp solve the same constrained LQ: the same steps and slacks,
+    also with a row no step can satisfy (its slack the shortfall, 0.05 m), cold and then
+    hot-started from the first solve's multipliers."""
+    from wbmpc.solvers.qp import HpipmBackend, QPSettings
+    from wbmpc.solvers.qp.transcription import StagewiseTranscription
+
+    ocp = _scene_ocp(mabi)
+    rng = np.random.default_rng(8)
+    x0, X, U = _guess(ocp, rng, spread=0.05)
+    lq = ocp.linearize(X, U, x0).copy()
+    N, M = ocp.horizon_steps, lq.C.shape[1]
+    backend = HpipmBackend(QPSettings())
+    backend.configure(N, ocp.nx, ocp.nu)
+    stagewise = StagewiseTranscription(N, ocp.nx, ocp.nu, False, lq.dq_lower.shape[1], M)
+    k, m = np.argwhere(lq.c_low[:, :ocp.constraints.node_rows] > -INACTIVE)[0]
+    for forced in (False, True):
+        if forced:
+            lq.C[k, m], lq.Cu[k, m], lq.c_low[k, m] = 0.0, 0.0, 0.05
+        sparse, qp = _sparse_qp(ocp, lq)
+        reference = qpsolvers.solve_problem(qpsolvers.Problem(qp.P, qp.q, qp.G, qp.h, qp.A, qp.b),
+                                            solver="piqp", eps_abs=1e-10, eps_rel=1e-12)
+        result = backend.solve(stagewise.update(lq))
+        assert reference.found and result.ok, result.message
+        assert np.abs(result.x[:sparse.n] - reference.x[:sparse.n]).max() < 1e-4
+        slacks = stagewise.slacks(result.x)
+        assert np.abs(slacks - sparse.slacks(reference.x)).max() < 1e-6
+        assert slacks[k, m] == pytest.approx(0.05 if forced else 0.0, abs=1e-6)
+
+
+def test_compiled_gains_with_active_state_rows_equal_the_reference(mabi):
+    """The policy's gains with active constraint rows as equalities: the compiled kernel's
+    SVD path against numpy's, with rows alone and with rows beside input bounds."""
+    from wbmpc.solvers.active_set import _compiled_active_set_gains, active_set_gains
+    from wbmpc.solvers.riccati import RiccatiSolver
+
+    ocp = _scene_ocp(mabi)
+    rng = np.random.default_rng(9)
+    x0, X, U = _guess(ocp, rng)
+    lq = ocp.linearize(X, U, x0)
+    N, nx, nu = ocp.horizon_steps, ocp.nx, ocp.nu
+    riccati = RiccatiSolver(N, nx, nu)
+    riccati.backward(lq)
+    joints = np.zeros((N, lq.dq_lower.shape[1]), dtype=bool)
+    rows = {k: rng.normal(0, 1, (int(rng.integers(1, 4)), nx)) for k in (2, 7, 15)}
+    for inputs in (np.zeros((N, nu), dtype=bool), rng.random((N, nu)) < 0.2):
+        fast = _compiled_active_set_gains(lq, riccati.P, riccati.K, inputs, joints, state_rows=rows)
+        reference = active_set_gains(lq, riccati.P, riccati.K, inputs, joints, state_rows=rows)
+        assert np.abs(fast - reference).max() < 1e-8 * max(1.0, np.abs(reference).max())
+        assert np.abs(fast - riccati.K).max() > 1e-3  # the rows change the gains
+        # a row held as an equality: its first-order change along the closed loop is zero
+        k, c = 7, rows[7]
+        x = rng.normal(0, 1, nx)
+        assert np.abs(c @ (lq.A[k] + lq.B[k] @ fast[k]) @ x).max() < 1e-8 * np.abs(c).max() * np.abs(x).max() * 1e3

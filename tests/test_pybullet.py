@@ -308,6 +308,7 @@ def test_plans_applied_after_their_compute_time(short_trials):
 
 OVER_BASE = {
     "name": "over_base", "mpc": {"terminal_weight": 50.0}, "recording": {"poses": 50},
+    "self_collision": None,  # the paper's cost set: the base-collision cost alone
     # the base held in place (heavy base input weights): the arm has to do it alone
     "weights": {"input": [1e4, 1e4, 1, 1, 1, 1, 1, 1]},
     "trajectories": [{"name": "over", "approach_time": 0.0, "settle_time": 0.2, "tail_time": 0.5,
@@ -323,7 +324,8 @@ def test_base_collision_cost_keeps_the_arm_off_the_base(tmp_path):
     base (coal: -4 cm, status collision, exit 3, flagged in the report); at the paper's weight
     (1e-3) with the base-collision cost's own delta of 1e-4 (the authors' value for base
     avoidance, the default) the arm stays clear (1.4 mm here). With the joint limits' delta =
-    0.1 the same weight still lets the arm 2 cm into the base."""
+    0.1 the same weight still lets the arm 2 cm into the base -- unless the self-collision
+    term (on by default) guards the arm's links against the base's."""
     off = dict(OVER_BASE, weights={**OVER_BASE["weights"], "base_collision": 0.0})
     on = dict(OVER_BASE, weights={**OVER_BASE["weights"], "base_collision": 1e-3},
               base_collision={"delta": 1e-4})
@@ -331,6 +333,12 @@ def test_base_collision_cost_keeps_the_arm_off_the_base(tmp_path):
     assert ExperimentConfig.model_validate(dict(on, base_collision={})).base_collision.delta == 1e-4
     loose = run_trial(shared_delta, shared_delta.trajectories[0], "riccati")
     assert loose.status == "collision" and loose.extra_metrics["min_arm_base_clearance_m"] < -0.01
+    data = dict(on, base_collision={"delta": 0.1})
+    data.pop("self_collision")
+    guarded = ExperimentConfig.model_validate(data)
+    assert guarded.self_collision is not None
+    kept = run_trial(guarded, guarded.trajectories[0], "riccati")
+    assert kept.status == "ok" and kept.extra_metrics["min_arm_base_clearance_m"] > 0
     for data, name in ((off, "off.yaml"), (on, "on.yaml")):
         (tmp_path / name).write_text(yaml.safe_dump(data))
     result = CliRunner().invoke(main, ["evaluate", str(tmp_path / "off.yaml"), "--out",

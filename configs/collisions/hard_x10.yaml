@@ -10,7 +10,7 @@ name: collisions_hard_x10
 description: Under a board and past a pillar, MabiMobile, tracking weight 10x, hard collision avoidance.
 robot: mabi_mobile
 initial_arm_configuration: spray_forward
-solvers: [piqp-native]
+solvers: [hpipm]
 mpc:
   horizon: 2.0
   steps: 20

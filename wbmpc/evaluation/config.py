@@ -537,8 +537,9 @@ class ExperimentConfig(StrictModel):
     trajectories: list[TrajectoryConfig] = Field(min_length=1, max_length=MAX_TRAJECTORIES)
     environment: EnvironmentConfig | None = None
     self_collision: SelfCollisionConfig | None = Field(
-        None, description="the self-collision cost or constraint (absent: none; the validation "
-                          "checks the same pairs either way)")
+        SelfCollisionConfig(), description="arm-base and arm-arm collision avoidance, a cost "
+                                           "or a constraint (on by default; null turns it off; "
+                                           "the validation checks the same pairs either way)")
     gates: GatesConfig = GatesConfig()
 
     @model_validator(mode="after")
@@ -565,11 +566,13 @@ class ExperimentConfig(StrictModel):
             out.append("base_collision")
         return out
 
-    def softened(self) -> "ExperimentConfig":
-        """This config with every hard limit and hard collision constraint made soft (what
-        the built-in solvers can run: the warm-up, ``term_cost.py --soften``)."""
-        update = {"limits": self.limits.model_copy(update={"joint_position": "soft", "input": "soft"}),
-                  "base_collision": self.base_collision.model_copy(update={"constraint": "soft"})}
+    def softened(self, limits: bool = True) -> "ExperimentConfig":
+        """This config with every hard collision constraint made soft, and with ``limits``
+        every hard limit too (what the built-in solvers can run: the warm-up;
+        ``term_cost.py --soften`` keeps the limits)."""
+        update = {"base_collision": self.base_collision.model_copy(update={"constraint": "soft"})}
+        if limits:
+            update["limits"] = self.limits.model_copy(update={"joint_position": "soft", "input": "soft"})
         if self.environment is not None:
             update["environment"] = self.environment.model_copy(update={"constraint": "soft"})
         if self.self_collision is not None:

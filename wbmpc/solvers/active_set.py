@@ -121,16 +121,41 @@ def _compiled_active_bounds(lq, dX, dU, n_bounded_joints, inputs, joints) -> flo
         ACTIVE_TOLERANCE, inputs, joints)
 
 
+_NO_ROWS = (np.zeros(0, dtype=np.int64), np.zeros((0, 0, 0)), np.zeros((0, 0, 0)))
+
+
+def _state_row_arrays(lq: LQProblem, state_rows: dict[int, np.ndarray]):
+    """``(counts (N,), E (N, R, nu), D (N, R, nx))``: the state rows on node k + 1 as
+    equalities on stage k, ``E = c^T B_k``, ``D = c^T A_k`` (R the most rows of a stage)."""
+    N, nx, nu = lq.B.shape
+    width = max((len(r) for r in state_rows.values()), default=0)
+    counts = np.zeros(N, dtype=np.int64)
+    E, D = np.zeros((N, width, nu)), np.zeros((N, width, nx))
+    for k, rows in state_rows.items():
+        n = len(rows)
+        counts[k] = n
+        np.matmul(rows, lq.B[k], out=E[k, :n])
+        np.matmul(rows, lq.A[k], out=D[k, :n])
+    return counts, E, D
+
+
 def _compiled_active_set_gains(lq: LQProblem, P: np.ndarray, K: np.ndarray,
                                active_inputs: np.ndarray, active_joints: np.ndarray,
-                               rcond: float = 1e-10) -> np.ndarray:
+                               rcond: float = 1e-10,
+                               state_rows: dict[int, np.ndarray] | None = None) -> np.ndarray:
     """:func:`active_set_gains` by :func:`active_set_gains_kernel`."""
-    stages = np.flatnonzero(active_inputs.any(axis=1) | active_joints.any(axis=1))
+    constrained = active_inputs.any(axis=1) | active_joints.any(axis=1)
+    extra = _NO_ROWS
+    if state_rows:
+        constrained[list(state_rows)] = True
+        extra = _state_row_arrays(lq, state_rows)
+    stages = np.flatnonzero(constrained)
     gains = K.copy()
     if len(stages):
         active_set_gains_kernel(lq.A, lq.B, lq.Q, lq.R, lq.S, P[stages[-1] + 1],
                                 np.ascontiguousarray(active_inputs),
-                                np.ascontiguousarray(active_joints), int(stages[-1]), rcond, gains)
+                                np.ascontiguousarray(active_joints), int(stages[-1]), rcond, gains,
+                                *extra)
     return gains
 
 
@@ -204,7 +229,8 @@ def active_set_gains(lq: LQProblem, P: np.ndarray, K: np.ndarray, active_inputs:
 
 
 @kernel
-def active_set_gains_kernel(A, B, Q, R, S, P_next, active_inputs, active_joints, last, rcond, gains):
+def active_set_gains_kernel(A, B, Q, R, S, P_next, active_inputs, active_joints, last, rcond, gains,
+                            row_counts, row_E, row_D):
     """:func:`active_set_gains` from stage ``last`` down to 0 into ``gains`` (N, nu, nx), with
     ``P_next`` the value Hessian of stage last + 1.
 
@@ -216,7 +242,9 @@ def active_set_gains_kernel(A, B, Q, R, S, P_next, active_inputs, active_joints,
     sum_r a_r^2`` over the rows ``a_r e_i``), its null space the unit vectors of the other
     inputs, and the reduced system a principal submatrix of Quu (Cholesky). Otherwise one SVD
     of E gives its rank, pseudo-inverse and null space. Columns whose singular value is below
-    ``rcond`` times the largest count as free in both paths.
+    ``rcond`` times the largest count as free in both paths. ``row_counts[k]`` more rows
+    ``row_E[k, :n] u + row_D[k, :n] x = f`` (state constraints, :func:`_state_row_arrays`;
+    empty arrays: none) join stage k's in the SVD path.
     """
     nx, nu = A.shape[1], B.shape[2]
     nb = active_joints.shape[1]
@@ -238,6 +266,10 @@ def active_set_gains_kernel(A, B, Q, R, S, P_next, active_inputs, active_joints,
         # the active rows: separable when each has one nonzero entry
         m = 0
         separable = True
+        n_rows = row_counts[k] if row_counts.shape[0] > 0 else 0
+        if n_rows > 0:
+            m += n_rows
+            separable = False
         for i in range(nu):
             m += active_inputs[k, i]
         for j in range(nb):
@@ -313,6 +345,12 @@ def active_set_gains_kernel(A, B, Q, R, S, P_next, active_inputs, active_joints,
                     for l in range(nx):
                         D[row, l] = Ak[s, l]
                     row += 1
+            for r in range(n_rows):
+                for i in range(nu):
+                    E[row, i] = row_E[k, r, i]
+                for l in range(nx):
+                    D[row, l] = row_D[k, r, l]
+                row += 1
             U, singular, Vt = np.linalg.svd(E)
             rank = 0
             for value_ in singular:

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import NoSolutionError, SolverUnavailableError
-from .active_set import active_set_gains, active_set_kernels
+from .active_set import active_set_kernels
 from .ocp_solver import SolverSettings
 from .qp.backend import QPBackend, QPResult, duality_gap, primal_residual
 from .qp.transcription import (CondensedTranscription, SparseTranscription,
@@ -162,8 +162,8 @@ class QPSQPSolver(SQPSolver):
                 lq, dX, dU, self.transcription.slacks(result.x), self.ocp.constraints.node_rows)
             violation = max(violation, excess)
         if rows:
-            gains = active_set_gains(lq, self.riccati.P, self.riccati.K, inputs, joints,
-                                     state_rows=rows)
+            gains = self._active_set.gains(lq, self.riccati.P, self.riccati.K, inputs, joints,
+                                           state_rows=rows)
         elif n_active:
             gains = self._active_set.gains(lq, self.riccati.P, self.riccati.K, inputs, joints)
         self.lq_times.gains_s = time.perf_counter() - done
