@@ -23,8 +23,9 @@ from importlib import import_module
 from importlib.metadata import PackageNotFoundError, version
 
 from . import costs, model, tasks
-from .control import (AffinePolicy, HardBounds, LQProblem, ModelPredictiveController,
-                      OptimalControlProblem, Plan, PlanSolver)
+from .control import (AffinePolicy, BaseCollisionConstraint, CollisionConstraint, ConstraintSet,
+                      HardBounds, LQProblem, ModelPredictiveController, OptimalControlProblem,
+                      Plan, PlanSolver)
 from .costs import CostSum, InputCost, StateCost, paper_costs
 from .errors import (ConfigError, NoSolutionError, RobotModelError, SolverNotFoundError,
                      SolverUnavailableError, WbmpcError)
@@ -66,7 +67,10 @@ def __getattr__(name: str):
 __all__ = [
     "__version__",
     "AffinePolicy",
+    "BaseCollisionConstraint",
+    "CollisionConstraint",
     "ConfigError",
+    "ConstraintSet",
     "CostSum",
     "ExperimentConfig",
     "FunctionReference",

@@ -5,10 +5,13 @@ imports :mod:`wbmpc.solvers`.
 """
 
 from .affine_policy import AffinePolicy
+from .constraints import (BaseCollisionConstraint, CollisionConstraint, ConstraintSet,
+                          StateConstraint)
 from .lq_problem import LQProblem
 from .mpc import ModelPredictiveController, PlanSolver
 from .ocp import HardBounds, OptimalControlProblem
 from .plan import Plan
 
-__all__ = ["AffinePolicy", "LQProblem", "ModelPredictiveController", "PlanSolver", "HardBounds",
+__all__ = ["AffinePolicy", "BaseCollisionConstraint", "CollisionConstraint", "ConstraintSet",
+           "StateConstraint", "LQProblem", "ModelPredictiveController", "PlanSolver", "HardBounds",
            "OptimalControlProblem", "Plan"]

@@ -416,14 +416,6 @@ class OptimalControlProblem:
         kin = self._kin_mid.compute(X_mid, jacobians=True)
         return X_mid, kin, self._A_half, self._B_half
 
-    def clearances(self, X: np.ndarray) -> np.ndarray:
-        """(N+1,) the smallest clearance [m] of the hard constraints at each node of X
-        (inf where nothing is near, or without constraints)."""
-        if self.constraints is None:
-            return np.full(len(X), np.inf)
-        kin = self._evaluation._kin_trial.compute(X, jacobians=True)
-        return self.constraints.clearances(X, kin)
-
     def _bounds(self, X: np.ndarray, U: np.ndarray) -> None:
         """The hard bounds' box on the steps at (X, U)."""
         lq = self.lq

@@ -256,7 +256,7 @@ def check_solver(name: str, needs_inequalities: bool = False,
         valid = [e.name for e in registered_solvers() if e.usable and e.constraints]
         raise SolverUnavailableError(
             f"solver {name!r} cannot enforce hard collision constraints (QP inequalities with "
-            f"slacks); with `constraint: hard` use one of: {', '.join(valid)}")
+            f"slacks); for hard collision constraints use one of: {', '.join(valid)}")
     if needs_inequalities and not entry.inequalities:
         valid = [e.name for e in registered_solvers() if e.usable and e.inequalities]
         raise SolverUnavailableError(
