@@ -27,6 +27,9 @@ weights:
 limits:
   # the velocity limits as bounds too: a plan may not ask the base for more than it can do
   input: hard
+  # OCS2's yaw-rate limit: at the MabiMobile's own the PyBullet base, whose drives and
+  # castors lag the plan, turned its corner into the pillar at 100x the tracking weight
+  base_angular_velocity: 0.3
 base_collision:
   constraint: hard
 self_collision:

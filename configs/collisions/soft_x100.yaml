@@ -26,6 +26,7 @@ weights:
   base_collision: 1.0e-3
 limits:
   input: soft
+  base_angular_velocity: 0.3  # OCS2's yaw-rate limit, as in the hard twin
 base_collision:
   constraint: soft
 self_collision:

@@ -248,7 +248,7 @@ SOLVERS_COLUMNS = ["solver", "usable", "trials", "failed_trials", "failures", "s
                    "worst_mu_pos_m", "worst_mu_rot_deg", "mpc_step_ms_median", "mpc_step_ms_p95",
                    "qp_ms_median", "qp_ms_sgm", "qp_iterations_median", "primal_residual_max",
                    "duality_gap_max", "bound_violation_max", "active_share", "input_active_share",
-                   "joint_active_share", "gains_ms_median",
+                   "joint_active_share", "constraint_active_share", "max_slack_m", "gains_ms_median",
                    "transcription_ms_median", "reason"]
 #: Shift of the shifted geometric mean of the QP times [ms]: ``exp(mean(log(t + s))) - s``
 #: (qpbenchmark's measure: small times do not dominate it as they do a geometric mean).
@@ -320,7 +320,8 @@ def _qp_columns(records: list[dict]) -> dict:
     whose solve succeeded, the shifted geometric mean of its QP times (every update pooled),
     the median of its trials' median iterations, the largest primal residual, duality gap and
     plan bound violation, the share of updates with an active hard bound (any, an input
-    bound, a joint bound), and the medians of the gains' and the QP refresh's times."""
+    bound, a joint bound) and with an active hard collision constraint, the largest
+    constraint slack [m], and the medians of the gains' and the QP refresh's times."""
     qp = [r["qp"] for r in records if r.get("qp")]
     updates = sum(q["updates"] for q in qp)
     series = [r["series"]["qp_ms"] for r in records if r.get("series")]
@@ -340,6 +341,9 @@ def _qp_columns(records: list[dict]) -> dict:
         "active_share": sum(q["active_updates"] for q in qp) / updates if updates else float("nan"),
         "input_active_share": sum(q["input_active_updates"] for q in qp) / updates if updates else float("nan"),
         "joint_active_share": sum(q["joint_active_updates"] for q in qp) / updates if updates else float("nan"),
+        "constraint_active_share": (sum(q.get("constraint_active_updates", 0) for q in qp) / updates
+                                    if updates else float("nan")),
+        "max_slack_m": over("max_slack_m", np.max) if any("max_slack_m" in q for q in qp) else float("nan"),
         "gains_ms_median": over("gains_ms_median", np.median),
         "transcription_ms_median": over("transcription_ms_median", np.median),
     }
