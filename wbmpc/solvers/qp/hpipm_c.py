@@ -4,7 +4,7 @@ HPIPM (Frison & Diehl, 2020) solves the OCP-structured QP
 
     min  sum_k 1/2 [u_k; x_k]^T [[R_k, S_k], [S_k^T, Q_k]] [u_k; x_k] + r_k^T u_k + q_k^T x_k
     s.t. x_{k+1} = A_k x_k + B_k u_k + b_k,    lbu_k <= u_k[idxbu_k] <= ubu_k,
-         lbx_k <= x_k[idxbx_k] <= ubx_k
+         lbx_k <= x_k[idxbx_k] <= ubx_k,   lg_k - ls_k <= D_k u_k + C_k x_k,  ls_k >= 0
 
 by an interior-point method whose Newton systems are solved by a Riccati recursion (BLASFEO's
 panel-major kernels): the structure the MPC's QP has, in the library acados and OCS2 use.
@@ -132,9 +132,9 @@ class HpipmOcpQp:
     on either side (``lg - ls <= ... <= ug + us``) charged ``1/2 s^T diag(Z) s + z^T s``
     (``Zl, Zu, zl, zu``). Arrays ``C (N+1, ng, nx)``, ``D (N+1, ng, nu)`` (row-major, the rows
     the constraints), ``lg, ug, Zl, Zu, zl, zu (N+1, ng)``; the solution's slacks land in
-    ``ls``, ``us`` and their multipliers in ``lam_lg``, ``lam_ug`` (per stage). Where there are
-    general constraints, :meth:`hot_start` starts them from their last multipliers too. The data are written into the
-    arrays this object owns (row-major, shapes below) and :meth:`solve` hands them to HPIPM;
+    ``ls``, ``us`` and their multipliers in ``lam_lg``, ``lam_ug`` (per stage); the upper side
+    is masked off (the constraints are one-sided), and :meth:`hot_start` starts them from their
+    last multipliers too. The data are written into the arrays this object owns (row-major, shapes below) and :meth:`solve` hands them to HPIPM;
     the solution lands in ``u``, ``x``, ``pi`` (dynamics multipliers, HPIPM's sign: the
     Lagrangian is ``cost + pi_k^T (A_k x_k + B_k u_k + b_k - x_{k+1}) - lam_lb^T (v - lb)
     - lam_ub^T (ub - v)``, as checked against the KKT conditions in the tests), ``lam_lb`` and
