@@ -156,6 +156,17 @@ def test_validate_accepts_the_bundled_experiment():
     assert "ok (airbrush: 6 trajectories, 12 trials)" in result.output
 
 
+def test_validate_accepts_every_bundled_config():
+    """Every config the wheel ships (the collision study's folder too) is valid here: robot,
+    meshes, scene, solvers, physics model."""
+    from wbmpc.resources import configs_dir
+    paths = sorted(configs_dir().glob("*.yaml")) + sorted(configs_dir().glob("collisions/*.yaml"))
+    assert len(paths) >= 13
+    result = CliRunner().invoke(main, ["validate", *map(str, paths)])
+    assert result.exit_code == 0, result.output
+    assert result.output.count("ok (") == len(paths)
+
+
 def test_every_command_has_help():
     for command in ("evaluate", "compare", "validate", "solvers", "bench", "report"):
         result = CliRunner().invoke(main, [command, "--help"])

@@ -239,3 +239,17 @@ def test_compiled_gains_with_active_state_rows_equal_the_reference(mabi):
         k, c = 7, rows[7]
         x = rng.normal(0, 1, nx)
         assert np.abs(c @ (lq.A[k] + lq.B[k] @ fast[k]) @ x).max() < 1e-8 * np.abs(c).max() * np.abs(x).max() * 1e3
+
+
+def test_a_hard_config_with_a_built_in_solver_is_exit_2_naming_those_that_can(tmp_path):
+    from click.testing import CliRunner
+
+    from wbmpc.cli import main
+    from wbmpc.resources import configs_dir
+
+    result = CliRunner().invoke(main, ["evaluate", str(configs_dir() / "obstacles_hard.yaml"),
+                                       "--solver", "riccati", "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2
+    assert "cannot enforce hard collision constraints" in result.output
+    assert "hpipm" in result.output and "piqp-native" in result.output
+    assert not (tmp_path / "out").exists()

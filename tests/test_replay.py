@@ -267,3 +267,31 @@ def test_the_views_made_in_worker_processes_are_those_made_in_one(runs, tmp_path
         one, two = tmp_path / "w1" / entry["animation"], tmp_path / "w2" / entry["animation"]
         assert one.read_bytes() == two.read_bytes()
         assert (tmp_path / "w2" / entry["replay"]).stat().st_size > 100_000
+
+
+def test_the_replay_marks_a_blocked_span_and_names_what_held_it(runs, browser, tmp_path):
+    """A record with a blocked span (as a hard collision constraint leaves it): the reference
+    over the span is drawn in red in the scene, and the readout says blocked, and by what,
+    inside the span only."""
+    folder = tmp_path / "run"
+    shutil.copytree(runs["with"], folder, ignore=shutil.ignore_patterns("replays", "plots"))
+    record = _record(folder)
+    record["series"]["blocked_spans"] = [[10.0, 15.0, "FOREARM_0 / board"]]
+    (folder / "trials.jsonl").write_text(json.dumps(record) + "\n")
+    result = CliRunner().invoke(main, ["replay", str(folder), "--out", str(tmp_path / "b.html")])
+    assert result.exit_code == 0, result.output
+    browser.get((tmp_path / "b.html").resolve().as_uri())
+    deadline = time.monotonic() + 60
+    while not browser.execute_script("return !!(window.wbmpcReplay && window.wbmpcReplay.ready)"):
+        assert time.monotonic() < deadline, "the replay never became ready"
+        time.sleep(0.1)
+    assert browser.execute_script('return wbmpcReplay.hasObject(["wbmpc", "blocked", "0"])')
+    assert not browser.execute_script('return wbmpcReplay.hasObject(["wbmpc", "blocked", "1"])')
+    assert browser.execute_script('return wbmpcReplay.hasObject(["wbmpc", "reference"])')
+    readouts = {}
+    for t in (5.0, 12.0):
+        browser.execute_script(f"wbmpcReplay.seek({t})")
+        time.sleep(0.3)
+        readouts[t] = browser.find_element("id", "wbmpc-readout").text
+    assert "blocked" not in readouts[5.0]
+    assert "blocked (held by FOREARM_0 / board)" in readouts[12.0]

@@ -199,6 +199,13 @@ def replay_html(record: dict, config: ExperimentConfig, robot: Robot | None = No
     vis["wbmpc/ee_path"].set_object(g.Line(g.PointsGeometry(ee_pos.T.astype(np.float32)),
                                            g.LineBasicMaterial(color=0xff8000, linewidth=2)))
     vis["wbmpc/ee"].set_object(g.Sphere(0.015), g.MeshLambertMaterial(color=0xff8000))
+    # where a hard constraint held the stroke: the reference of each blocked span in red
+    spans = [tuple(s) for s in (record.get("series") or {}).get("blocked_spans") or []]
+    for i, (start, end, _) in enumerate(spans):
+        path, _ = reference.sample(np.linspace(start, max(end, start + 1e-3), 60))
+        vis[f"wbmpc/blocked/{i}"].set_object(
+            g.Line(g.PointsGeometry(path.T.astype(np.float32)),
+                   g.LineBasicMaterial(color=0xff0000, linewidth=4)))
     pair_names: list[str] = []
     clearance = np.full(len(states), np.nan)
     closest = np.zeros(len(states), int)
@@ -226,6 +233,7 @@ def replay_html(record: dict, config: ExperimentConfig, robot: Robot | None = No
         "clearanceMm": [None if not np.isfinite(c) else round(float(c) * 1e3, 2) for c in clearance],
         "closest": closest.tolist(), "pairs": pair_names,
         "status": record.get("status", ""),
+        "blocked": [[round(float(a), 4), round(float(b), 4), str(by)] for a, b, by in spans],
     }
     return _page(window.commands, data)
 
@@ -269,7 +277,7 @@ body { margin: 0; font: 13px sans-serif; }
     <option>2</option><option>4</option><option>10</option></select></div>
   <div id="wbmpc-readout"></div>
   <div style="color:#2060ff">&#9473; reference</div><div style="color:#ff8000">&#9473; end effector</div>
-  <div style="color:#ff0000">&#9679; closest pair</div>
+  <div style="color:#ff0000">&#9679; closest pair; &#9473; reference where a hard constraint held the stroke (blocked)</div>
 </div>
 <script>@VIEWER@</script>
 <script>
@@ -305,6 +313,9 @@ body { margin: 0; font: 13px sans-serif; }
     if (D.clearanceMm[k] !== null) {
       text += "; clearance " + D.clearanceMm[k].toFixed(1) + " mm (" + D.pairs[D.closest[k]] + ")";
     }
+    for (const [a, b, by] of D.blocked) {
+      if (t >= a && t <= b) { text += "; blocked" + (by ? " (held by " + by + ")" : ""); }
+    }
     readout.textContent = text;
     if (anim.playing) { slider.value = t; }
     play.textContent = anim.playing ? "pause" : "play";
@@ -325,6 +336,11 @@ body { margin: 0; font: 13px sans-serif; }
       viewer.scene_tree.find(["meshcat", "wbmpc", "ee"]).object.getWorldPosition(v);
       v.applyMatrix4(new THREE.Matrix4().copy(viewer.scene.matrixWorld).invert());
       return [v.x, v.y, v.z];
+    },
+    // whether the scene holds an object at a path under meshcat/ (e.g. ["wbmpc", "blocked", "0"])
+    hasObject: (path) => {
+      const node = viewer.scene_tree.find(["meshcat"].concat(path));
+      return node.object.children.length > 0;
     },
     ready: true,
     loadMs: performance.now(),

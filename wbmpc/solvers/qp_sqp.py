@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..control.constraints import INACTIVE
 from ..errors import NoSolutionError, SolverUnavailableError
 from .active_set import active_set_kernels
 from .ocp_solver import SolverSettings
@@ -191,7 +192,7 @@ class QPSQPSolver(SQPSolver):
         C, low = lq.C, lq.c_low
         value = np.einsum("kmi,ki->km", C, dX) + slacks - low  # >= 0 where the row holds
         value[:-1] += np.einsum("kmi,ki->km", lq.Cu[:-1], dU)
-        used = low > -1e2
+        used = low > -0.5 * INACTIVE  # the rows that carry a clearance
         active = used & (value <= CONSTRAINT_ACTIVE_TOLERANCE)
         excess = float(np.maximum(-value[used], 0.0).max(initial=0.0))
         max_slack = float(np.where(used, slacks, 0.0).max(initial=0.0))
