@@ -462,6 +462,9 @@ class EnvironmentConfig(StrictModel):
             problems.append(f"obstacle names must be unique: {dupes}")
         if not self.activation > self.margin:
             problems.append(f"activation ({self.activation} m) must exceed margin ({self.margin} m)")
+        if self.constraint == "hard" and not self.cost:
+            problems.append("constraint: hard needs cost: true (cost: false leaves the obstacles "
+                            "out of the MPC, so there is nothing to constrain)")
         if problems:
             raise ValueError("; ".join(problems))
         return self

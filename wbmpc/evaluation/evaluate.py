@@ -268,7 +268,8 @@ def compare(configs, solvers: list[str], **evaluate_kwargs) -> tuple[pd.DataFram
     """Run the same trials with each solver; one summary row per solver.
 
     ``failures`` counts failed QP solves over all trials (the MPC kept its previous plan),
-    ``failed_trials`` trials whose status is not ``ok``. Timings pool every MPC update of the
+    ``failed_trials`` trials whose status is neither ``ok`` nor ``blocked`` (a stroke a hard
+    constraint held is the task's, not the solver's). Timings pool every MPC update of the
     solver's trials. An unusable solver gets a row with ``usable = False`` and the reason.
     """
     pairs = [c if isinstance(c, tuple) else ("<memory>", c) for c in configs]
@@ -306,7 +307,7 @@ def solver_summary(records: list[dict], solvers: list[str], reasons: dict[str, s
         timing = timing_summary(own)
         rows.append({
             "solver": name, "usable": True, "trials": len(mine),
-            "failed_trials": int((mine["status"] != "ok").sum()),
+            "failed_trials": int((~mine["status"].isin(("ok", "blocked"))).sum()),
             "failures": int(mine["qp_failures"].fillna(0).sum()),
             "worst_mu_pos_m": float(mine["mu_pos_m"].max()),
             "worst_mu_rot_deg": float(mine["mu_rot_deg"].max()),
