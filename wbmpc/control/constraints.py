@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..costs.base_collision import BaseCollision
+from ..costs.base_collision import BaseCollision, planar_end_effector
 from ..model.node_kinematics import NodeKinematics
 from ..model.scene_distances import SceneDistances
 from ..model.self_distances import SelfDistances
@@ -155,9 +155,8 @@ class BaseCollisionConstraint(StateConstraint):
         self.geometry = geometry
 
     def clearances(self, X, kin, gradients=True):
-        K = len(X)
-        offset = kin.ee_position[:K] - kin.base_position[:K]
-        p_base = np.einsum("kji,kj->ki", kin.base_rotation[:K], offset)  # R_b^T (p - r)
+        K, n_arm = len(X), X.shape[1] - 7
+        p_base, jac = planar_end_effector(kin, K, n_arm if gradients else None)
         x, y = p_base[:, 0], p_base[:, 1]
         h_box, _, g_box, _ = self.geometry.constraints(x, y)
         sigma = self.geometry.sigma
@@ -167,10 +166,7 @@ class BaseCollisionConstraint(StateConstraint):
         labels = ["end effector / base footprint"] * K + ["end effector / base reach"] * K
         if not gradients:
             return node, h, None, labels
-        n_arm = X.shape[1] - 7
         nv = kin.ee_position_jacobian.shape[2]
-        jac = np.einsum("kji,kjl->kil", kin.base_rotation[:K],
-                        kin.ee_position_jacobian[:K, :, -n_arm:])[:, :2]  # d(x, y)/dq_arm
         g = np.zeros((2 * K, nv))
         g[:K, -n_arm:] = np.einsum("ki,kil->kl", g_box / sigma, jac)
         radial = -p_base[:, :2] / np.maximum(rho, 1e-9)[:, None]
@@ -212,10 +208,6 @@ class ConstraintSet:
         self.penalty = np.array([items[i].penalty for i in self.owner])
         self.penalty_quadratic = np.array([items[i].penalty_quadratic for i in self.owner])
         self._starts = np.r_[0, np.cumsum([c.rows for c in items])]
-
-    @property
-    def names(self) -> list[str]:
-        return [c.name for c in self.items]
 
     def _fill(self, X, kin, stages, offset, C, Cu, c_low, labels, A=None, B=None, suffix=""):
         """The rows of each item's smallest clearances at the configurations X (one per stage
@@ -259,15 +251,6 @@ class ConstraintSet:
             X_mid, kin_mid, A_h, B_h = midpoints
             self._fill(X_mid, kin_mid, range(K - 1), self.node_rows, C, Cu, c_low, labels,
                        A_h, B_h, " (midway)")
-
-    def clearances(self, X: np.ndarray, kin: NodeKinematics) -> np.ndarray:
-        """(K,) the smallest clearance [m] of any item at each node of X (inf: none near)."""
-        smallest = np.full(len(X), np.inf)
-        for item in self.items:
-            node, h, _, _ = item.clearances(X, kin, gradients=False)
-            if len(node):
-                np.minimum.at(smallest, node, h)
-        return smallest
 
 
 class _Shifted:

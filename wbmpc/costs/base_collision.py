@@ -10,7 +10,20 @@ from ..jit import helper, kernel
 from .barrier import RelaxedBarrier, barrier_kernel
 from .cost import StateCost
 
-__all__ = ["BaseCollision", "base_collision_kernel"]
+__all__ = ["BaseCollision", "base_collision_kernel", "planar_end_effector"]
+
+
+def planar_end_effector(kin, K: int, n_arm: int | None = None):
+    """The end effector in the base frame at the first K nodes of ``kin``: ``p_base`` (K, 3)
+    ``= R_b^T (p - r)`` [m], and with ``n_arm`` the arm columns of ``d(x, y)/dq`` (K, 2, n_arm)
+    ``= [R_b^T dp/dq]_xy`` (the base moves p and r alike, so only the arm moves (x, y))."""
+    offset = kin.ee_position[:K] - kin.base_position[:K]
+    p_base = np.einsum("kji,kj->ki", kin.base_rotation[:K], offset)
+    if n_arm is None:
+        return p_base, None
+    jac = np.einsum("kji,kjl->kil", kin.base_rotation[:K],
+                    kin.ee_position_jacobian[:K, :, -n_arm:])[:, :2]
+    return p_base, jac
 
 
 @helper
@@ -126,16 +139,13 @@ class BaseCollision(StateCost):
 
     def evaluate(self, Q, kin, times, grad=None, hess=None):
         K = len(times)
-        offset = kin.ee_position[:K] - kin.base_position[:K]
-        p_base = np.einsum("kji,kj->ki", kin.base_rotation[:K], offset)  # R_b^T (p - r)
+        n_arm = Q.shape[1] - 7
+        p_base, jac = planar_end_effector(kin, K, n_arm if grad is not None else None)
         x, y = p_base[:, 0], p_base[:, 1]
         h_box, h_reach, g_box, g_reach = self.constraints(x, y)
         B = self.barrier
         values = self.weight * (B.value(h_box) + B.value(h_reach))
         if grad is not None:
-            # d(x, y)/dx_tangent: arm columns of R_b^T dp/dx (the base moves p and r alike)
-            n_arm = Q.shape[1] - 7
-            jac = np.einsum("kji,kjl->kil", kin.base_rotation[:K], kin.ee_position_jacobian[:K, :, -n_arm:])[:, :2]
             gb = np.einsum("ki,kil->kl", g_box, jac)
             gr = np.einsum("ki,kil->kl", g_reach, jac)
             d1b, d1r = B.first_derivative(h_box), B.first_derivative(h_reach)

@@ -33,6 +33,14 @@ __all__ = [
 ]
 
 PositiveFloat = Annotated[float, Field(gt=0)]
+#: The keys of the collision sections that make them hard constraints (docs/config.md).
+PairConstraint = Annotated[Literal["soft", "hard"], Field(
+    description="soft: the relaxed-barrier cost (weight, delta); hard: every pair within "
+                "activation keeps the margin as a QP constraint")]
+ConstraintRows = Annotated[int, Field(ge=1, le=200, description="hard: constraint rows per node "
+                                                               "(the closest pairs)")]
+SlackPenalty = Annotated[float, Field(gt=0, description="hard: L1 penalty of a constraint's "
+                                                        "slack [cost per m]")]
 Vector3 = tuple[float, float, float]
 
 #: Size limits, checked before anything runs (each names its field in the error).
@@ -147,8 +155,7 @@ class BaseCollisionConfig(StrictModel):
     constraint: Literal["soft", "hard"] = Field(
         "soft", description="soft: the relaxed-barrier cost; hard: the end effector kept outside "
                             "the footprint (plus margin) and within reach as QP constraints")
-    penalty: PositiveFloat = Field(PENALTY, description="hard: L1 penalty of a constraint's slack "
-                                                        "[cost per m]")
+    penalty: SlackPenalty = PENALTY
 
 
 class SimulationConfig(StrictModel):
@@ -445,13 +452,9 @@ class EnvironmentConfig(StrictModel):
     activation: PositiveFloat = Field(
         0.25, description="a robot-obstacle pair enters the cost closer than this [m]")
     delta: PositiveFloat = Field(0.01, description="relaxed-barrier threshold of the cost [m]")
-    constraint: Literal["soft", "hard"] = Field(
-        "soft", description="soft: the relaxed-barrier cost (weight, delta); hard: every pair "
-                            "within activation keeps the margin as a QP constraint")
-    rows: int = Field(12, ge=1, le=200, description="hard: constraint rows per node (the closest "
-                                                    "pairs)")
-    penalty: PositiveFloat = Field(PENALTY, description="hard: L1 penalty of a constraint's slack "
-                                                        "[cost per m]")
+    constraint: PairConstraint = "soft"
+    rows: ConstraintRows = 12
+    penalty: SlackPenalty = PENALTY
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -478,13 +481,9 @@ class SelfCollisionConfig(StrictModel):
     activation: PositiveFloat = Field(
         0.06, description="a pair enters the cost closer than this [m]")
     delta: PositiveFloat = Field(0.01, description="relaxed-barrier threshold of the cost [m]")
-    constraint: Literal["soft", "hard"] = Field(
-        "soft", description="soft: the relaxed-barrier cost (weight, delta); hard: every pair "
-                            "within activation keeps the margin as a QP constraint")
-    rows: int = Field(8, ge=1, le=200, description="hard: constraint rows per node (the closest "
-                                                   "pairs)")
-    penalty: PositiveFloat = Field(PENALTY, description="hard: L1 penalty of a constraint's slack "
-                                                        "[cost per m]")
+    constraint: PairConstraint = "soft"
+    rows: ConstraintRows = 8
+    penalty: SlackPenalty = PENALTY
 
     @model_validator(mode="after")
     def _consistent(self):

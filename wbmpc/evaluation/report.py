@@ -204,6 +204,29 @@ def _trial_views(job) -> tuple[tuple[str, str], dict] | None:
     return (record["config"], record["trajectory"]), entry
 
 
+#: The per-config sections under Table I: (title, the column whose rows they show, what they
+#: say, the table), each shown where some row of the config has that column.
+_SECTIONS = (
+    ("Clearances", "min_arm_base_clearance_m",
+     "Closest approach over the trial of the arm to the base and of the arm to itself (coal "
+     "signed distances between collision geometries; only pairs that some joint moves), the pair "
+     "that came closest, and the policy steps with any pair in contact.", _clearance_markdown),
+    ("Obstacles", "min_env_clearance_m",
+     "Smallest signed distance between the robot (arm links, tool, base body) and any obstacle "
+     "over the trial (negative: penetration), the pair that came closest, and the policy steps "
+     "in contact.", _environment_markdown),
+    ("Hard constraints", "blocked_s",
+     "Time during which the end effector was farther than the blocked tolerance from its "
+     "reference while a hard collision constraint was active (the clearance kept, the stroke "
+     "given up), the longest such span and the pair that held it, and the largest constraint "
+     "slack of any MPC update (> 0: the QP could not keep a clearance).", _hard_markdown),
+    ("Goals", "goal_pos_axis_m",
+     "At the time limit (the recorded pose nearest it); settled: from when every pose stays "
+     "within the goal tolerance; overshoot: past the goal along the approach; reached: within "
+     "the tolerance at the time limit and no contact.", _goal_markdown),
+)
+
+
 def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failures: list[str],
                      prov: dict, run_notes: list[str] | None = None, views: dict | None = None) -> str:
     table = table_from_records(records)
@@ -221,39 +244,10 @@ def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failure
             out += ["Scored (the final pose is taken at the end of the trajectory, after the hold):",
                     "", scored, ""]
         out += _views_markdown(views or {}, name)
-        if "closest_arm_base_pair" in rows:
-            checked = rows[rows["min_arm_base_clearance_m"].notna()]
-            if len(checked):
-                out += [f"### Clearances: {name}", "",
-                        "Closest approach over the trial of the arm to the base and of the arm to "
-                        "itself (coal signed distances between collision geometries; only pairs "
-                        "that some joint moves), the pair that came closest, and the policy steps "
-                        "with any pair in contact.", "", _clearance_markdown(checked), ""]
-        if "min_env_clearance_m" in rows:
-            scene = rows[rows["min_env_clearance_m"].notna()]
-            if len(scene):
-                out += [f"### Obstacles: {name}", "",
-                        "Smallest signed distance between the robot (arm links, tool, base body) "
-                        "and any obstacle over the trial (negative: penetration), the pair that "
-                        "came closest, and the policy steps in contact.", "",
-                        _environment_markdown(scene), ""]
-        if "blocked_s" in rows:
-            hard = rows[rows["blocked_s"].notna()]
-            if len(hard):
-                out += [f"### Hard constraints: {name}", "",
-                        "Time during which the end effector was farther than the blocked tolerance "
-                        "from its reference while a hard collision constraint was active (the "
-                        "clearance kept, the stroke given up), the longest such span and the pair "
-                        "that held it, and the largest constraint slack of any MPC update "
-                        "(> 0: the QP could not keep a clearance).", "", _hard_markdown(hard), ""]
-        if "goal_success" in rows:
-            goals = rows[rows["goal_pos_axis_m"].notna()] if "goal_pos_axis_m" in rows else rows[:0]
-            if len(goals):
-                out += [f"### Goals: {name}", "",
-                        "At the time limit (the recorded pose nearest it); settled: from when every "
-                        "pose stays within the goal tolerance; overshoot: past the goal along the "
-                        "approach; reached: within the tolerance at the time limit and no contact.",
-                        "", _goal_markdown(goals), ""]
+        for title, column, explanation, markdown in _SECTIONS:
+            shown = rows[rows[column].notna()] if column in rows else rows[:0]
+            if len(shown):
+                out += [f"### {title}: {name}", "", explanation, "", markdown(shown), ""]
     bad = table[table["status"] != "ok"]
     if len(bad):
         out += ["## Trials that did not complete", ""]
