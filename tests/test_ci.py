@@ -165,7 +165,7 @@ def test_a_trial_whose_updates_all_fail_is_degraded_and_fails_the_run(tmp_path):
     (lambda d: d.update(trajectories=[]), r"trajectories: List should have at least 1 item"),
     (lambda d: d["trajectories"][0].pop("line") and d["trajectories"][0].update(
         circle={"center": [0, 0, 0], "radius": 0.1, "axis_1": [0, 1, 0], "axis_2": [0, 2, 0]}),
-     r"trajectories.0.*circle axes .* are parallel"),
+     r"trajectories\[0\].*circle axes .* are parallel"),
     (lambda d: d["trajectories"][0].pop("line") and d["trajectories"][0].update(
         circle={"center": [0, 0, 0], "radius": 0.1, "axis_1": [0, 0, 0]}), r"circle axes must be non-zero"),
     (lambda d: d.update(mpc={"horizon": 1.0, "dt": 2 ** -10}), r"mpc: horizon / dt = 1024 stages; at most 400"),
@@ -173,7 +173,7 @@ def test_a_trial_whose_updates_all_fail_is_degraded_and_fails_the_run(tmp_path):
     (lambda d: d.update(recording={"poses": 10 ** 8}), r"recording.poses: Input should be less than or equal to 100000"),
     (lambda d: d.update(simulation={"seeds": list(range(2000))}), r"simulation.seeds: .*at most 1000"),
     (lambda d: d["trajectories"][0]["line"].update(speed=1e-9),
-     r"trajectories.0: .*lasts .* s of simulated time; at most 3600 s"),
+     r"trajectories\[0\]: .*lasts .* s of simulated time; at most 3600 s"),
 ])
 def test_bad_sizes_and_degenerate_geometry_are_refused_naming_the_field(tmp_path, mutate, expected):
     import re

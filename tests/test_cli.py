@@ -84,7 +84,7 @@ BAD_CASES = {
     "non_positive_horizon": (dict(TINY, mpc={"horizon": 0.0}), r"cfg.yaml:\d+:\d+: mpc.horizon: .*greater than 0"),
     "non_positive_rate": (dict(TINY, mpc={"rate_hz": -100}), r"cfg.yaml:\d+:\d+: mpc.rate_hz: .*greater than 0"),
     "unknown_solver": (dict(TINY, solvers=["riccati", "fancy"]),
-                       r"cfg.yaml:\d+:\d+: solvers.1: unknown solver 'fancy'; valid solvers: riccati, slq"),
+                       r"cfg.yaml:\d+:\d+: solvers\[1\]: unknown solver 'fancy'; valid solvers: riccati, slq"),
     "unknown_robot": (dict(TINY, robot="robby"), r"cfg.yaml:\d+:\d+: robot: .*robby.*mabi_mobile"),
     "empty_trajectories": (dict(TINY, trajectories=[]), r"cfg.yaml:\d+:\d+: trajectories: .*at least 1"),
     "unknown_named_arm_configuration": (
@@ -98,7 +98,7 @@ BAD_CASES = {
         dict(TINY, initial_arm_configuration=[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]),
         r"cfg.yaml:\d+:\d+: initial_arm_configuration: .*outside the limits of \['SH_FLE'\]"),
     "zero_length_line": (dict(TINY, trajectories=[{"name": "z", "line": {"start": [0, 0, 0], "end": [0, 0, 0]}}]),
-                         r"cfg.yaml:\d+:\d+: trajectories.0.line: .*zero-length"),
+                         r"cfg.yaml:\d+:\d+: trajectories\[0\].line: .*zero-length"),
 }
 
 

@@ -395,9 +395,9 @@ def test_bad_obstacles_are_exit_2_naming_file_field_and_problem(tmp_path):
         {"name": "c", "shape": "cone", "position": [1, 0, 0]}]})
     assert result.returncode == 2
     assert f"{path}:" in result.stderr
-    assert "environment.obstacles.0: a box takes size [x, y, z], got [0.1, 0.2]" in result.stderr
-    assert "environment.obstacles.1.size.0" in result.stderr
-    assert "environment.obstacles.2.shape" in result.stderr and "'plane'" in result.stderr
+    assert "environment.obstacles[0]: a box takes size [x, y, z], got [0.1, 0.2]" in result.stderr
+    assert "environment.obstacles[1].size[0]" in result.stderr
+    assert "environment.obstacles[2].shape" in result.stderr and "'plane'" in result.stderr
     result, _ = _validate(tmp_path, {"margin": 0.3, "activation": 0.2, "obstacles": [
         {"name": "a", "shape": "sphere", "size": [0.1], "position": [2, 0, 0]},
         {"name": "a", "shape": "sphere", "size": [0.1], "position": [3, 0, 0]}]})
@@ -411,7 +411,7 @@ def test_an_obstacle_overlapping_the_robot_at_the_start_is_refused(tmp_path):
         {"name": "in_the_wrist", "shape": "sphere", "size": [0.05], "position": [0.0, 0.0, 0.2],
          "frame": "relative"}]})
     assert result.returncode == 2
-    assert "environment.obstacles.1: obstacle 'in_the_wrist' overlaps the robot at its initial" in result.stderr
+    assert "environment.obstacles[1]: obstacle 'in_the_wrist' overlaps the robot at its initial" in result.stderr
     assert "'ok'" not in result.stderr
 
 
@@ -478,9 +478,9 @@ def test_a_missing_or_unreadable_mesh_is_exit_2(tmp_path):
         {"name": "junk", "shape": "mesh", "file": "junk.stl", "position": [1, 0, 0]},
         {"name": "nofile", "shape": "mesh", "position": [1, 0, 0]}]})
     assert result.returncode == 2
-    assert f"environment.obstacles.0: mesh file not found: {tmp_path / 'missing.stl'}" in result.stderr
-    assert f"environment.obstacles.1: cannot read the mesh {tmp_path / 'junk.stl'}" in result.stderr
-    assert "environment.obstacles.2: a mesh obstacle needs a file" in result.stderr
+    assert f"environment.obstacles[0]: mesh file not found: {tmp_path / 'missing.stl'}" in result.stderr
+    assert f"environment.obstacles[1]: cannot read the mesh {tmp_path / 'junk.stl'}" in result.stderr
+    assert "environment.obstacles[2]: a mesh obstacle needs a file" in result.stderr
 
 
 # ----------------------------------------------------------------------------- plants

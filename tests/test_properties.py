@@ -114,7 +114,7 @@ def test_a_yaml_alias_inside_its_own_anchor_is_exit_2_not_a_recursion(tmp_path):
                     "end: [0, 1, 0]}\n")
     result = _run(["validate", str(path)], bound_s=20)
     assert result.exit_code == 2
-    assert "cfg.yaml:1:7: name.0:" in result.output and "never ends" in result.output
+    assert "cfg.yaml:1:7: name[0]:" in result.output and "never ends" in result.output
 
 
 @settings(max_examples=50, derandomize=True, deadline=None, database=None,

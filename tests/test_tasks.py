@@ -318,7 +318,7 @@ def test_a_bad_poses_file_is_exit_2_naming_file_row_and_column(tmp_path, name):
                                        "--no-plots"])
     assert result.exit_code == 2, result.output
     assert f"{name}.csv:{row}:{col}:" in result.output and words in result.output, result.output
-    assert "path.yaml:" in result.output and "trajectories.0.path" in result.output  # the field
+    assert "path.yaml:" in result.output and "trajectories[0].path" in result.output  # the field
     assert not (tmp_path / "out" / "table1.csv").exists()
     with pytest.raises(PathFileError):
         read_poses(tmp_path / f"{name}.csv")

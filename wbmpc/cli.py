@@ -69,6 +69,15 @@ def _load_all(paths, solvers=None, check_models=True, sim=None):
     return loaded
 
 
+def _refuse_sweeps(loaded) -> None:
+    """evaluate and compare run one config each; a sweep config is for `wbmpc sweep`."""
+    for cf in loaded:
+        if cf.config.sweep is not None:
+            _fail_input(f"{cf.location(('sweep',))}: this config is a sweep of "
+                        f"{cf.config.sweep.kind} kind; run it with `wbmpc sweep {cf.path}` "
+                        "(or remove its sweep: section to evaluate the config itself)")
+
+
 def _prepare_out_dir(out_dir: Path) -> None:
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -252,6 +261,7 @@ def evaluate(configs, solvers, sim, out_dir, workers, resume, executor, schedule
     """
     prov = provenance()  # before any output is written (the output folder may be tracked by git)
     loaded = _load_all(_default_paths(configs), solvers or None, sim=sim)
+    _refuse_sweeps(loaded)
     base = _read_baseline(baseline)
     if gui and "mujoco" in {sim or cf.config.simulation.engine for cf in loaded}:
         _fail_input("--gui opens PyBullet's window; the MuJoCo plant has none (run without "
@@ -301,10 +311,25 @@ def validate(configs):
     Prints every problem of every file as FILE:LINE:COL: dotted.path: message and exits 2 if
     there is any, else prints one line per valid config and exits 0.
     """
-    for cf in _load_all(configs):
+    from .evaluation.sweep_points import count_points, expand
+
+    loaded, problems = _load_all(configs), []
+    for cf in loaded:
+        if cf.config.sweep is not None:
+            try:
+                expand(cf, check_model=_model_check(cf, None, None))
+            except ConfigError as err:
+                problems += [f"{loc}: {msg}" if loc else msg for loc, msg in err.issues]
+    if problems:
+        _fail_input(problems)
+    for cf in loaded:
         n = len(make_tasks([(str(cf.path), cf.config)]))
-        click.echo(f"{cf.path}: ok ({cf.config.name}: {len(cf.config.trajectories)} trajectories, "
-                   f"{n} trials)")
+        line = (f"{cf.path}: ok ({cf.config.name}: {len(cf.config.trajectories)} trajectories, "
+                f"{n} trials")
+        if cf.config.sweep is not None:
+            points = count_points(cf.config.sweep)
+            line += f" per point; a {cf.config.sweep.kind} sweep of {points} points, {n * points} trials"
+        click.echo(line + ")")
 
 
 @main.command()
@@ -462,6 +487,7 @@ def compare(configs, solver_list, sim, out_dir, workers, resume, executor, sched
     # the configs' own `solvers:` are not what runs here: --solvers replaces them (and an
     # unusable name there becomes a row of its own, see run_compare)
     loaded = _load_all(_default_paths(configs), solvers=(), sim=sim)
+    _refuse_sweeps(loaded)
     pairs = [(str(cf.path), cf.config) for cf in loaded]
     names = _solver_names(solver_list, any(c.needs_inequalities for _, c in pairs),
                           any(c.hard_constraints for _, c in pairs))
@@ -492,6 +518,182 @@ def compare(configs, solver_list, sim, out_dir, workers, resume, executor, sched
         sys.exit(SIGNAL_EXIT_CODES.get(result.interrupted, 130))
     if (~summary["usable"].astype(bool)).any() or (summary["failed_trials"] > 0).any():
         sys.exit(EXIT_TRIALS)
+
+
+def _set_axes(options: tuple[str, ...]):
+    """``--set PATH=V1,V2,...`` (or ``PATH=[V1, V2]`` in YAML flow style for values with
+    commas) as sweep axes; each value is read as YAML (``1e-3`` a number)."""
+    from .evaluation.sweep_config import SweepAxis
+    from .evaluation.yaml_loader import parse_yaml_value
+
+    axes = []
+    for option in options:
+        path, sep, text = option.partition("=")
+        if not sep or not path.strip() or not text.strip():
+            _fail_input(f"--set {option}: give PATH=V1,V2,... (e.g. --set weights.end_effector=1,10,100)")
+        try:
+            values = parse_yaml_value(text) if text.strip().startswith("[") else \
+                [parse_yaml_value(v) for v in text.split(",")]
+            if not isinstance(values, list):
+                raise ValueError("the values must be a list")
+            axes.append(SweepAxis(path=path.strip(), values=values))
+        except ValueError as err:
+            _fail_input(f"--set {option}: {err}")
+    return axes
+
+
+def _sweep_of(cf, set_axes, keep_motion):
+    """The file's sweep: section with --set's axes (replacing an axis of the same path), or a
+    grid of the --set axes; and where each axis is, for messages."""
+    from .evaluation.sweep_config import SweepConfig
+    from .evaluation.sweep_points import file_locator
+
+    sweep = cf.config.sweep
+    if sweep is None and not set_axes:
+        _fail_input(f"{cf.location(('sweep',))}: no sweep: section in the config and no --set "
+                    "PATH=V1,V2,... on the command line: nothing to sweep")
+    axes = list(sweep.axes) if sweep is not None else []
+    origin: list = [None] * len(axes)
+    for axis in set_axes:
+        paths = [a.path for a in axes]
+        if axis.path in paths:
+            axes[paths.index(axis.path)] = axis
+            origin[paths.index(axis.path)] = axis.path
+        else:
+            axes.append(axis)
+            origin.append(axis.path)
+    data = sweep.model_dump() if sweep is not None else {"kind": "grid"}
+    data["axes"] = [a.model_dump() for a in axes]
+    if keep_motion:
+        data["keep_motion"] = keep_motion
+    from pydantic import ValidationError
+    try:
+        sweep = SweepConfig.model_validate(data)
+    except ValidationError as err:
+        _fail_input([f"{cf.location(('sweep',))}: {e['msg'].removeprefix('Value error, ')}"
+                     for e in err.errors()])
+    in_file = file_locator(cf)
+
+    def where(i, j=None):
+        if i is not None and origin[i] is not None:
+            return f"--set {origin[i]}" + ("" if j is None else f" (value {j})" if isinstance(j, int) else f" ({j})")
+        if i is None and cf.config.sweep is None:
+            return "--set"
+        return in_file(i, j)
+    return sweep, where
+
+
+def _model_check(cf, solvers, sim):
+    """The robot-dependent checks of one point (``validate_config_file``), as messages."""
+    from dataclasses import replace
+
+    def check(point) -> list[str]:
+        try:
+            validate_config_file(replace(cf, config=point.config, raw=point.raw),
+                                 None if solvers is None else list(solvers), sim=sim)
+        except ConfigError as err:
+            return [f"{loc.split(': ', 1)[-1]}: {msg}" if loc else msg for loc, msg in err.issues]
+        except WbmpcError as err:
+            return [str(err)]
+        return []
+    return check
+
+
+@main.command()
+@click.argument("config", type=click.Path(path_type=Path))
+@click.option("--set", "set_options", multiple=True, metavar="PATH=V1,V2,...",
+              help="Sweep a config field over these values (repeatable; a grid with the "
+                   "config's own sweep: axes, replacing an axis of the same path).")
+@click.option("--solver", "solvers", multiple=True,
+              help="Solver to run (repeatable); default: the config's `solvers` list.")
+@click.option("--sim", type=click.Choice(PLANT_NAMES), default=None,
+              help="Plant of the trials [default: the config's simulation.engine].")
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), default=Path("out/sweep"),
+              show_default=True, help="Output folder.")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Trials run in parallel (local executor), each in its own process.")
+@click.option("--resume", is_flag=True,
+              help="Reuse the trials in OUT/trials.jsonl and continue a tuning study in OUT/study.db.")
+@click.option("--executor", type=click.Choice(["local", "dask"]), default="local", show_default=True)
+@click.option("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://127.0.0.1:8786.")
+@click.option("--max-points", type=click.IntRange(min=1), default=1000, show_default=True,
+              help="Refuse a sweep of more points than this.")
+@click.option("--keep-motion", type=click.Choice(["front", "all", "none"]), default=None,
+              help="Whose trials keep time series and motion logs [default: the sweep's "
+                   "keep_motion, front: the best point and the Pareto front].")
+@click.option("--batch", type=click.IntRange(min=1), default=None,
+              help="tune: points Optuna proposes at a time [default: --workers].")
+@click.option("--plots/--no-plots", default=True, show_default=True)
+def sweep(config, set_options, solvers, sim, out_dir, workers, resume, executor, scheduler,
+          max_points, keep_motion, batch, plots):
+    """Evaluate many variants of CONFIG: its sweep: section and/or --set axes.
+
+    Each point is a config of its own (named CONFIG_NAME.pNNNN) whose trials run as
+    `wbmpc evaluate` runs them. Writes OUT/points.csv (one row per point: parameters,
+    figures, feasible, pareto, best), OUT/table1.csv (every trial; both also as Parquet),
+    OUT/best.yaml (the best point as a config evaluate runs), OUT/plots/sensitivity.png and
+    pareto.png, OUT/report.md, and the kept points' full outputs under OUT/points/. Exit
+    codes: 0 done, 1 no point is feasible, 2 bad input (nothing run), 3 some trials errored or
+    crashed, 4 an output could not be written, 130 / 143 interrupted (--resume continues).
+    """
+    from .evaluation.sweep import FAILED_STATUSES, run_sweep
+    from .evaluation.sweep_points import expand
+    from .evaluation.sweep_report import write_sweep_outputs
+
+    prov = provenance()
+    solvers = list(solvers) or None
+    cf = _load_all([config], solvers, sim=sim)[0]
+    sweep_config, where = _sweep_of(cf, _set_axes(set_options), keep_motion)
+    if sweep_config.kind == "tune":
+        from .evaluation.tuning import require_optuna
+        try:
+            require_optuna()
+        except WbmpcError as err:
+            _fail_input(f"{cf.location(('sweep', 'kind'))}: {err}")
+    try:
+        points = expand(cf, sweep_config, where, max_points, _model_check(cf, solvers, sim))
+    except ConfigError as err:
+        _fail_input([f"{loc}: {msg}" if loc else msg for loc, msg in err.issues])
+    _prepare_out_dir(out_dir)
+    engine = _executor(executor, workers, scheduler)
+    source = display_path(cf.path)
+    with _run_guard(out_dir):
+        progress = _Progress(0, "trials")
+        try:
+            if sweep_config.kind == "tune":
+                from .evaluation.tuning import run_tuning
+                result = run_tuning(cf, sweep_config, str(cf.path), solvers=solvers, sim=sim,
+                                    executor=engine, out_dir=out_dir, resume=resume,
+                                    batch=batch or workers, progress=progress)
+            else:
+                result = run_sweep(sweep_config, points, str(cf.path), solvers=solvers, sim=sim,
+                                   executor=engine, out_dir=out_dir, resume=resume, progress=progress)
+        finally:
+            progress.close()
+        write_sweep_outputs(out_dir, sweep_config, result, source, prov, plots=plots,
+                            workers=workers, notes=run_notes(result.evaluation))
+    figures = result.figures
+    if len(figures):
+        cols = ["point", *[a.path for a in sweep_config.axes],
+                *dict.fromkeys(o.figure for o in (*sweep_config.objectives, *sweep_config.front_objectives)),
+                "feasible", "pareto", "best"]
+        click.echo(figures[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    click.echo(f"wrote {out_dir / 'points.csv'}, {out_dir / 'report.md'}"
+               + (f", {out_dir / 'best.yaml'}" if result.best is not None else ""))
+    for note in run_notes(result.evaluation) + result.notes:
+        click.echo(note, err=True)
+    if result.evaluation.interrupted:
+        sys.exit(SIGNAL_EXIT_CODES.get(result.evaluation.interrupted, 130))
+    failed = result.table[result.table["status"].isin(FAILED_STATUSES)] if len(result.table) else []
+    for _, row in (failed.iterrows() if len(failed) else []):
+        click.echo(f"trial {row['status']}: {row['config']}/{row['trajectory']}/{row['solver']}"
+                   f"/seed {row['seed']}", err=True)
+    if len(failed):
+        sys.exit(EXIT_TRIALS)
+    if result.best is None:
+        click.echo("no point is feasible: " + (", ".join(sweep_config.constraints) or
+                                               "every point has failed trials"), err=True)
+        sys.exit(EXIT_GATE)
 
 
 @main.command()

@@ -16,6 +16,7 @@ from pydantic import Field, field_validator, model_validator
 
 from ..control.constraints import PENALTY
 from .blocked import BLOCKED_TOLERANCE
+from .sweep_config import SweepConfig
 from ..costs.paper import (BASE_COLLISION_DELTA, BASE_COLLISION_MARGIN, BASE_COLLISION_SIGMA,
                            PAPER_DELTA, PAPER_WEIGHTS)
 from ..sim import PLANT_NAMES
@@ -543,6 +544,8 @@ class ExperimentConfig(StrictModel):
                                            "or a constraint (on by default; null turns it off; "
                                            "the validation checks the same pairs either way)")
     gates: GatesConfig = GatesConfig()
+    sweep: SweepConfig | None = Field(
+        None, description="many variants of this config (wbmpc sweep; see docs/config.md)")
 
     @model_validator(mode="after")
     def _unique_names(self):
@@ -600,7 +603,7 @@ def canonical_dump(config: ExperimentConfig) -> dict:
     ``rows`` and ``penalty`` at their defaults) are left out, so that a config
     without them hashes as it did before they existed."""
     data = config.model_dump(mode="json")
-    for key in ("environment", "initial_arm_configuration", "self_collision"):
+    for key in ("environment", "initial_arm_configuration", "self_collision", "sweep"):
         if data.get(key) is None:
             data.pop(key, None)
     for obstacle in (data.get("environment") or {}).get("obstacles", []):

@@ -121,7 +121,8 @@ def check_gates(config: ExperimentConfig, table: pd.DataFrame) -> list[str]:
 def evaluate(configs: list[tuple[str, ExperimentConfig]] | list[ExperimentConfig],
              solvers: list[str] | None = None, sim: str | None = None, executor=None,
              out_dir: Path | None = None, resume: bool = False,
-             progress: Callable[[dict, int, int], None] | None = None) -> EvaluationResult:
+             progress: Callable[[dict, int, int], None] | None = None,
+             on_record: Callable[[dict], dict] | None = None) -> EvaluationResult:
     """Run every trajectory x solver x seed of every config.
 
     Args:
@@ -137,6 +138,8 @@ def evaluate(configs: list[tuple[str, ExperimentConfig]] | list[ExperimentConfig
             Records of other tasks stay in the file (not in this run's table); only a truncated
             tail is dropped. Without ``resume`` the file is started afresh.
         progress: Called with (record, done, total) after each trial.
+        on_record: Called with each new record before it is stored; what it returns is stored
+            and kept (a sweep adds its point's parameters and moves the time series aside).
 
     A ``KeyboardInterrupt`` (SIGINT, or SIGTERM through :class:`Terminated`) while trials run
     ends the run early: the finished trials are in the file and in the result
@@ -176,6 +179,8 @@ def evaluate(configs: list[tuple[str, ExperimentConfig]] | list[ExperimentConfig
     _signals_received.clear()
     try:
         for record in executor.run(todo):
+            if on_record is not None:
+                record = on_record(record)
             done[record["key"]] = record
             if store is not None:
                 try:

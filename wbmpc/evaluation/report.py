@@ -227,6 +227,18 @@ _SECTIONS = (
 )
 
 
+def provenance_lines(prov: dict) -> list[str]:
+    """The report's "Provenance" section: versions, backends, machine, date, command."""
+    return ["## Provenance", "",
+            f"- wbmpc {prov['wbmpc']}, git commit {prov['git_commit']}",
+            "- " + ", ".join(f"{k} {v}" for k, v in prov["versions"].items() if v),
+            "- QP backends: " + (", ".join(f"{k} ({v})" for k, v in prov["backends"].items()) or "none"),
+            f"- Python {prov['python']}; machine: {prov['machine']}",
+            *([f"- BLAS: {'; '.join(prov['blas'])}"] if prov.get("blas") else []),
+            f"- date: {prov['date']}",
+            f"- command: `{prov['command']}`", ""]
+
+
 def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failures: list[str],
                      prov: dict, run_notes: list[str] | None = None, views: dict | None = None) -> str:
     table = table_from_records(records)
@@ -264,14 +276,7 @@ def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failure
     out += ["", "## Solver timing", "",
             "Wall-clock time of each MPC update on the machine below (medians and 95th "
             "percentiles over every update of the solver's trials).", "", _timing_markdown(records), ""]
-    out += ["## Provenance", "",
-            f"- wbmpc {prov['wbmpc']}, git commit {prov['git_commit']}",
-            "- " + ", ".join(f"{k} {v}" for k, v in prov["versions"].items() if v),
-            "- QP backends: " + (", ".join(f"{k} ({v})" for k, v in prov["backends"].items()) or "none"),
-            f"- Python {prov['python']}; machine: {prov['machine']}",
-            *([f"- BLAS: {'; '.join(prov['blas'])}"] if prov.get("blas") else []),
-            f"- date: {prov['date']}",
-            f"- command: `{prov['command']}`", ""]
+    out += provenance_lines(prov)
     out += ["| config | file | config hash | seeds | solvers | plant |", "|---|---|---|---|---|---|"]
     for h, c in configs.items():
         paths = sorted({display_path(r["config_path"]) for r in records if r["config_hash"] == h})

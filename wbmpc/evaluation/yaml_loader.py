@@ -8,7 +8,7 @@ number (plain YAML 1.1 reads it as a string). Validation errors of the schema
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
@@ -17,7 +17,7 @@ from pydantic import ValidationError
 from ..errors import ConfigError
 from .config import ExperimentConfig
 
-__all__ = ["ConfigFile", "load_config_file", "load_config"]
+__all__ = ["ConfigFile", "load_config_file", "load_config", "dotted_path", "parse_yaml_value"]
 
 
 class _StrictLoader(yaml.SafeLoader):
@@ -55,12 +55,14 @@ class ConfigFile:
         config: The validated config (relative paths resolved against the file's folder).
         positions: ``(line, column)`` (1-based) of each value, by its path of keys / indices.
         mappings: The paths whose values are mappings.
+        raw: The file's data as read (relative paths resolved): what a sweep's points vary.
     """
 
     path: Path
     config: ExperimentConfig
     positions: dict[tuple, tuple[int, int]]
     mappings: frozenset = frozenset()
+    raw: dict = field(default_factory=dict)
 
     def location(self, loc: tuple) -> str:
         """``FILE:LINE:COL: dotted.path`` of the longest known prefix of ``loc``."""
@@ -100,6 +102,14 @@ def _node_positions(node, path=(), out=None, keys=None, mappings=None, ancestors
     return out, keys, mappings
 
 
+def dotted_path(parts) -> str:
+    """A key path as the docs and sweep paths write it: ``trajectories[0].line.speed``."""
+    out = ""
+    for part in parts:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out or "(top level)"
+
+
 def _location(path: Path, positions: dict, loc: tuple, mappings: frozenset = frozenset()) -> str:
     """``FILE:LINE:COL: dotted.path`` for a pydantic error location (or any key path).
 
@@ -116,7 +126,7 @@ def _location(path: Path, positions: dict, loc: tuple, mappings: frozenset = fro
         if isinstance(part, str) and (tuple(real) in mappings or not real):
             real.append(part)  # a key absent from a mapping of the file
         break
-    dotted = ".".join(str(p) for p in real) or "(top level)"
+    dotted = dotted_path(real)
     prefix = tuple(real)
     while prefix and prefix not in positions:
         prefix = prefix[:-1]
@@ -195,7 +205,7 @@ def load_config_file(path: str | Path) -> ConfigFile:
         values, keys, mappings = _node_positions(node)
     except _RecursiveNode as err:
         mark = err.node.start_mark
-        dotted = ".".join(str(p) for p in err.path) or "(top level)"
+        dotted = dotted_path(err.path)
         raise ConfigError([(f"{path}:{mark.line + 1}:{mark.column + 1}: {dotted}",
                             "a YAML alias inside the node its anchor names: the structure never "
                             "ends")]) from None
@@ -210,7 +220,7 @@ def load_config_file(path: str | Path) -> ConfigFile:
             where = _location(path, {**values, **positions}, loc, frozenset(mappings))
             issues.append((where, _message(e)))
         raise ConfigError(issues) from err
-    return ConfigFile(path, config, values, frozenset(mappings))
+    return ConfigFile(path, config, values, frozenset(mappings), raw)
 
 
 def _message(error: dict) -> str:
@@ -235,6 +245,18 @@ def _line_column(text: str, position: int) -> tuple[int, int]:
     """1-based line and column of a character offset."""
     before = text[:position]
     return before.count("\n") + 1, position - (before.rfind("\n") + 1) + 1
+
+
+def parse_yaml_value(text: str):
+    """One value written as YAML (a command-line value), read as a config file reads it.
+
+    Raises:
+        ValueError: malformed YAML.
+    """
+    try:
+        return yaml.load(text, Loader=_StrictLoader)
+    except yaml.YAMLError as err:
+        raise ValueError(f"malformed YAML value {text!r}: {getattr(err, 'problem', err)}") from None
 
 
 def load_config(path: str | Path) -> ExperimentConfig:
