@@ -72,11 +72,12 @@ def pareto_front(values: np.ndarray) -> np.ndarray:
     values = np.asarray(values, dtype=float)
     finite = np.flatnonzero(np.isfinite(values).all(axis=1))
     order = finite[np.lexsort((values[finite, 1], values[finite, 0]))]
-    front, best_second = [], math.inf
+    front, best_second, last_first = [], math.inf, math.nan
     for i in order:
-        if values[i, 1] < best_second:
+        duplicate = values[i, 1] == best_second and values[i, 0] == last_first  # equal rows both stay
+        if values[i, 1] < best_second or duplicate:
             front.append(i)
-            best_second = values[i, 1]
+            best_second, last_first = values[i, 1], values[i, 0]
     return np.array(sorted(front), dtype=int)
 
 

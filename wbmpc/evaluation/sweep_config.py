@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import math
 import re
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import AfterValidator, Field, field_validator, model_validator
 
 from ..strict_model import StrictModel
 
@@ -145,6 +145,11 @@ def parse_constraint(text: str) -> Constraint:
     return Constraint(figure=figure, op=op, bound=value)
 
 
+def _valid_constraint(text: str) -> str:
+    parse_constraint(text)
+    return text
+
+
 class SweepAxis(StrictModel):
     """One swept config field: its dotted ``path`` and its ``values`` (grid, zip, and choices of
     random and tune), or a range ``[low, high]`` (random and tune)."""
@@ -199,7 +204,7 @@ class SweepConfig(StrictModel):
     objectives: list[Objective] = Field(
         default_factory=lambda: [Objective(figure="mu_pos_m")], min_length=1, max_length=4,
         description="the figures that rank the points (the first picks the best point)")
-    constraints: list[str] = Field(
+    constraints: list[Annotated[str, AfterValidator(_valid_constraint)]] = Field(
         default_factory=list, max_length=32,
         description="a point is feasible when every one holds, e.g. 'min_env_clearance_m >= 0.02', "
                     "'status == ok'")
@@ -210,13 +215,6 @@ class SweepConfig(StrictModel):
         "front", description="whose trials keep their time series and motion logs "
                              "(points/<point>/): the best point and the Pareto front, every "
                              "point, or none")
-
-    @field_validator("constraints")
-    @classmethod
-    def _constraints(cls, values: list[str]) -> list[str]:
-        for text in values:
-            parse_constraint(text)
-        return values
 
     @model_validator(mode="after")
     def _kind_fits(self):

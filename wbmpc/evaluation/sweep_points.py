@@ -263,6 +263,7 @@ def _check_values(cf: ConfigFile, sweep: SweepConfig, where: AxisLocator, check_
     for i, axis in enumerate(sweep.axes):
         try:
             check_path(axis.path)
+            set_path(cf.raw, axis.path, None)  # the list items it names exist
         except ValueError as err:
             issues.append((where(i, "path"), str(err)))
             continue
