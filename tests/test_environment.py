@@ -623,7 +623,7 @@ def test_a_point_cloud_config_validates_and_its_errors_name_the_field(tmp_path):
                          (dict(ok, file=str(tmp_path / "cfg.yaml")), "a point cloud is one of")):
         result, path = _validate(tmp_path, {"obstacles": [bad]}, name="bad.yaml")
         assert result.returncode == 2 and message in result.stderr, result.stderr
-        assert re.search(rf"{re.escape(str(path))}:\d+:\d+: environment\.obstacles\.0", result.stderr)
+        assert re.search(rf"{re.escape(str(path))}:\d+:\d+: environment\.obstacles\[0\]", result.stderr)
 
 
 # ----------------------------------------------------------------------------- scenario

@@ -346,6 +346,8 @@ def test_a_tuning_study_resumes_where_it_stopped(tmp_path):
     assert result.returncode == 0, result.stderr
     study = optuna.load_study(study_name="tiny_sweep", storage=f"sqlite:///{out / 'study.db'}")
     assert [t.state.name for t in study.trials] == ["COMPLETE"] * 4
+    # the first point is the config as written (its weight, its steps)
+    assert study.trials[0].params == {"weights.end_effector": 10.0, "mpc.steps": 20}
     points = pd.read_csv(out / "points.csv")
     for trial in study.trials:  # the values told are the points' figures
         row = points[points["point"] == trial.number].iloc[0]

@@ -28,7 +28,7 @@ from .config import ExperimentConfig
 from .sweep_config import ENVIRONMENT_FIGURES, MAX_POINTS, SweepAxis, SweepConfig
 from .yaml_loader import ConfigFile, _message, dotted_path
 
-__all__ = ["SweepPoint", "parse_path", "check_path", "set_path", "expand", "make_point",
+__all__ = ["SweepPoint", "parse_path", "check_path", "set_path", "get_path", "expand", "make_point",
            "sample_value", "point_name", "AxisLocator"]
 
 _SEGMENT = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[[^\[\]]+\])*)")
@@ -196,6 +196,31 @@ def set_path(raw: dict, text: str, value: Any) -> dict:
                 return data
             node = node[index]
     return data
+
+
+def get_path(data: dict, text: str):
+    """The value at ``text`` in config data (e.g. ``config.model_dump(mode="json")``).
+
+    Raises:
+        KeyError: a step that is not there.
+    """
+    node: Any = data
+    for kind, key in parse_path(text):
+        if kind == "key":
+            if not isinstance(node, dict) or key not in node:
+                raise KeyError(text)
+            node = node[key]
+        elif isinstance(key, str):
+            matches = [item for item in node if isinstance(item, dict) and item.get("name") == key] \
+                if isinstance(node, list) else []
+            if not matches:
+                raise KeyError(text)
+            node = matches[0]
+        else:
+            if not isinstance(node, list) or not -len(node) <= key < len(node):
+                raise KeyError(text)
+            node = node[key]
+    return node
 
 
 def sample_value(axis: SweepAxis, rng: np.random.Generator):

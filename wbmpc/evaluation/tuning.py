@@ -7,7 +7,9 @@ told back, one value per objective. Constraints go to the sampler through its
 ``constraints_func`` (each a violation >= 0, 0 when met), so TPE and NSGA-II prefer feasible
 points. The study lives in ``OUT/study.db`` (Optuna's RDB storage on SQLite): ``--resume``
 loads it and runs the trials still to do; trials a stopped run had asked but not told are
-marked failed and asked again.
+marked failed and asked again. A fresh study's first trial is the config as written (its own
+values of the axes, where they lie in the axes' ranges), so the report shows the baseline
+beside what the tuning found.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from .evaluate import EvaluationResult, evaluate, table_from_records
 from .record_store import RecordStore
 from .sweep import MotionKeeper, SweepResult, finish, point_figures, trials_per_point
 from .sweep_config import SweepConfig
-from .sweep_points import SweepPoint, make_point
+from .sweep_points import SweepPoint, get_path, make_point
 from .yaml_loader import ConfigFile
 
 __all__ = ["run_tuning", "require_optuna", "STUDY_FILE"]
@@ -53,6 +55,29 @@ def _sampler(optuna, sweep: SweepConfig, offset: int = 0):
         return optuna.samplers.TPESampler(**kwargs)
     population = min(50, max(4, (sweep.trials or 12) // 3))
     return optuna.samplers.NSGAIISampler(population_size=population, **kwargs)
+
+
+def _config_values(cf: ConfigFile, sweep: SweepConfig) -> dict | None:
+    """The config's own value of every axis, if each lies in its range or among its choices
+    (Optuna then starts from the config as written: point 0 is its baseline)."""
+    data = cf.config.model_dump(mode="json")
+    values = {}
+    for axis in sweep.axes:
+        try:
+            value = get_path(data, axis.path)
+        except KeyError:
+            return None
+        if axis.is_range:
+            if not isinstance(value, (int, float)) or isinstance(value, bool) \
+                    or not axis.low <= value <= axis.high or (axis.integer and value != int(value)):
+                return None
+            values[axis.path] = int(value) if axis.integer else float(value)
+        elif value in axis.values and all(v is None or isinstance(v, (bool, int, float, str))
+                                          for v in axis.values):
+            values[axis.path] = value
+        else:
+            return None
+    return values
 
 
 def _suggest(trial, sweep: SweepConfig) -> dict:
@@ -88,6 +113,10 @@ def run_tuning(cf: ConfigFile, sweep: SweepConfig, config_path: str, *,
         study_name=cf.config.name, storage=storage, sampler=_sampler(optuna, sweep),
         directions=[o.direction for o in sweep.objectives], load_if_exists=True)
     TrialState = optuna.trial.TrialState
+    if not study.trials:  # the config as written is the first point, where the axes allow it
+        start = _config_values(cf, sweep)
+        if start is not None:
+            study.enqueue_trial(start)
     if study.trials:  # a resumed study: the sampler's draws go on from where they were
         study.sampler = _sampler(optuna, sweep, offset=len(study.trials))
     points: dict[int, SweepPoint] = {}
