@@ -403,3 +403,27 @@ def test_a_dask_worker_killed_mid_sweep_loses_nothing_and_duplicates_nothing(tmp
     write_csv_atomic(result.table, tmp_path / "dask.csv")
     local = pd.read_csv(grid_run / "out" / "table1.csv")
     assert _accuracy(pd.read_csv(tmp_path / "dask.csv")[list(local.columns)]).equals(_accuracy(local))
+
+
+def test_an_interrupted_sweep_keeps_its_trials_and_resume_completes_it(grid_run, tmp_path):
+    import time
+    out = tmp_path / "out"
+    run = subprocess.Popen([sys.executable, "-m", "wbmpc.cli", "sweep", str(grid_run / "sweep.yaml"),
+                            "--sim", "kinematic", "--out", str(out)], env=_env(),
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "trials.jsonl").exists() or not (out / "trials.jsonl").read_text().strip():
+        assert time.monotonic() < deadline and run.poll() is None, run.communicate()
+        time.sleep(0.1)
+    run.send_signal(signal.SIGINT)
+    _, stderr = run.communicate(timeout=120)
+    assert run.returncode == 130, stderr
+    assert "interrupted by SIGINT" in stderr
+    finished = len((out / "trials.jsonl").read_text().splitlines())
+    assert 1 <= finished < 8
+    result = _cli("sweep", grid_run / "sweep.yaml", "--sim", "kinematic", "--out", out, "--resume")
+    assert result.returncode == 0, result.stderr
+    assert f"resumed: {finished} trials reused from trials.jsonl, {8 - finished} run" in result.stderr
+    local = pd.read_csv(grid_run / "out" / "table1.csv")
+    assert _accuracy(pd.read_csv(out / "table1.csv")).equals(_accuracy(local))
+    assert set(pd.read_csv(out / "points.csv")["config"]) == set(local["config"])

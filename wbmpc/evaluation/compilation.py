@@ -81,6 +81,10 @@ def _helper_main(pairs: list[tuple[ExperimentConfig, str]]) -> None:
         raise _Stopped
 
     try:
+        # its output is the disk cache; a stop inside numba's cache callback would print
+        # "Exception ignored ..." with a traceback to the user's terminal
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 2)
         signal.signal(signal.SIGTERM, stop)
         with use_implementation("reference", parts=["ocp_evaluation"]):
             _warm_up_trials(pairs)

@@ -84,6 +84,7 @@ def plot_sensitivity(sweep: SweepConfig, figures: pd.DataFrame, folder: Path) ->
                 ax.set_xticks(range(len(labels)), labels, rotation=30, fontsize=7)
             elif axis.log or (x > 0).all() and x.max() / max(x.min(), 1e-300) > 50:
                 ax.set_xscale("log")
+            _log_if_wide(ax, "y", y)
             ax.set_xlabel(axis.path, fontsize=8)
             if c == 0:
                 ax.set_ylabel(f"{objective.figure}\n{unit}", fontsize=8)
@@ -116,6 +117,8 @@ def plot_pareto(sweep: SweepConfig, figures: pd.DataFrame, folder: Path) -> Path
     if best.any():
         ax.scatter(x[best], y[best], s=160, marker="*", color="gold", edgecolor="k", zorder=5,
                    label=f"best in {sweep.objectives[0].figure}")
+    _log_if_wide(ax, "x", x)
+    _log_if_wide(ax, "y", y)
     ax.set_xlabel(f"{first.figure} ({first.direction}) {FIGURES[first.figure][1]}", fontsize=8)
     ax.set_ylabel(f"{second.figure} ({second.direction}) {FIGURES[second.figure][1]}", fontsize=8)
     ax.grid(alpha=0.3)
@@ -123,6 +126,14 @@ def plot_pareto(sweep: SweepConfig, figures: pd.DataFrame, folder: Path) -> Path
     ax.set_title(f"{int(feasible.sum())} of {len(figures)} points feasible, {int(front.sum())} on the front",
                  fontsize=9)
     return _save(plt, fig, folder, "pareto.png")
+
+
+def _log_if_wide(ax, which: str, values: np.ndarray) -> None:
+    """A log scale for positive values that span more than 50x (errors over decades)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if len(v) and (v > 0).all() and v.max() / v.min() > 50:
+        (ax.set_yscale if which == "y" else ax.set_xscale)("log")
 
 
 def _save(plt, fig, folder: Path, name: str) -> Path:

@@ -50,7 +50,10 @@ def _sampler(optuna, sweep: SweepConfig, offset: int = 0):
     def constraints(trial) -> list[float]:
         return trial.user_attrs.get("constraints", [0.0] * len(sweep.constraints))
 
-    kwargs = {"seed": sweep.seed + offset, "constraints_func": constraints if sweep.constraints else None}
+    # Optuna >= 5 reads the values a trial was given with Trial.set_constraint; before, the
+    # sampler asked a constraints_func
+    legacy = sweep.constraints and not hasattr(optuna.trial.Trial, "set_constraint")
+    kwargs = {"seed": sweep.seed + offset, "constraints_func": constraints if legacy else None}
     if sweep.sampler_name == "tpe":
         return optuna.samplers.TPESampler(**kwargs)
     population = min(50, max(4, (sweep.trials or 12) // 3))
@@ -78,6 +81,14 @@ def _config_values(cf: ConfigFile, sweep: SweepConfig) -> dict | None:
         else:
             return None
     return values
+
+
+def _set_constraints(trial, values: list[float]) -> None:
+    """Hand the constraints' violations to the sampler (both Optuna APIs)."""
+    trial.set_user_attr("constraints", values)
+    if hasattr(trial, "set_constraint"):
+        for i, value in enumerate(values):
+            trial.set_constraint(f"c{i}", float(value))
 
 
 def _suggest(trial, sweep: SweepConfig) -> dict:
@@ -150,7 +161,7 @@ def run_tuning(cf: ConfigFile, sweep: SweepConfig, config_path: str, *,
                 why = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in err.errors()) \
                     if isinstance(err, ValidationError) else str(err)
                 trial.set_user_attr("evaluated", True)
-                trial.set_user_attr("constraints", [1e9] * len(sweep.constraints))
+                _set_constraints(trial, [1e9] * len(sweep.constraints))
                 study.tell(trial, state=TrialState.FAIL)
                 notes.append(f"trial {trial.number} ({params}) is not a valid config: {why}")
                 told += 1
@@ -181,8 +192,7 @@ def run_tuning(cf: ConfigFile, sweep: SweepConfig, config_path: str, *,
             figures = point_figures(table[table["config"] == point.name])
             values = [figures[o.figure] for o in sweep.objectives]
             trial.set_user_attr("evaluated", True)
-            trial.set_user_attr("constraints", [c.violation(figures[c.figure])
-                                                for c in sweep.parsed_constraints])
+            _set_constraints(trial, [c.violation(figures[c.figure]) for c in sweep.parsed_constraints])
             if all(v == v for v in values):
                 study.tell(trial, values)
             else:
