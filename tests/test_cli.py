@@ -168,7 +168,7 @@ def test_validate_accepts_every_bundled_config():
 
 
 def test_every_command_has_help():
-    for command in ("evaluate", "compare", "validate", "solvers", "bench", "report"):
+    for command in ("evaluate", "compare", "validate", "solvers", "bench", "report", "sweep"):
         result = CliRunner().invoke(main, [command, "--help"])
         assert result.exit_code == 0 and len(result.output) > 200, command
 
