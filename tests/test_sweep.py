@@ -19,27 +19,17 @@ import yaml
 from click.testing import CliRunner
 
 from wbmpc.cli import main
-from wbmpc.errors import ConfigError
 from wbmpc.evaluation.evaluate import TIMING_COLUMNS
 from wbmpc.evaluation.sweep import pareto_front, point_figures
 from wbmpc.evaluation.sweep_config import FIGURES, SweepConfig, parse_constraint
 from wbmpc.evaluation.sweep_points import check_path, expand, set_path
 from wbmpc.evaluation.yaml_loader import load_config_file
 
+from test_cli import TINY, _cli, _env
+
 ROOT = Path(__file__).resolve().parent.parent
 
-BASE = {
-    "name": "tiny_sweep",
-    "solvers": ["riccati"],
-    "mpc": {"terminal_weight": 50.0},
-    "recording": {"poses": 20},
-    "trajectories": [
-        {"name": f"dash_{i}", "approach_time": 0.6, "settle_time": 0.2, "tail_time": 0.1,
-         "line": {"start": [0.0, 0.01 * i, 0.0], "end": [0.0, 0.01 * i - 0.02, 0.01],
-                  "speed": 0.05, "ramp_time": 0.3}}
-        for i in range(2)
-    ],
-}
+BASE = dict(TINY, name="tiny_sweep", trajectories=TINY["trajectories"][:2])
 GRID = {"kind": "grid", "axes": [{"path": "weights.end_effector", "values": [1.0, 10.0]},
                                  {"path": "mpc.steps", "values": [10, 20]}],
         "objectives": ["mu_pos_m"], "constraints": ["status == ok"]}
@@ -49,15 +39,6 @@ def _write(folder: Path, data: dict, name: str = "sweep.yaml") -> Path:
     path = folder / name
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path
-
-
-def _env():
-    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
-
-
-def _cli(*args, **kwargs):
-    return subprocess.run([sys.executable, "-m", "wbmpc.cli", *map(str, args)], env=_env(),
-                          capture_output=True, text=True, **kwargs)
 
 
 def _accuracy(table: pd.DataFrame) -> pd.DataFrame:

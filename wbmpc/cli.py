@@ -677,7 +677,12 @@ def sweep(config, set_options, solvers, sim, out_dir, workers, resume, executor,
         cols = ["point", *[a.path for a in sweep_config.axes],
                 *dict.fromkeys(o.figure for o in (*sweep_config.objectives, *sweep_config.front_objectives)),
                 "feasible", "pareto", "best"]
-        click.echo(figures[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+        objective = sweep_config.objectives[0]
+        shown = figures.assign(_key=figures[objective.figure].map(objective.key)) \
+            .sort_values(["_key", "point"]).head(30) if len(figures) > 30 else figures
+        click.echo(shown[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+        if len(figures) > 30:
+            click.echo(f"(the 30 best of {len(figures)} points by {objective.figure}; all in points.csv)")
     click.echo(f"wrote {out_dir / 'points.csv'}, {out_dir / 'report.md'}"
                + (f", {out_dir / 'best.yaml'}" if result.best is not None else ""))
     for note in run_notes(result.evaluation) + result.notes:

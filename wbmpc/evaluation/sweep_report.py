@@ -193,8 +193,8 @@ def _report(sweep: SweepConfig, result: SweepResult, source: str, prov: dict, no
              f"- kind: {sweep.kind}; axes: " + ", ".join(
                  f"`{a.path}` ({len(a.values)} values)" if a.values is not None else
                  f"`{a.path}` in [{a.low:g}, {a.high:g}]{' log' if a.log else ''}" for a in sweep.axes),
-             f"- objectives: " + ", ".join(f"{o.direction} `{o.figure}`" for o in sweep.objectives),
-             f"- constraints: " + (", ".join(f"`{c}`" for c in sweep.constraints) or "none")
+             "- objectives: " + ", ".join(f"{o.direction} `{o.figure}`" for o in sweep.objectives),
+             "- constraints: " + (", ".join(f"`{c}`" for c in sweep.constraints) or "none")
              + "; a point with an errored or crashed trial is infeasible",
              f"- points: {len(f)} run, {int(f['feasible'].sum()) if len(f) else 0} feasible, "
              f"{len(result.table)} trials in {result.wall_s:.0f} s", ""]
