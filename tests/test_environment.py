@@ -401,7 +401,9 @@ def test_bad_obstacles_are_exit_2_naming_file_field_and_problem(tmp_path):
     result, _ = _validate(tmp_path, {"margin": 0.3, "activation": 0.2, "obstacles": [
         {"name": "a", "shape": "sphere", "size": [0.1], "position": [2, 0, 0]},
         {"name": "a", "shape": "sphere", "size": [0.1], "position": [3, 0, 0]}]})
-    assert result.returncode == 2 and "obstacle names must be unique: ['a']" in result.stderr
+    assert result.returncode == 2
+    assert re.search(r"cfg.yaml:\d+:\d+: environment.obstacles\[1\].name: obstacle name 'a' is also "
+                     r"obstacle 0's: names must be unique", result.stderr), result.stderr
     assert "activation (0.2 m) must exceed margin (0.3 m)" in result.stderr
 
 

@@ -28,7 +28,7 @@ from ..costs import (BaseCollision, CostSum, EnvironmentCollision, InputCost, Re
 from ..errors import ConfigError, RobotModelError, WbmpcError
 from ..model.lie import heading_rotation
 from ..model.robot import Robot, load_robot
-from ..model.distance_field import DistanceField, load_point_cloud
+from ..model.distance_field import DistanceField, field_padding, load_point_cloud
 from ..model.scene_distances import SceneDistances
 from ..model.self_distances import SelfDistances
 from ..model.obstacles import Obstacle, Scene, convex_decomposition
@@ -338,7 +338,7 @@ def build_scene(config: ExperimentConfig, robot: Robot, x0: np.ndarray) -> Scene
             placement = pin.SE3(R, np.asarray(o.position, float) + [0.0, 0.0, floor])
         if o.shape == "points":
             cloud = load_point_cloud(o.file, o.scale)
-            field = DistanceField(cloud, o.voxel, padding=max(0.5, env.activation + 0.25))
+            field = DistanceField(cloud, o.voxel, padding=field_padding(env.activation))
             obstacles.append(Obstacle(o.name, "field", (), placement, o.file, tuple(o.scale),
                                       field=field))
             continue

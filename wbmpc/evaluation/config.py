@@ -55,6 +55,27 @@ MAX_HORIZON_S = 60.0
 MAX_SETTLE_S = 60.0
 
 
+class LocatedErrors(ValueError):
+    """Problems a model validator found, each with the key path below the model it is about
+    (``problems``: ``(path, message)``; the YAML loader reports each at its own line)."""
+
+    def __init__(self, problems: list[tuple[tuple, str]]):
+        super().__init__("; ".join(message for _, message in problems))
+        self.problems = problems
+
+
+def _repeated_names(names: list[str], path: tuple, kind: str) -> list[tuple[tuple, str]]:
+    """A problem at every item whose name an earlier item has."""
+    seen: dict[str, int] = {}
+    problems = []
+    for i, name in enumerate(names):
+        if name in seen:
+            problems.append((path + (i, "name"), f"{kind} name {name!r} is also {kind} "
+                                                 f"{seen[name]}'s: names must be unique"))
+        seen.setdefault(name, i)
+    return problems
+
+
 class QPConfig(StrictModel):
     """Settings of the QP backends (ignored by riccati and slq); translated per backend."""
 
@@ -186,6 +207,15 @@ class SimulationConfig(StrictModel):
         if value not in PLANT_NAMES:
             raise ValueError(f"unknown plant {value!r}; valid plants: {', '.join(PLANT_NAMES)}")
         return value
+
+    @field_validator("seeds")
+    @classmethod
+    def _distinct_seeds(cls, seeds: tuple[int, ...]) -> tuple[int, ...]:
+        repeated = sorted({s for s in seeds if seeds.count(s) > 1})
+        if repeated:
+            raise ValueError(f"seeds {repeated} are listed more than once: a seed is one trial, "
+                             "and the same seed gives the same trial")
+        return seeds
 
     @model_validator(mode="after")
     def _physics_rate(self):
@@ -459,18 +489,14 @@ class EnvironmentConfig(StrictModel):
 
     @model_validator(mode="after")
     def _consistent(self):
-        names = [o.name for o in self.obstacles]
-        dupes = sorted({n for n in names if names.count(n) > 1})
-        problems = []
-        if dupes:
-            problems.append(f"obstacle names must be unique: {dupes}")
+        problems = _repeated_names([o.name for o in self.obstacles], ("obstacles",), "obstacle")
         if not self.activation > self.margin:
-            problems.append(f"activation ({self.activation} m) must exceed margin ({self.margin} m)")
+            problems.append(((), f"activation ({self.activation} m) must exceed margin ({self.margin} m)"))
         if self.constraint == "hard" and not self.cost:
-            problems.append("constraint: hard needs cost: true (cost: false leaves the obstacles "
-                            "out of the MPC, so there is nothing to constrain)")
+            problems.append(((), "constraint: hard needs cost: true (cost: false leaves the obstacles "
+                                 "out of the MPC, so there is nothing to constrain)"))
         if problems:
-            raise ValueError("; ".join(problems))
+            raise LocatedErrors(problems)
         return self
 
 
@@ -549,10 +575,9 @@ class ExperimentConfig(StrictModel):
 
     @model_validator(mode="after")
     def _unique_names(self):
-        names = [t.name for t in self.trajectories]
-        dupes = sorted({n for n in names if names.count(n) > 1})
-        if dupes:
-            raise ValueError(f"trajectory names must be unique: {dupes}")
+        repeated = _repeated_names([t.name for t in self.trajectories], ("trajectories",), "trajectory")
+        if repeated:
+            raise LocatedErrors(repeated)
         if self.mpc.policy_rate_hz < self.mpc.rate_hz:
             raise ValueError("mpc.policy_rate_hz must be at least mpc.rate_hz")
         return self

@@ -9,6 +9,8 @@ rate without a whole-microsecond period, a trajectory that cannot be built.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..errors import ConfigError, WbmpcError
@@ -69,6 +71,42 @@ def _obstacles_clear_of_the_robot(cf: ConfigFile, robot) -> list:
                            f"obstacle {obstacle.name!r} overlaps the robot at its initial "
                            f"configuration (signed distance {distances[a, b]:.3f} m to "
                            f"{checks.robot_objects[a]})"))
+    return issues
+
+
+def _point_clouds_fit(cf: ConfigFile, engine: str) -> list:
+    """An issue for a cloud whose distance grid would be too large for its voxel, and, in a
+    physics engine, for one with more occupied voxels than the engines take; each names the
+    voxel that would fit."""
+    from ..model.distance_field import (MAX_GRID_VOXELS, field_padding, finest_voxel,
+                                        grid_shape, load_point_cloud, occupied_voxels)
+    from ..model.obstacles import MAX_ENGINE_VOXELS
+
+    env, issues = cf.config.environment, []
+    padding = field_padding(env.activation)
+    for i, o in enumerate(env.obstacles):
+        if o.shape != "points":
+            continue
+        where = cf.location(("environment", "obstacles", i, "voxel"))
+        points = load_point_cloud(o.file, o.scale)
+        shape = grid_shape(points, o.voxel, padding)
+        if math.prod(shape) > MAX_GRID_VOXELS:
+            finest = finest_voxel(points, padding,
+                                  lambda v: math.prod(grid_shape(points, v, padding)) <= MAX_GRID_VOXELS)
+            extent = " x ".join(f"{e:.2f}" for e in np.ptp(points, axis=0) + 2 * padding)
+            issues.append((where, f"obstacle {o.name!r}: a {o.voxel} m voxel makes a distance grid of "
+                                  f"{' x '.join(map(str, shape))} = {math.prod(shape)} voxels over the "
+                                  f"cloud's {extent} m (padded), more than {MAX_GRID_VOXELS}; the finest "
+                                  f"voxel that fits is {math.ceil(finest * 1e4) / 1e4:.4f} m"))
+            continue
+        occupied = occupied_voxels(points, o.voxel)
+        if engine != "kinematic" and occupied > MAX_ENGINE_VOXELS:
+            coarsest = finest_voxel(points, padding,
+                                    lambda v: occupied_voxels(points, v) <= MAX_ENGINE_VOXELS)
+            issues.append((where, f"obstacle {o.name!r}: {occupied} occupied voxels are more than the "
+                                  f"{engine} plant takes ({MAX_ENGINE_VOXELS}); a voxel of "
+                                  f"{math.ceil(coarsest * 1e4) / 1e4:.4f} m or more fits (or run the "
+                                  "kinematic plant)"))
     return issues
 
 
@@ -137,7 +175,10 @@ def validate_config_file(cf: ConfigFile, solvers: list[str] | None = None,
         where = cf.location(("simulation", "engine")) if sim is None else cf.location(())
         issues.append((where, f"--sim {engine}: {err}" if sim else str(err)))
     if config.environment is not None:
-        issues += _obstacles_clear_of_the_robot(cf, robot)
+        cloud_issues = _point_clouds_fit(cf, engine)
+        issues += cloud_issues
+        if not cloud_issues:
+            issues += _obstacles_clear_of_the_robot(cf, robot)
     if config.self_collision is not None and "self_collision" in config.model_fields_set:
         issues += _self_collision_margin_clear_at_the_start(cf, robot)
     span = min(u - lo for lo, u in zip(robot.arm_q_lower, robot.arm_q_upper))

@@ -15,7 +15,7 @@ import yaml
 from pydantic import ValidationError
 
 from ..errors import ConfigError
-from .config import ExperimentConfig
+from .config import ExperimentConfig, LocatedErrors
 
 __all__ = ["ConfigFile", "load_config_file", "load_config", "dotted_path", "parse_yaml_value"]
 
@@ -34,6 +34,8 @@ _StrictLoader.add_implicit_resolver(
 def _construct_mapping(loader, node, deep=False):
     seen = {}
     for key_node, _ in node.value:
+        if key_node.tag == "tag:yaml.org,2002:merge":
+            continue  # `<<: *anchor`: its keys may be overridden here (SafeLoader merges them)
         key = loader.construct_object(key_node, deep=deep)
         if key in seen:
             mark = key_node.start_mark
@@ -77,15 +79,45 @@ class _RecursiveNode(Exception):
         self.path, self.node = path, node
 
 
-def _node_positions(node, path=(), out=None, keys=None, mappings=None, ancestors=frozenset()):
+#: Values a config's aliases may add beyond the file's own nodes (a "billion laughs" file of
+#: 1 kB expands to millions): more is refused before anything walks the expansion.
+ALIAS_EXPANSION_BUDGET = 100_000
+
+
+class _TooLarge(Exception):
+    """The aliases expand the document beyond its budget."""
+
+
+def _distinct_nodes(root) -> int:
+    """Nodes of the composed YAML graph, each counted once however many aliases name it."""
+    seen, stack = set(), [root]
+    while stack:
+        node = stack.pop()
+        if id(node) in seen:
+            continue
+        seen.add(id(node))
+        if isinstance(node, yaml.MappingNode):
+            stack.extend(v for pair in node.value for v in pair)
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend(node.value)
+    return len(seen)
+
+
+def _node_positions(node, path=(), out=None, keys=None, mappings=None, ancestors=frozenset(),
+                    budget=None):
     """Positions of every value node, of every mapping key (``keys``), and the mapping paths.
 
     Raises:
         _RecursiveNode: a node contains itself through an alias.
+        _TooLarge: more than ``budget[0]`` values once the aliases are expanded.
     """
     out = {} if out is None else out
     keys = {} if keys is None else keys
     mappings = set() if mappings is None else mappings
+    if budget is not None:
+        budget[0] -= 1
+        if budget[0] < 0:
+            raise _TooLarge()
     if id(node) in ancestors:
         raise _RecursiveNode(path, node)
     out[path] = (node.start_mark.line + 1, node.start_mark.column + 1)
@@ -95,10 +127,10 @@ def _node_positions(node, path=(), out=None, keys=None, mappings=None, ancestors
         for key_node, value_node in node.value:
             sub = path + (key_node.value,)
             keys[sub] = (key_node.start_mark.line + 1, key_node.start_mark.column + 1)
-            _node_positions(value_node, sub, out, keys, mappings, inside)
+            _node_positions(value_node, sub, out, keys, mappings, inside, budget)
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
-            _node_positions(item, path + (i,), out, keys, mappings, inside)
+            _node_positions(item, path + (i,), out, keys, mappings, inside, budget)
     return out, keys, mappings
 
 
@@ -201,8 +233,14 @@ def load_config_file(path: str | Path) -> ConfigFile:
     if not isinstance(raw, dict):
         raise ConfigError([(f"{path}:1:1: (top level)",
                             f"the top level must be a mapping, not {type(raw).__name__}")])
+    distinct = _distinct_nodes(node)
     try:
-        values, keys, mappings = _node_positions(node)
+        values, keys, mappings = _node_positions(node, budget=[distinct + ALIAS_EXPANSION_BUDGET])
+    except _TooLarge:
+        raise ConfigError([(f"{path}:1:1: (yaml)",
+                            f"its aliases (*name of an &name anchor) expand the file's {distinct} "
+                            f"values to more than {distinct + ALIAS_EXPANSION_BUDGET}: refused "
+                            "(a config needs no such structure)")]) from None
     except _RecursiveNode as err:
         mark = err.node.start_mark
         dotted = dotted_path(err.path)
@@ -216,6 +254,11 @@ def load_config_file(path: str | Path) -> ConfigFile:
         issues = []
         for e in err.errors():
             loc = tuple(e["loc"])
+            cause = (e.get("ctx") or {}).get("error")
+            if isinstance(cause, LocatedErrors):  # each at its own item (a repeated name's)
+                for sub, message in cause.problems:
+                    issues.append((_location(path, values, loc + sub, frozenset(mappings)), message))
+                continue
             positions = keys if e["type"] == "extra_forbidden" else values
             where = _location(path, {**values, **positions}, loc, frozenset(mappings))
             issues.append((where, _message(e)))

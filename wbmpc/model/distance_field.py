@@ -16,11 +16,13 @@ the cloud.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DistanceField", "load_point_cloud", "POINT_CLOUD_SUFFIXES", "MISSING_PLY"]
+__all__ = ["DistanceField", "load_point_cloud", "POINT_CLOUD_SUFFIXES", "MISSING_PLY", "MAX_GRID_VOXELS",
+           "field_padding", "grid_shape", "occupied_voxels", "finest_voxel"]
 
 #: File types a point cloud is read from.
 POINT_CLOUD_SUFFIXES = (".npz", ".npy", ".xyz", ".txt", ".csv", ".ply")
@@ -75,6 +77,41 @@ def load_point_cloud(file: str, scale=(1.0, 1.0, 1.0)) -> np.ndarray:
     return points * np.asarray(scale, dtype=float)
 
 
+#: Voxels a distance grid may have (float64 values and a mask: about 180 MB at the limit).
+MAX_GRID_VOXELS = 20_000_000
+
+
+def field_padding(activation: float) -> float:
+    """How far [m] the grid reaches beyond the cloud: past the cost's activation distance."""
+    return max(0.5, activation + 0.25)
+
+
+def grid_shape(points: np.ndarray, voxel: float, padding: float) -> tuple[int, int, int]:
+    """``(nx, ny, nz)`` of the distance grid of ``points`` (N, 3) [m] at edge ``voxel`` [m],
+    padded by ``padding`` [m] on every side (what :class:`DistanceField` allocates)."""
+    pad = int(np.ceil(padding / voxel)) + 1
+    low = np.floor(points.min(axis=0) / voxel).astype(int) - pad
+    high = np.floor(points.max(axis=0) / voxel).astype(int) + pad
+    return tuple(int(n) for n in high - low + 1)
+
+
+def occupied_voxels(points: np.ndarray, voxel: float) -> int:
+    """How many voxels of edge ``voxel`` [m] hold at least one of ``points``."""
+    return int(len(np.unique(np.floor(np.asarray(points) / voxel).astype(np.int64), axis=0)))
+
+
+def finest_voxel(points: np.ndarray, padding: float, fits) -> float:
+    """The smallest voxel [m] (to 0.1 %) for which ``fits(voxel)`` holds, searched between 1 mm
+    and the cloud's extent plus padding (``fits`` must hold there and grow with the voxel)."""
+    low, high = 1e-3, float(np.ptp(points, axis=0).max()) + 2 * padding
+    if fits(low):
+        return low
+    while high / low > 1.001:
+        middle = (low * high) ** 0.5
+        low, high = (low, middle) if fits(middle) else (middle, high)
+    return high
+
+
 class DistanceField:
     """A signed distance field on a voxel grid (see the module docstring).
 
@@ -92,11 +129,10 @@ class DistanceField:
         self.voxel = float(voxel)
         pad = int(np.ceil(padding / voxel)) + 1
         low = np.floor(points.min(axis=0) / voxel).astype(int) - pad
-        high = np.floor(points.max(axis=0) / voxel).astype(int) + pad
-        shape = tuple(high - low + 1)
-        if np.prod(shape) > 20_000_000:
-            raise ValueError(f"a distance grid of {shape} voxels is too large: use a voxel "
-                             f"larger than {voxel} m")
+        shape = grid_shape(points, voxel, padding)
+        if math.prod(shape) > MAX_GRID_VOXELS:
+            raise ValueError(f"a distance grid of {' x '.join(map(str, shape))} voxels is too "
+                             f"large (at most {MAX_GRID_VOXELS}): use a voxel larger than {voxel} m")
         self.origin = (low + 0.5) * voxel
         index = np.floor(points / voxel).astype(int) - low
         self.occupied = np.zeros(shape, dtype=bool)
