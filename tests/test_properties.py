@@ -158,3 +158,61 @@ def test_evaluate_never_crashes_on_a_mutated_config(tmp_path_factory, mutations)
     table = (folder / "out" / "table1.csv").read_text()
     assert table.count("\n") >= 2
     json.loads((folder / "out" / "provenance.json").read_text())
+
+
+# --------------------------------------------------------------------------- scenes and sweeps
+def _with_scene_and_sweep(cloud: str) -> dict:
+    """BASE with one obstacle of each kind that needs no mesh file, a scanned cloud, and a
+    sweep section of every kind's keys."""
+    data = copy.deepcopy(BASE)
+    data["environment"] = {"weight": 0.01, "margin": 0.05, "activation": 0.25, "obstacles": [
+        {"name": "pillar", "shape": "cylinder", "size": [0.1, 1.5], "position": [1.5, 0.5, 0.75]},
+        {"name": "shelf", "shape": "box", "size": [0.3, 0.8, 0.05], "position": [1.4, -0.6, 1.2],
+         "rpy": [0.0, 0.0, 0.3]},
+        {"name": "ball", "shape": "sphere", "size": [0.2], "position": [-1.5, 0.0, 0.5]},
+        {"name": "scan", "shape": "points", "file": cloud, "voxel": 0.05, "position": [0.0, 2.0, 0.0]},
+    ]}
+    data["sweep"] = {"kind": "grid", "axes": [
+        {"path": "weights.end_effector", "values": [1.0, 10.0]},
+        {"path": "environment.margin", "values": [0.02, 0.05]}],
+        "objectives": ["mu_pos_m"], "constraints": ["status == ok", "min_env_clearance_m >= 0.01"]}
+    return data
+
+
+def _cloud(folder) -> str:
+    import numpy as np
+    rng = np.random.default_rng(0)
+    points = np.column_stack([rng.uniform(-0.3, 0.3, 400), rng.uniform(-0.05, 0.05, 400),
+                              rng.uniform(0.0, 1.0, 400)])
+    path = folder / "scan.npz"
+    np.savez(path, points=points)
+    return str(path)
+
+
+_SCENE_PATHS = [p for p in _paths(_with_scene_and_sweep("scan.npz"))
+                if p and p[0] in ("environment", "sweep")]
+SCENE_MUTATIONS = st.lists(st.tuples(st.sampled_from(_SCENE_PATHS),
+                                     st.sampled_from(["set", "delete", "add"]), LEAVES),
+                           min_size=1, max_size=3)
+
+
+@settings(max_examples=150, derandomize=True, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(mutations=SCENE_MUTATIONS)
+def test_validate_never_crashes_on_a_mutated_scene_or_sweep(tmp_path_factory, mutations):
+    folder = tmp_path_factory.mktemp("scene")
+    data = _mutate(_with_scene_and_sweep(_cloud(folder)), mutations)
+    path = folder / "cfg.yaml"
+    path.write_text(yaml.safe_dump(data, allow_unicode=True), encoding="utf-8")
+    result = _run(["validate", str(path)], bound_s=30)
+    assert result.exit_code in (0, 2), result.output
+    if result.exit_code == 2:
+        assert "error: " in result.output and "cfg.yaml" in result.output
+    if result.exit_code == 0:
+        from wbmpc.evaluation.sweep_points import count_points
+        sweep = load_config_file(path).config.sweep
+        if sweep is not None and count_points(sweep) <= 1:
+            return  # a one-point sweep would run its trial
+    sweep = _run(["sweep", str(path), "--out", str(folder / "out"), "--max-points", "1"], bound_s=30)
+    assert sweep.exit_code == 2, sweep.output  # refused (or more points than 1) before running
+    assert not (folder / "out").exists()
