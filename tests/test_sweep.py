@@ -408,3 +408,13 @@ def test_an_interrupted_sweep_keeps_its_trials_and_resume_completes_it(grid_run,
     local = pd.read_csv(grid_run / "out" / "table1.csv")
     assert _accuracy(pd.read_csv(out / "table1.csv")).equals(_accuracy(local))
     assert set(pd.read_csv(out / "points.csv")["config"]) == set(local["config"])
+
+
+def test_report_and_replay_on_a_sweep_folder_point_to_its_kept_points(grid_run):
+    out = grid_run / "out"
+    before = (out / "report.md").read_text()
+    for command in ("report", "replay"):
+        result = CliRunner().invoke(main, [command, str(out)])
+        assert result.exit_code == 2, result.output
+        assert "the output of wbmpc sweep" in result.output and f"{out}/points/" in result.output
+    assert (out / "report.md").read_text() == before  # the sweep's report is not overwritten

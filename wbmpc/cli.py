@@ -69,6 +69,20 @@ def _load_all(paths, solvers=None, check_models=True, sim=None):
     return loaded
 
 
+def _refuse_sweep_folder(out_dir: Path, command: str) -> None:
+    """A sweep's folder holds one slim record per trial; its kept points are evaluate folders."""
+    if not (out_dir / "sweep.json").is_file():
+        return
+    kept = sorted(p.name for p in (out_dir / "points").iterdir()) if (out_dir / "points").is_dir() else []
+    where = (f"the kept points' folders are: {', '.join(f'{out_dir}/points/{k}' for k in kept)}"
+             if kept else "it kept no point's time series (keep_motion: none)")
+    hint = ("`wbmpc sweep CONFIG --resume --out DIR` rewrites a sweep's report from its recorded "
+            "trials without running any" if command == "report" else
+            "a sweep keeps the time series and motion of its best point and Pareto front only")
+    _fail_input(f"{out_dir}: the output of wbmpc sweep (sweep.json), not of evaluate: {hint}; "
+                f"`wbmpc {command}` takes a kept point's folder ({where})")
+
+
 def _refuse_sweeps(loaded) -> None:
     """evaluate and compare run one config each; a sweep config is for `wbmpc sweep`."""
     for cf in loaded:
@@ -348,6 +362,7 @@ def replay(out_dir, trial, out_file):
     """
     from .evaluation.replay import MISSING_VIEWER, ReplayError, write_replays
 
+    _refuse_sweep_folder(out_dir, "replay")
     try:
         written = write_replays(out_dir, trial, out_file)
     except ReplayError as err:
@@ -371,6 +386,7 @@ def report(out_dir, plots, workers):
 
     Exit codes as for evaluate (for the recorded trials).
     """
+    _refuse_sweep_folder(out_dir, "report")
     if not (out_dir / "trials.jsonl").exists():
         _fail_input(f"{out_dir}: no trials.jsonl (not an output folder of wbmpc evaluate)")
     if not (out_dir / "configs.json").exists():
