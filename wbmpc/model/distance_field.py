@@ -142,6 +142,41 @@ class DistanceField:
         self.values = np.where(self.occupied, -inside, outside)
         self._shape = np.array(shape)
 
+    def surface_mesh(self) -> tuple[np.ndarray, np.ndarray]:
+        """The boundary of the occupied voxels as a closed triangle mesh, ``(vertices (V, 3) [m],
+        triangles (T, 3) int)`` in the cloud's frame, outward-facing: two triangles for every
+        voxel face between an occupied and a free voxel (what an engine collides with as one
+        static body instead of one cube per voxel)."""
+        occupied = np.pad(self.occupied, 1)
+        quads = []
+        for axis in range(3):
+            for step in (1, -1):
+                exposed = occupied & ~np.roll(occupied, -step, axis=axis)
+                cells = np.argwhere(exposed)  # in the padded grid
+                if not len(cells):
+                    continue
+                base = cells.astype(np.int64)
+                base[:, axis] += 1 if step > 0 else 0  # the face's plane
+                u, v = [a for a in range(3) if a != axis]
+                corners = np.repeat(base[:, None, :], 4, axis=1)
+                corners[:, 1, u] += 1
+                corners[:, 2, u] += 1
+                corners[:, 2, v] += 1
+                corners[:, 3, v] += 1
+                # counter-clockwise seen from outside: (u, v, axis) right-handed for step > 0
+                right_handed = (u, v) == ((axis + 1) % 3, (axis + 2) % 3)
+                if (step > 0) != right_handed:
+                    corners = corners[:, ::-1]
+                quads.append(corners)
+        if not quads:
+            return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+        corners = np.concatenate(quads)  # (Q, 4, 3) corner indices of the padded grid
+        keys, inverse = np.unique(corners.reshape(-1, 3), axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1, 4)
+        triangles = np.concatenate([inverse[:, [0, 1, 2]], inverse[:, [0, 2, 3]]])
+        vertices = (keys - 1) * self.voxel + self.origin - self.voxel / 2  # corner of voxel 0
+        return vertices, triangles
+
     def occupied_centres(self) -> np.ndarray:
         """(M, 3) centres [m] of the occupied voxels (the cloud as cubes, for the engines)."""
         return np.argwhere(self.occupied) * self.voxel + self.origin

@@ -43,6 +43,10 @@ def gui_available() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
+#: Triangles per static mesh body of a point cloud (at most 3 vertices each: within PyBullet's
+#: per-shape vertex limit).
+_MESH_TRIANGLES = 40_000
+
 class PyBulletPlant(SteppedPhysicsPlant):
     """The robot in PyBullet at a fixed physics rate.
 
@@ -140,8 +144,8 @@ class PyBulletPlant(SteppedPhysicsPlant):
         self._wheel_goal = np.zeros(2)
         self._wheel_target = np.zeros(2)
         self._arm_forces, self._wheel_forces = self.arm_effort.tolist(), self.wheel_effort.tolist()
-        #: the scene's obstacles by name: PyBullet body ids (see set_scene)
-        self.obstacles: dict[str, int] = {}
+        #: the scene's obstacles by name: PyBullet body ids (a point cloud: a list of them)
+        self.obstacles: dict[str, int | list[int]] = {}
 
     # ------------------------------------------------------------------ state
     def place(self, q: np.ndarray) -> None:
@@ -178,14 +182,21 @@ class PyBulletPlant(SteppedPhysicsPlant):
         for obstacle in scene.obstacles:
             s = obstacle.size
             x, y, z, w = pin.Quaternion(obstacle.placement.rotation).coeffs()
-            if obstacle.kind == "field":  # a point cloud: its occupied voxels as static cubes
-                centres = [obstacle.placement.act(p) for p in voxel_centres(obstacle)]
-                half = obstacle.field.voxel / 2
-                shape = pybullet.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[half] * 3,
-                                                      physicsClientId=c)
-                bodies = pybullet.createMultiBody(0, shape, baseOrientation=[x, y, z, w],
-                                                  batchPositions=[list(p) for p in centres],
-                                                  physicsClientId=c)
+            if obstacle.kind == "field":  # a point cloud: the occupied voxels' surface, static
+                voxel_centres(obstacle)  # the engines' voxel limit (the message names a voxel)
+                vertices, triangles = obstacle.field.surface_mesh()
+                bodies = []
+                for chunk in range(0, len(triangles), _MESH_TRIANGLES):
+                    # a concave triangle mesh (BVH); PyBullet takes some 130 000 vertices per shape
+                    part = triangles[chunk:chunk + _MESH_TRIANGLES]
+                    used, local = np.unique(part, return_inverse=True)
+                    shape = pybullet.createCollisionShape(
+                        pybullet.GEOM_MESH, vertices=vertices[used].tolist(),
+                        indices=local.astype(int).ravel().tolist(),
+                        flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=c)
+                    bodies.append(pybullet.createMultiBody(
+                        0, shape, basePosition=list(obstacle.placement.translation),
+                        baseOrientation=[x, y, z, w], physicsClientId=c))
                 self.obstacles[obstacle.name] = bodies
                 continue
             if obstacle.kind == "box":
