@@ -668,3 +668,20 @@ def test_the_report_draws_the_scene_from_above(tmp_path):
     assert path.name == "obstacles_scene.png" and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert path.stat().st_size > 20_000
     assert plot_scene(load_config(ROOT / "configs" / "airbrush.yaml"), records, tmp_path) is None
+
+
+def test_the_distance_field_kernel_is_its_reference():
+    from wbmpc.jit import use_implementation
+    rng = np.random.default_rng(3)
+    cloud = _box_surface_points((0.4, 0.2, 0.6), 3000)
+    field = DistanceField(cloud, 0.03, 0.3)
+    with use_implementation("reference"):
+        reference = DistanceField(cloud, 0.03, 0.3)
+    queries = rng.uniform(-0.8, 0.8, (4000, 3))  # inside, near and outside the grid
+    d, g = field.query(queries)
+    d_ref, g_ref = reference.query(queries)
+    assert field._compiled and not reference._compiled
+    assert np.array_equal(np.isinf(d), np.isinf(d_ref)) and np.isinf(d).any() and np.isfinite(d).any()
+    finite = np.isfinite(d)
+    assert np.abs(d[finite] - d_ref[finite]).max() <= 1e-10
+    assert np.abs(g - g_ref).max() <= 1e-10

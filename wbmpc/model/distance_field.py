@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..jit import is_compiled, kernel
+
 __all__ = ["DistanceField", "load_point_cloud", "POINT_CLOUD_SUFFIXES", "MISSING_PLY", "MAX_GRID_VOXELS",
            "field_padding", "grid_shape", "occupied_voxels", "finest_voxel"]
 
@@ -139,8 +141,9 @@ class DistanceField:
         self.occupied[tuple(index.T)] = True
         outside = distance_transform_edt(~self.occupied, sampling=voxel) - voxel / 2
         inside = distance_transform_edt(self.occupied, sampling=voxel) - voxel / 2
-        self.values = np.where(self.occupied, -inside, outside)
+        self.values = np.ascontiguousarray(np.where(self.occupied, -inside, outside))
         self._shape = np.array(shape)
+        self._compiled = is_compiled()
 
     def surface_mesh(self) -> tuple[np.ndarray, np.ndarray]:
         """The boundary of the occupied voxels as a closed triangle mesh, ``(vertices (V, 3) [m],
@@ -184,7 +187,18 @@ class DistanceField:
     def query(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(distance (P,) [m], gradient (P, 3))`` at points (P, 3) in the cloud's frame: the
         trilinear interpolant of the grid and its exact derivative; ``+inf`` and zero outside
-        the grid."""
+        the grid. The compiled kernel unless the reference implementation was chosen when the
+        field was built (:mod:`wbmpc.jit`)."""
+        points = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 3))
+        if self._compiled:
+            distance = np.empty(len(points))
+            gradient = np.empty((len(points), 3))
+            _trilinear_kernel(self.values, self.origin, self.voxel, points, distance, gradient)
+            return distance, gradient
+        return self.query_reference(points)
+
+    def query_reference(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`query` in numpy (what the compiled kernel is held to)."""
         points = np.asarray(points, dtype=float).reshape(-1, 3)
         u = (points - self.origin) / self.voxel  # grid coordinates
         base = np.floor(u).astype(int)
@@ -213,3 +227,37 @@ class DistanceField:
         gradient[inside, 2] = dc_yz_dz[:, 0] * (1 - fx) + dc_yz_dz[:, 1] * fx
         gradient[inside] /= self.voxel
         return distance, gradient
+
+
+@kernel
+def _trilinear_kernel(values, origin, voxel, points, distance, gradient):
+    """:meth:`DistanceField.query_reference` per point: the grid's trilinear interpolant at each
+    point and its derivative (z, then y, then x, as there); +inf and zero outside the grid."""
+    nx, ny, nz = values.shape
+    for p in range(points.shape[0]):
+        ux = (points[p, 0] - origin[0]) / voxel
+        uy = (points[p, 1] - origin[1]) / voxel
+        uz = (points[p, 2] - origin[2]) / voxel
+        bx, by, bz = int(np.floor(ux)), int(np.floor(uy)), int(np.floor(uz))
+        if bx < 0 or by < 0 or bz < 0 or bx >= nx - 1 or by >= ny - 1 or bz >= nz - 1:
+            distance[p] = np.inf
+            gradient[p, 0] = 0.0
+            gradient[p, 1] = 0.0
+            gradient[p, 2] = 0.0
+            continue
+        fx, fy, fz = ux - bx, uy - by, uz - bz
+        c_yz = np.empty(2)
+        dy = np.empty(2)
+        dz = np.empty(2)
+        for i in range(2):
+            c00 = values[bx + i, by, bz] * (1 - fz) + values[bx + i, by, bz + 1] * fz
+            c01 = values[bx + i, by + 1, bz] * (1 - fz) + values[bx + i, by + 1, bz + 1] * fz
+            d00 = values[bx + i, by, bz + 1] - values[bx + i, by, bz]
+            d01 = values[bx + i, by + 1, bz + 1] - values[bx + i, by + 1, bz]
+            c_yz[i] = c00 * (1 - fy) + c01 * fy
+            dy[i] = c01 - c00
+            dz[i] = d00 * (1 - fy) + d01 * fy
+        distance[p] = c_yz[0] * (1 - fx) + c_yz[1] * fx
+        gradient[p, 0] = (c_yz[1] - c_yz[0]) / voxel
+        gradient[p, 1] = (dy[0] * (1 - fx) + dy[1] * fx) / voxel
+        gradient[p, 2] = (dz[0] * (1 - fx) + dz[1] * fx) / voxel
