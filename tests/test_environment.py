@@ -685,3 +685,24 @@ def test_the_distance_field_kernel_is_its_reference():
     finite = np.isfinite(d)
     assert np.abs(d[finite] - d_ref[finite]).max() <= 1e-10
     assert np.abs(g - g_ref).max() <= 1e-10
+
+
+def test_a_clouds_engine_shapes_are_its_occupied_voxels():
+    """The surface mesh (PyBullet) is closed and outward, enclosing exactly the occupied
+    voxels; the boxes (MuJoCo) cover each occupied voxel once and nothing else."""
+    field = DistanceField(_box_surface_points((0.4, 0.3, 0.5), 4000, seed=2), 0.04, 0.2)
+    voxel, centres = field.voxel, field.occupied_centres()
+    vertices, triangles = field.surface_mesh()
+    a, b, c = (vertices[triangles[:, i]] for i in range(3))
+    volume = np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6  # > 0 only if outward
+    assert volume == pytest.approx(len(centres) * voxel ** 3, rel=1e-9)
+    edges = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(edges, axis=0, return_counts=True)
+    assert (counts % 2 == 0).all()  # every edge shared: no hole
+    boxes, halves = field.occupied_boxes()
+    assert len(boxes) < len(centres)
+    cover = np.zeros(len(centres), dtype=int)
+    for centre, half in zip(boxes, halves):
+        cover += np.all(np.abs(centres - centre) < half, axis=1)
+    assert (cover == 1).all()
+    assert np.prod(2 * halves, axis=1).sum() == pytest.approx(len(centres) * voxel ** 3, rel=1e-9)

@@ -180,6 +180,32 @@ class DistanceField:
         vertices = (keys - 1) * self.voxel + self.origin - self.voxel / 2  # corner of voxel 0
         return vertices, triangles
 
+    def occupied_boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """The occupied voxels as fewer boxes with the same union: runs of occupied voxels
+        along one grid axis (the axis that gives the fewest), ``(centres (B, 3), half extents
+        (B, 3))`` [m] in the cloud's frame (an engine without concave meshes collides with
+        them instead of one cube per voxel)."""
+        best = None
+        for axis in range(3):
+            grid = np.moveaxis(self.occupied, axis, -1)  # runs along the last axis
+            padded = np.pad(grid, [(0, 0), (0, 0), (1, 1)])
+            step = np.diff(padded.astype(np.int8), axis=-1)
+            starts = np.argwhere(step == 1)  # (i, j, first)
+            ends = np.argwhere(step == -1)  # (i, j, one past the last), in the same order
+            if best is None or len(starts) < len(best[1]):
+                best = (axis, starts, ends[:, 2])
+        axis, starts, stops = best
+        if not len(starts):
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        middle = np.empty((len(starts), 3))
+        half = np.full((len(starts), 3), self.voxel / 2)
+        others = [a for a in range(3) if a != axis]
+        middle[:, others[0]] = starts[:, 0]
+        middle[:, others[1]] = starts[:, 1]
+        middle[:, axis] = (starts[:, 2] + stops - 1) / 2
+        half[:, axis] = (stops - starts[:, 2]) * self.voxel / 2
+        return middle * self.voxel + self.origin, half
+
     def occupied_centres(self) -> np.ndarray:
         """(M, 3) centres [m] of the occupied voxels (the cloud as cubes, for the engines)."""
         return np.argwhere(self.occupied) * self.voxel + self.origin

@@ -270,13 +270,14 @@ class MuJoCoPlant(SteppedPhysicsPlant):
                  "plane": mujoco.mjtGeom.mjGEOM_PLANE, "mesh": mujoco.mjtGeom.mjGEOM_MESH,
                  "convex": mujoco.mjtGeom.mjGEOM_MESH}
         for obstacle in scene.obstacles:
-            if obstacle.kind == "field":  # a point cloud: its occupied voxels as static cubes
+            if obstacle.kind == "field":  # a point cloud: its occupied voxels, runs as boxes
+                # (MuJoCo collides a mesh as its convex hull: no concave surface mesh here)
+                voxel_centres(obstacle)  # the engines' voxel limit (the message names a voxel)
                 x, y, z, w = pin.Quaternion(obstacle.placement.rotation).coeffs()
-                half = obstacle.field.voxel / 2
-                for i, centre in enumerate(voxel_centres(obstacle)):
+                for i, (centre, half) in enumerate(zip(*obstacle.field.occupied_boxes())):
                     self._spec.worldbody.add_geom(
                         name=f"obstacle/{obstacle.name}/{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
-                        size=[half] * 3, pos=obstacle.placement.act(centre), quat=[w, x, y, z],
+                        size=half.tolist(), pos=obstacle.placement.act(centre), quat=[w, x, y, z],
                         contype=_GROUND_CONTYPE, conaffinity=_ROBOT_CONTYPE,
                         friction=[0.5, 0.005, 0.0001])
                 continue
