@@ -111,7 +111,7 @@ def test_a_voxel_too_fine_for_the_grid_names_the_finest_that_fits(tmp_path, scan
 
 
 def test_more_voxels_than_the_engines_take_names_a_voxel_that_works(tmp_path, scan):
-    result = _validate(_cloud_config(tmp_path, scan, 0.008))
+    result = _validate(_cloud_config(tmp_path, scan, 0.0099))
     assert result.returncode == 2, result.stderr
     match = re.search(r"environment.obstacles\[0\].voxel: obstacle 'board': (\d+) occupied voxels are "
                       r"more than the pybullet plant takes \(20000\); a voxel of ([\d.]+) m or more fits",
@@ -119,4 +119,4 @@ def test_more_voxels_than_the_engines_take_names_a_voxel_that_works(tmp_path, sc
     assert match, result.stderr
     assert int(match.group(1)) > 20000
     assert _validate(_cloud_config(tmp_path, scan, float(match.group(2)))).returncode == 0
-    assert _validate(_cloud_config(tmp_path, scan, 0.008, engine="kinematic")).returncode == 0
+    assert _validate(_cloud_config(tmp_path, scan, 0.0099, engine="kinematic")).returncode == 0

@@ -706,3 +706,28 @@ def test_a_clouds_engine_shapes_are_its_occupied_voxels():
         cover += np.all(np.abs(centres - centre) < half, axis=1)
     assert (cover == 1).all()
     assert np.prod(2 * halves, axis=1).sum() == pytest.approx(len(centres) * voxel ** 3, rel=1e-9)
+
+
+def test_a_scanned_box_measures_as_the_box_to_half_a_voxel_and_its_gradient_is_the_normal():
+    """A box's surface with 2 mm noise, 2 cm voxels, queried 0-25 cm outside it: the field is
+    the exact distance less half a voxel (the solid layer the engines collide with) to within
+    the noise on average, and its gradient near the faces is their normal."""
+    size, voxel, noise = np.array([0.4, 0.3, 0.6]), 0.02, 0.002
+    rng = np.random.default_rng(5)
+    cloud = _box_surface_points(tuple(size), 40000, seed=5) + rng.normal(0, noise, (40000, 3))
+    field = DistanceField(cloud, voxel, 0.5)
+    half = size / 2
+    points = rng.uniform(-half - 0.25, half + 0.25, (20000, 3))
+    outside = np.maximum(np.abs(points) - half, 0.0)
+    exact = np.linalg.norm(outside, axis=1)
+    keep = (exact > 0.0) & (exact < 0.25)
+    points, exact, outside = points[keep], exact[keep], outside[keep]
+    distance, gradient = field.query(points)
+    error = distance - (exact - voxel / 2)
+    assert np.abs(error).mean() < 2 * noise, np.abs(error).mean()
+    assert np.percentile(np.abs(error), 95) < voxel / 2 + 2 * noise
+    near_face = (exact < 0.03) & (np.count_nonzero(outside > 0, axis=1) == 1)  # off a face, not an edge
+    normal = np.sign(points) * (outside > 0)
+    cos = np.einsum("ij,ij->i", gradient[near_face], normal[near_face]) / np.linalg.norm(gradient[near_face], axis=1)
+    assert near_face.sum() > 100 and np.isfinite(cos).all()  # no flat cell near the surface
+    assert np.median(np.degrees(np.arccos(np.clip(cos, -1, 1)))) < 5.0

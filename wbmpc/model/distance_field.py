@@ -1,17 +1,19 @@
 """A signed distance field (an ESDF) from a point cloud, for scenes that come from a sensor.
 
 The points are binned into a voxel grid of edge ``voxel`` [m] (padded by ``padding`` [m] on every
-side); an occupied voxel is a solid cube. With scipy's exact Euclidean distance transform, the
-signed distance at a voxel centre is
+side); the occupied voxels are what the engines collide with. At every voxel centre x the field
+is
 
-    d = EDT_free - voxel / 2      (free voxels: to the nearest occupied voxel's surface),
-    d = -(EDT_occupied - voxel / 2)  (occupied voxels: to the nearest free one, negative),
+    d(x) = |x - c(v*(x))| - voxel / 2,
 
-and between centres ``d`` and its gradient are the trilinear interpolant and its exact
-derivative. Outside the grid the field is ``+inf`` (no obstacle within ``padding``). The
+where v*(x) is the occupied voxel nearest to x (scipy's exact Euclidean distance transform and
+its feature indices) and c(v) the centroid of the points in v: the distance to the scanned
+surface (the centroid averages the scanner's noise), less half a voxel, the solid layer the
+voxels stand for. Between centres ``d`` and its gradient are the trilinear interpolant and its
+exact derivative. Outside the grid the field is ``+inf`` (no obstacle within ``padding``). The
 robot is queried as the spheres covering its collision objects
 (:func:`~wbmpc.model.covering.covering_spheres`): a sphere of radius r at c is ``d(c) - r`` from
-the cloud.
+the cloud. A cloud is a surface: the space behind it is free.
 """
 
 from __future__ import annotations
@@ -79,8 +81,9 @@ def load_point_cloud(file: str, scale=(1.0, 1.0, 1.0)) -> np.ndarray:
     return points * np.asarray(scale, dtype=float)
 
 
-#: Voxels a distance grid may have (float64 values and a mask: about 180 MB at the limit).
-MAX_GRID_VOXELS = 20_000_000
+#: Voxels a distance grid may have (its construction needs about 40 bytes per voxel: 320 MB at
+#: the limit; the field keeps 9).
+MAX_GRID_VOXELS = 8_000_000
 
 
 def field_padding(activation: float) -> float:
@@ -139,9 +142,31 @@ class DistanceField:
         index = np.floor(points / voxel).astype(int) - low
         self.occupied = np.zeros(shape, dtype=bool)
         self.occupied[tuple(index.T)] = True
-        outside = distance_transform_edt(~self.occupied, sampling=voxel) - voxel / 2
-        inside = distance_transform_edt(self.occupied, sampling=voxel) - voxel / 2
-        self.values = np.ascontiguousarray(np.where(self.occupied, -inside, outside))
+        # at every node: the distance to the centroid of the points in the nearest occupied
+        # voxel (the transform's feature indices; an occupied node's own), less half a voxel,
+        # the solid layer the voxels are to the engines. The centroid averages the scanner's
+        # noise and has none of the transform's voxel steps; the gradient points away from the
+        # surface also inside the layer.
+        nearest = distance_transform_edt(~self.occupied, sampling=voxel, return_distances=False,
+                                         return_indices=True).astype(np.int32, copy=False)
+        flat = np.ravel_multi_index(tuple(index.T), shape)
+        cells, inverse = np.unique(flat, return_inverse=True)
+        counts = np.bincount(inverse)
+        centroid = [np.bincount(inverse, weights=points[:, a]) / counts for a in range(3)]
+        cell_of = np.zeros(shape, dtype=np.int32)
+        cell_of.flat[cells] = np.arange(len(cells), dtype=np.int32)
+        owner = cell_of[nearest[0], nearest[1], nearest[2]]  # the nearest occupied voxel's cell
+        del nearest
+        squared = np.zeros(shape)
+        for a in range(3):  # axis by axis: no (grid, 3) arrays at the grid limit
+            along = np.arange(shape[a]) * voxel + self.origin[a]
+            broadcast = [1, 1, 1]
+            broadcast[a] = shape[a]
+            squared += (along.reshape(broadcast) - centroid[a][owner]) ** 2
+        outside = np.sqrt(squared) - voxel / 2
+        del squared, owner
+        values = outside
+        self.values = np.ascontiguousarray(values)
         self._shape = np.array(shape)
         self._compiled = is_compiled()
 
