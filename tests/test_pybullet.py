@@ -365,3 +365,21 @@ def test_gui_is_refused_without_a_display(tmp_path, monkeypatch):
     result = CliRunner().invoke(main, ["evaluate", str(tmp_path / "c.yaml"), "--gui", "--out", str(tmp_path / "o")])
     assert result.exit_code == 2
     assert "--gui: no display" in result.output
+
+
+def test_pybullets_own_prints_do_not_reach_the_console(tmp_path):
+    """Its build time (stderr, when the module loads) and "No inertial data for link" (stdout,
+    per link while a URDF loads) stay out of the tool's output; the tool's own lines remain."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from wbmpc.resources import configs_dir
+    root = Path(__file__).resolve().parent.parent
+    result = subprocess.run([sys.executable, "-m", "wbmpc.cli", "validate",
+                             str(configs_dir() / "obstacles.yaml")],
+                            capture_output=True, text=True, cwd=root)
+    assert result.returncode == 0, result.stderr
+    assert "ok (obstacles" in result.stdout
+    for noise in ("pybullet build time", "b3Warning", "No inertial data"):
+        assert noise not in result.stdout + result.stderr

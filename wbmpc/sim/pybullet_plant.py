@@ -22,12 +22,50 @@ process when it cannot open a window.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import math
 import os
+import sys
 
 import numpy as np
 import pinocchio as pin
-import pybullet
+
+
+@contextlib.contextmanager
+def _native_output_silenced(fd: int):
+    """The process's file descriptor ``fd`` (1: stdout, 2: stderr) on /dev/null for a while:
+    PyBullet's C code prints its build time to stderr when its module loads and "No inertial
+    data for link ..." to stdout for every link without one while it loads a URDF, between the
+    tool's own lines. Python's streams are flushed first, C's stdio buffers before the
+    descriptor is restored (else they would print at exit)."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    try:
+        saved = os.dup(fd)
+    except OSError:  # no file descriptor 1 (an embedding host): nothing to silence
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+        yield
+    finally:
+        _libc_fflush()
+        os.dup2(saved, fd)
+        os.close(saved)
+        os.close(devnull)
+
+
+def _libc_fflush() -> None:
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):  # no C library to flush
+        pass
+
+
+with _native_output_silenced(2):  # its build time
+    import pybullet  # noqa: E402
 
 from ..errors import WbmpcError
 from ..model.robot import Robot
@@ -83,8 +121,11 @@ class PyBulletPlant(SteppedPhysicsPlant):
         if not os.path.isfile(urdf):
             raise WbmpcError(f"URDF not found: {urdf}")
         try:
-            self.body = pybullet.loadURDF(urdf, [0, 0, 0.0], flags=pybullet.URDF_USE_INERTIA_FROM_FILE | pybullet.URDF_USE_IMPLICIT_CYLINDER,
-                                          physicsClientId=c)
+            with _native_output_silenced(1):
+                self.body = pybullet.loadURDF(
+                    urdf, [0, 0, 0.0],
+                    flags=pybullet.URDF_USE_INERTIA_FROM_FILE | pybullet.URDF_USE_IMPLICIT_CYLINDER,
+                    physicsClientId=c)
         except pybullet.error as err:
             raise WbmpcError(f"PyBullet cannot load {urdf}: {err}") from err
         self.joint_index = {}
