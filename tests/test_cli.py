@@ -392,3 +392,12 @@ def test_the_base_collision_plot_is_left_out_when_its_weight_is_zero(tmp_path):
     assert plot_base_collision(config(0.0), tmp_path) is None
     drawn = plot_base_collision(config(1e-3), tmp_path)
     assert drawn is not None and drawn.exists()
+
+
+def test_counts_in_messages_agree_with_their_number(tmp_path):
+    from wbmpc.evaluation.wording import counted
+    assert [counted(n, "regression") for n in (0, 1, 2)] == ["0 regressions", "1 regression", "2 regressions"]
+    assert counted(1, "trajectory") == "1 trajectory" and counted(6, "trajectory") == "6 trajectories"
+    data = dict(TINY, trajectories=TINY["trajectories"][:1])
+    result = CliRunner().invoke(main, ["validate", str(_write(tmp_path, data))])
+    assert result.exit_code == 0 and "(tiny: 1 trajectory, 1 trial)" in result.output

@@ -35,6 +35,7 @@ from .evaluation.provenance import display_path, machine_description, provenance
 from .evaluation.record_store import OutputFolderLock, write_text_atomic
 from .evaluation.report import rebuild_report, write_outputs
 from .evaluation.trial_tasks import make_tasks
+from .evaluation.wording import counted
 from .evaluation.yaml_loader import load_config_file
 from .resources import default_config_path
 from .sim import PLANT_NAMES
@@ -338,11 +339,12 @@ def validate(configs):
         _fail_input(problems)
     for cf in loaded:
         n = len(make_tasks([(str(cf.path), cf.config)]))
-        line = (f"{cf.path}: ok ({cf.config.name}: {len(cf.config.trajectories)} trajectories, "
-                f"{n} trials")
+        line = (f"{cf.path}: ok ({cf.config.name}: {counted(len(cf.config.trajectories), 'trajectory')}, "
+                f"{counted(n, 'trial')}")
         if cf.config.sweep is not None:
             points = count_points(cf.config.sweep)
-            line += f" per point; a {cf.config.sweep.kind} sweep of {points} points, {n * points} trials"
+            line += (f" per point; a {cf.config.sweep.kind} sweep of {counted(points, 'point')}, "
+                     f"{counted(n * points, 'trial')}")
         click.echo(line + ")")
 
 

@@ -24,6 +24,7 @@ import pandas as pd
 from ..errors import ConfigError
 from .config import ExperimentConfig, RegressionConfig
 from .statistics import goal_reached
+from .wording import counted
 
 __all__ = ["ROW_KEY", "POSITION_COLUMNS", "ROTATION_COLUMNS", "Change", "TableDiff",
            "read_table", "tolerances_beside", "diff_tables"]
@@ -137,8 +138,9 @@ class TableDiff:
         out += [f"new row (not in the baseline): {_row_name(r)}" for r in self.new_rows]
         out += [f"missing row (in the baseline only): {_row_name(r)}" for r in self.missing_rows]
         matched = len({c.row for c in self.changes})
-        out.append(f"{matched} rows compared: {len(self.regressions) + len(self.status_regressions)} "
-                   f"regressions, {len(self.improvements)} improvements, {len(self.new_rows)} new, "
+        out.append(f"{counted(matched, 'row')} compared: "
+                   f"{counted(len(self.regressions) + len(self.status_regressions), 'regression')}, "
+                   f"{counted(len(self.improvements), 'improvement')}, {len(self.new_rows)} new, "
                    f"{len(self.missing_rows)} missing")
         return out
 
