@@ -707,11 +707,11 @@ def sweep(config, set_options, solvers, sim, out_dir, workers, resume, executor,
         click.echo(note, err=True)
     if result.evaluation.interrupted:
         sys.exit(SIGNAL_EXIT_CODES.get(result.evaluation.interrupted, 130))
-    failed = result.table[result.table["status"].isin(FAILED_STATUSES)] if len(result.table) else []
-    for _, row in (failed.iterrows() if len(failed) else []):
-        click.echo(f"trial {row['status']}: {row['config']}/{row['trajectory']}/{row['solver']}"
-                   f"/seed {row['seed']}", err=True)
-    if len(failed):
+    failed = [r for r in result.records if r.get("status") in FAILED_STATUSES]
+    for r in failed:
+        click.echo(f"trial {r['status']}: {r['config']}/{r['trajectory']}/{r['solver']}"
+                   f"/seed {r['seed']}", err=True)
+    if failed:
         sys.exit(EXIT_TRIALS)
     if result.best is None:
         click.echo("no point is feasible: " + (", ".join(sweep_config.constraints) or

@@ -2,7 +2,7 @@
 one figure row per point, the feasible points, the best one and the Pareto front.
 
 Storage: ``OUT/trials.jsonl`` holds one record per trial *without* its time series and
-motion log (about 3 kB each); the full records of the points worth looking at (the best point
+motion log (about 2 kB each); the full records of the points worth looking at (the best point
 and the Pareto front, or every point, or none: ``sweep.keep_motion``) go to
 ``OUT/points/<point>/trials.jsonl``, each such folder a complete ``wbmpc evaluate`` output
 (``wbmpc replay`` and ``wbmpc report`` read it). Points that drop out of the front while the
@@ -28,7 +28,7 @@ from .sweep_config import FIGURES, SweepConfig
 from .sweep_points import SweepPoint
 from .trial_tasks import make_tasks
 
-__all__ = ["SweepResult", "point_figures", "points_table", "pareto_front", "run_sweep",
+__all__ = ["SweepResult", "point_figures", "point_row", "points_table", "pareto_front", "run_sweep",
            "MotionKeeper", "FAILED_STATUSES"]
 
 #: Trial statuses that are the tool's failure, not the point's result (exit 3).
@@ -115,15 +115,16 @@ def _ranked(sweep: SweepConfig, figures: pd.DataFrame) -> pd.DataFrame:
 def points_table(sweep: SweepConfig, points: list[SweepPoint], table: pd.DataFrame) -> pd.DataFrame:
     """One row per point that has trials: its number and name, its parameters (one column per
     swept path), its figures, ``feasible``, ``pareto``, ``best`` and its config hash."""
-    rows = []
     by_config = {name: group for name, group in table.groupby("config", sort=False)} if len(table) else {}
-    for point in points:
-        mine = by_config.get(point.name) if point is not None else None
-        if mine is None:
-            continue
-        rows.append({"point": point.index, "config": point.name, **point.params,
-                     **point_figures(mine), "config_hash": str(mine["config_hash"].iloc[0])})
+    rows = [point_row(point, by_config[point.name]) for point in points
+            if point is not None and point.name in by_config]
     return _ranked(sweep, pd.DataFrame(rows))
+
+
+def point_row(point: SweepPoint, rows: pd.DataFrame) -> dict:
+    """The row of ``points.csv`` of one point from its Table I rows (before the ranking)."""
+    return {"point": point.index, "config": point.name, **point.params, **point_figures(rows),
+            "config_hash": str(rows["config_hash"].iloc[0])}
 
 
 class MotionKeeper:
@@ -141,8 +142,18 @@ class MotionKeeper:
         self.sweep, self.out_dir, self.points = sweep, out_dir, points
         self.trials_per_point = trials_per_point
         self.rows: dict[str, list[dict]] = {}
+        self.complete: dict[str, dict] = {}  # point name -> its points.csv row, once complete
         for record in finished:
             self.rows.setdefault(record["config"], []).append(record)
+        for name in list(self.rows):
+            self._completed(name)
+
+    def _completed(self, name: str) -> bool:
+        """Whether the point has all its trials (its row is computed once, when it has)."""
+        if name not in self.complete and name in self.points and \
+                len(self.rows.get(name, ())) >= self.trials_per_point:
+            self.complete[name] = point_row(self.points[name], table_from_records(self.rows[name]))
+        return name in self.complete
 
     def folder(self, name: str) -> Path:
         return Path(self.out_dir) / "points" / name
@@ -158,26 +169,23 @@ class MotionKeeper:
         slim = {k: v for k, v in record.items() if k != "motion"}
         slim["series"] = None
         self.rows.setdefault(point.name, []).append(slim)
-        if len(self.rows[point.name]) >= self.trials_per_point:
+        if self._completed(point.name):
             self.prune()
         return slim
 
     def kept(self) -> set[str]:
         """The complete points that are the best or on the front so far."""
-        complete = [self.points[n] for n, rows in self.rows.items()
-                    if n in self.points and len(rows) >= self.trials_per_point]
-        if not complete:
+        if not self.complete:
             return set()
-        ranked = points_table(self.sweep, complete,
-                              table_from_records([r for p in complete for r in self.rows[p.name]]))
+        ranked = _ranked(self.sweep, pd.DataFrame(list(self.complete.values())))
         return set(ranked.loc[ranked["pareto"] | ranked["best"], "config"])
 
     def prune(self) -> None:
         if self.out_dir is None or self.sweep.keep_motion != "front":
             return
         keep = self.kept()
-        for name, rows in self.rows.items():
-            if name not in keep and len(rows) >= self.trials_per_point:
+        for name in self.complete:
+            if name not in keep:
                 shutil.rmtree(self.folder(name), ignore_errors=True)
 
 
@@ -192,6 +200,7 @@ class SweepResult:
         records: The trial records as ``trials.jsonl`` keeps them.
         evaluation: The evaluation(s) behind it (interruption, resume notes).
         wall_s: Wall time of the trials [s].
+        notes: Lines for the report (a tune sweep's failed trials).
     """
 
     points: list[SweepPoint]
@@ -245,17 +254,8 @@ def run_sweep(sweep: SweepConfig, points: list[SweepPoint], config_path: str, *,
 def finish(sweep: SweepConfig, points: list[SweepPoint], result: EvaluationResult,
            wall_s: float) -> SweepResult:
     """The sweep's tables from the records of its evaluation."""
-    records = [_with_params(r, points) for r in result.records]
+    records = result.records  # each with its point's number and parameters (MotionKeeper.store)
     table = table_from_records(records)
     figures = points_table(sweep, points, table)
     return SweepResult(points, table, figures, records, result, wall_s)
 
-
-def _with_params(record: dict, points: list[SweepPoint]) -> dict:
-    """A record with its point's number and parameters (a reused record has them already)."""
-    if "point" in record:
-        return record
-    for p in points:
-        if p is not None and p.name == record.get("config"):
-            return {**record, "point": p.index, **p.params}
-    return record

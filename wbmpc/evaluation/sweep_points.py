@@ -29,7 +29,7 @@ from .sweep_config import ENVIRONMENT_FIGURES, MAX_POINTS, SweepAxis, SweepConfi
 from .yaml_loader import ConfigFile, _message, dotted_path
 
 __all__ = ["SweepPoint", "parse_path", "check_path", "set_path", "get_path", "expand", "make_point",
-           "sample_value", "point_name", "AxisLocator"]
+           "sample_value", "point_name", "AxisLocator", "validation_messages"]
 
 _SEGMENT = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[[^\[\]]+\])*)")
 _SELECTOR = re.compile(r"\[([^\[\]]+)\]")
@@ -244,7 +244,8 @@ def _plain(value):
     return value
 
 
-def _validation_messages(err: ValidationError) -> list[str]:
+def validation_messages(err: ValidationError) -> list[str]:
+    """``dotted.path: message`` per error of a config the schema refuses."""
     out = []
     for e in err.errors():
         out.append(f"{dotted_path(tuple(e['loc']))}: {_message(e)}")
@@ -301,7 +302,7 @@ def _check_values(cf: ConfigFile, sweep: SweepConfig, where: AxisLocator, check_
             except ValueError as err:
                 if isinstance(err, ValidationError):
                     issues += [(where(i, j), f"{axis.path} = {value!r}: {m}")
-                               for m in _validation_messages(err)]
+                               for m in validation_messages(err)]
                 else:
                     issues.append((where(i, j), f"{axis.path} = {value!r}: {err}"))
                 continue
@@ -315,7 +316,7 @@ def _check_figures(cf: ConfigFile, sweep: SweepConfig) -> list:
     issues = []
     if cf.config.environment is None:
         used = [("objectives", i, o.figure) for i, o in enumerate(sweep.objectives)]
-        used += [("constraints", i, c.split()[0]) for i, c in enumerate(sweep.constraints)]
+        used += [("constraints", i, c.figure) for i, c in enumerate(sweep.parsed_constraints)]
         for part, i, figure in used:
             if figure in ENVIRONMENT_FIGURES:
                 issues.append((cf.location(("sweep", part, i)),
@@ -375,7 +376,7 @@ def expand(cf: ConfigFile, sweep: SweepConfig | None = None, where: AxisLocator 
         try:
             points.append(make_point(cf, index, params))
         except ValueError as err:
-            messages = _validation_messages(err) if isinstance(err, ValidationError) else [str(err)]
+            messages = validation_messages(err) if isinstance(err, ValidationError) else [str(err)]
             shown = ", ".join(f"{k} = {v!r}" for k, v in params.items())
             issues += [(where(None, None), f"point {index} ({shown}): {m}")
                        for m in messages]

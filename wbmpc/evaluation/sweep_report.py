@@ -266,12 +266,11 @@ def write_sweep_outputs(out_dir: Path, sweep: SweepConfig, result: SweepResult, 
     """Write everything a sweep leaves (the module docstring lists it)."""
     out_dir = Path(out_dir)
     written = {}
-    write_csv_atomic(result.table, out_dir / "table1.csv")
-    write_csv_atomic(result.figures, out_dir / "points.csv")
     for name, frame in (("table1", result.table), ("points", result.figures)):
+        write_csv_atomic(frame, out_dir / f"{name}.csv")
         path = out_dir / f"{name}.parquet"
         frame.astype({c: str for c in frame.columns if frame[c].dtype == object}).to_parquet(path, index=False)
-        written[name] = path
+        written.update({name: out_dir / f"{name}.csv", f"{name}_parquet": path})
     configs = {config_hash(p.config): p.config.model_dump(mode="json") for p in result.points if p is not None}
     write_text_atomic(json.dumps(configs, indent=1, sort_keys=True), out_dir / "configs.json")
     write_text_atomic(json.dumps(prov, indent=1), out_dir / "provenance.json")
@@ -297,6 +296,5 @@ def write_sweep_outputs(out_dir: Path, sweep: SweepConfig, result: SweepResult, 
     write_text_atomic(json.dumps(summary, indent=1), out_dir / "sweep.json")
     all_notes = list(notes or []) + result.notes
     write_text_atomic(_report(sweep, result, source, prov, all_notes, kept), out_dir / "report.md")
-    written.update(report=out_dir / "report.md", points=out_dir / "points.csv",
-                   table1=out_dir / "table1.csv")
+    written["report"] = out_dir / "report.md"
     return written

@@ -26,7 +26,7 @@ from .evaluate import EvaluationResult, evaluate, table_from_records
 from .record_store import RecordStore
 from .sweep import MotionKeeper, SweepResult, finish, point_figures, trials_per_point
 from .sweep_config import SweepConfig
-from .sweep_points import SweepPoint, get_path, make_point
+from .sweep_points import SweepPoint, get_path, make_point, validation_messages
 from .yaml_loader import ConfigFile
 
 __all__ = ["run_tuning", "require_optuna", "STUDY_FILE"]
@@ -158,8 +158,8 @@ def run_tuning(cf: ConfigFile, sweep: SweepConfig, config_path: str, *,
             try:
                 point = make_point(cf, trial.number, params)
             except ValueError as err:  # a combination the schema refuses: a failed trial
-                why = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in err.errors()) \
-                    if isinstance(err, ValidationError) else str(err)
+                why = "; ".join(validation_messages(err)) if isinstance(err, ValidationError) \
+                    else str(err)
                 trial.set_user_attr("evaluated", True)
                 _set_constraints(trial, [1e9] * len(sweep.constraints))
                 study.tell(trial, state=TrialState.FAIL)
@@ -174,12 +174,13 @@ def run_tuning(cf: ConfigFile, sweep: SweepConfig, config_path: str, *,
         pairs = [(config_path, p.config) for _, p in batch_points]
         total = sweep.trials * per_point
 
-        def counted(record, done, _total, offset=done_trials):
+        def report_progress(record, done, _total, offset=done_trials):
             if progress is not None:
                 progress(record, offset + done, total)
 
         result = evaluate(pairs, solvers, sim=sim, executor=executor, out_dir=out_dir,
-                          resume=resume or not first, progress=counted, on_record=keeper.store)
+                          resume=resume or not first, progress=report_progress,
+                          on_record=keeper.store)
         first = False
         compile_s += result.compile_s
         records += result.records
