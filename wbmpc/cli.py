@@ -720,6 +720,84 @@ def sweep(config, set_options, solvers, sim, out_dir, workers, resume, executor,
 
 
 @main.command()
+@click.argument("config", type=click.Path(path_type=Path))
+@click.option("--seeds", type=click.IntRange(min=1, max=1000), default=None,
+              help="Seeds 0..N-1 per case [default: the config's simulation.seeds].")
+@click.option("--solver", "solvers", multiple=True,
+              help="Solver to run (repeatable); default: the config's `solvers` list.")
+@click.option("--sim", type=click.Choice(PLANT_NAMES), default=None,
+              help="Plant of the trials [default: the config's simulation.engine].")
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), default=Path("out/budget"),
+              show_default=True, help="Output folder.")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Trials run in parallel (local executor), each in its own process.")
+@click.option("--resume", is_flag=True, help="Reuse the trials in OUT/trials.jsonl.")
+@click.option("--executor", type=click.Choice(["local", "dask"]), default="local", show_default=True)
+@click.option("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://127.0.0.1:8786.")
+@click.option("--plots/--no-plots", default=True, show_default=True)
+def budget(config, seeds, solvers, sim, out_dir, workers, resume, executor, scheduler, plots):
+    """The error budget of CONFIG's hardware: section: its trials in the ideal plant, with each
+    error source alone, with all, and with all but each (docs/hardware.md).
+
+    Writes OUT/budget.csv (per trajectory and case: mu_pos, mu_rot over the seeds),
+    OUT/shares.csv (per trajectory and source: its contribution, share, and the
+    root-sum-square check), OUT/table1.csv (every trial), OUT/budget.md and
+    OUT/plots/budget.png. Exit codes as `wbmpc sweep`'s.
+    """
+    from .evaluation.budget import (budget_points, budget_sweep, budget_tables,
+                                    check_budget_config, top_sources, write_budget_outputs)
+    from .evaluation.builders import build_robot, resolve_hardware
+    from .evaluation.sweep import FAILED_STATUSES, run_sweep
+
+    prov = provenance()
+    solvers = list(solvers) or None
+    cf = _load_all([config], solvers, sim=sim)[0]
+    _refuse_sweeps([cf])
+    try:
+        check_budget_config(cf)
+        sources = resolve_hardware(cf.config, build_robot(cf.config)).sources
+    except ConfigError as err:
+        _fail_input([f"{loc}: {msg}" if loc else msg for loc, msg in err.issues])
+    if not sources:
+        _fail_input(f"{cf.location(('hardware',))}: no error source is switched on: nothing to budget")
+    cases, points = budget_points(cf, sources, seeds)
+    _prepare_out_dir(out_dir)
+    engine = _executor(executor, workers, scheduler)
+    source = display_path(cf.path)
+    command = "wbmpc budget " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else f"wbmpc budget {source}"
+    with _run_guard(out_dir):
+        progress = _Progress(0, "trials")
+        try:
+            result = run_sweep(budget_sweep(cases), points, str(cf.path), solvers=solvers, sim=sim,
+                               executor=engine, out_dir=out_dir, resume=resume, progress=progress)
+        finally:
+            progress.close()
+        table = result.table.assign(case=result.table["config"].map(
+            {p.name: c.name for c, p in zip(cases, points)}))
+        cases_table, shares = budget_tables(cases, points, table)
+        written = write_budget_outputs(out_dir, cases_table, shares, table, source, prov, command,
+                                       plots=plots)
+    shown = cases_table.assign(mu_pos_mm=cases_table["mu_pos_m"] * 1e3)[
+        ["trajectory", "case", "mu_pos_mm", "mu_rot_deg", "trials", "not_ok"]]
+    click.echo(shown.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    top = top_sources(shares)
+    if top:
+        click.echo("largest sources of the position error: "
+                   + ", ".join(f"{s} ({v:.0%})" for s, v in top))
+    click.echo(f"wrote {written['budget']}, {written['report']}")
+    for note in run_notes(result.evaluation):
+        click.echo(note, err=True)
+    if result.evaluation.interrupted:
+        sys.exit(SIGNAL_EXIT_CODES.get(result.evaluation.interrupted, 130))
+    failed = [r for r in result.records if r.get("status") in FAILED_STATUSES]
+    for r in failed:
+        click.echo(f"trial {r['status']}: {r['config']}/{r['trajectory']}/{r['solver']}"
+                   f"/seed {r['seed']}", err=True)
+    if failed:
+        sys.exit(EXIT_TRIALS)
+
+
+@main.command()
 @click.argument("baseline", type=click.Path(path_type=Path))
 @click.argument("current", type=click.Path(path_type=Path))
 @click.option("--position-tol", type=click.FloatRange(min=0), default=None,

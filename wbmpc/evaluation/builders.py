@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -35,6 +36,7 @@ from ..model.obstacles import Obstacle, Scene, convex_decomposition
 from ..sim import (PLANT_NAMES, KinematicPlant, MotionLog, Plant, Recorder, TrialMonitor,
                    period_us)
 from ..sim.estimator import PROFILES, StateEstimator
+from ..sim.hardware import SOURCES, HardwarePlant, HardwareProfile, load_hardware_profile
 from ..solvers import QPSettings, SolverSettings, make_mpc, make_ocp
 from ..tasks import trajectories
 from ..tasks.reference import Trajectory
@@ -231,21 +233,82 @@ def build_controller(config: ExperimentConfig, robot: Robot, reference: Trajecto
 
 
 # ----------------------------------------------------------------------------- plants
+def resolve_hardware(config: ExperimentConfig, robot: Robot) -> HardwareProfile | None:
+    """The error sources of the config's ``hardware:`` section: its profile (the robot's
+    ``hardware.yaml``, a file, or none) with the section's fields in place of the profile's,
+    reduced to ``sources`` (None without a section).
+
+    Raises:
+        ConfigError: the profile is missing or invalid, or ``sources`` names a source neither
+            the profile nor the section gives.
+    """
+    hw = config.hardware
+    if hw is None:
+        return None
+    if hw.profile is None:
+        profile = HardwareProfile(name="config")
+    else:
+        path = robot.spec_path.parent / "hardware.yaml" if hw.profile == "robot" else Path(hw.profile)
+        if hw.profile == "robot" and not path.is_file():
+            raise ConfigError([("hardware.profile", f"robot {robot.spec.name!r} has no hardware "
+                                f"profile ({path} does not exist): give a profile file, or null "
+                                "and the sources' sections")])
+        try:
+            profile = load_hardware_profile(path)
+        except WbmpcError as err:
+            raise ConfigError([("hardware.profile", str(err))]) from err
+    update = {}
+    for source in SOURCES:
+        section = getattr(hw, source)
+        if section is None:
+            continue
+        given = getattr(profile, source)
+        update[source] = section if given is None else given.model_copy(
+            update={k: getattr(section, k) for k in section.model_fields_set})
+    profile = profile.model_copy(update=update)
+    if hw.sources is not None:
+        missing = [s for s in hw.sources if s not in profile.sources]
+        if missing:
+            raise ConfigError([("hardware.sources", f"{', '.join(missing)}: not in the profile "
+                                f"{profile.name!r} (it gives: {', '.join(profile.sources) or 'none'})")])
+        profile = profile.only(hw.sources)
+    if profile.compliance is not None:
+        try:
+            profile.compliance.per_joint(robot.n_arm)
+        except WbmpcError as err:
+            raise ConfigError([("hardware.compliance.stiffness_nm_per_rad", str(err).split(": ", 1)[1])]) from err
+    return profile
+
+
 def _kinematic_plant(config: ExperimentConfig, robot: Robot, seed: int, gui: bool) -> Plant:
-    # the loop's tick: the gcd of the MPC and policy periods (2 ms for 100 Hz / 250 Hz)
+    # the loop's tick: the gcd of the MPC and policy periods (2 ms for 100 Hz / 250 Hz); with
+    # hardware sources, also of the physics period (their delays are whole steps of it)
     step = math.gcd(period_us(config.mpc.rate_hz, "mpc.rate_hz"),
                     period_us(config.mpc.policy_rate_hz, "mpc.policy_rate_hz"))
-    return KinematicPlant(robot, step, twist_frame=config.mpc.twist_frame)
+    estimator = None
+    if config.hardware is not None:
+        step = math.gcd(step, period_us(config.simulation.physics_hz, "simulation.physics_hz"))
+        estimator = _estimator(config, robot, seed, step * 1e-6)
+    return KinematicPlant(robot, step, estimator=estimator, twist_frame=config.mpc.twist_frame)
 
 
-def _estimator(config: ExperimentConfig, robot: Robot, seed: int) -> StateEstimator:
+def _estimator(config: ExperimentConfig, robot: Robot, seed: int,
+               physics_dt: float | None = None) -> StateEstimator:
+    """The state estimator: ``simulation.noise``'s profile, or with a ``hardware:`` section
+    its localisation (none: exact)."""
     from dataclasses import replace
 
     sim = config.simulation
+    dt = 1.0 / sim.physics_hz if physics_dt is None else physics_dt
+    if config.hardware is not None:
+        hardware = resolve_hardware(config, robot)
+        camera = hardware.localisation
+        profile = camera.noise_profile("localisation") if camera is not None else PROFILES["ideal"]
+        return StateEstimator(profile, seed, dt, robot.n_arm)
     profile = PROFILES[sim.noise]
     if sim.latency_s is not None:
         profile = replace(profile, latency_s=sim.latency_s)
-    return StateEstimator(profile, seed, 1.0 / sim.physics_hz, robot.n_arm)
+    return StateEstimator(profile, seed, dt, robot.n_arm)
 
 
 def _mujoco_plant(config: ExperimentConfig, robot: Robot, seed: int, gui: bool) -> Plant:
@@ -311,7 +374,11 @@ def build_plant(config: ExperimentConfig, robot: Robot, sim: str | None = None, 
         build = _PLANTS[name]
     except KeyError:
         raise ValueError(f"unknown plant {name!r}; valid plants: {', '.join(PLANT_NAMES)}") from None
-    return build(config, robot, seed, gui)
+    plant = build(config, robot, seed, gui)
+    hardware = resolve_hardware(config, robot)
+    if hardware is None:
+        return plant
+    return HardwarePlant(plant, robot, hardware, seed)
 
 
 def build_scene(config: ExperimentConfig, robot: Robot, x0: np.ndarray) -> Scene:

@@ -20,6 +20,8 @@ from .sweep_config import SweepConfig
 from ..costs.paper import (BASE_COLLISION_DELTA, BASE_COLLISION_MARGIN, BASE_COLLISION_SIGMA,
                            PAPER_DELTA, PAPER_WEIGHTS)
 from ..sim import PLANT_NAMES
+from ..sim.hardware import (SOURCES, BaseDriveModel, CalibrationModel, ComplianceModel,
+                            EncoderModel, LocalisationModel, ServoModel)
 from ..strict_model import StrictModel
 from ..tasks.trajectories import APPROACH_TIME, LINE_SPEED, RAMP_TIME, SETTLE_TIME, TAIL_TIME
 
@@ -188,8 +190,10 @@ class SimulationConfig(StrictModel):
     seeds: tuple[int, ...] = Field((0,), min_length=1, max_length=MAX_SEEDS,
                                    description="one trial per seed")
     physics_hz: PositiveFloat = Field(1000.0, le=100_000.0, description="PyBullet physics rate [Hz]")
-    noise: Literal["ideal", "default"] = Field(
-        "default", description="state-estimation profile (see wbmpc.sim.estimator)")
+    noise: Literal["ideal", "tracking_camera", "default"] = Field(
+        "default", description="state-estimation profile (see wbmpc.sim.estimator; default is "
+                               "tracking_camera under its older name); a hardware: section's "
+                               "localisation takes its place")
     latency_s: float | None = Field(None, ge=0, description="override of the profile's latency [s]")
     apply_after_compute: bool = Field(
         False, description="apply each plan only after its measured compute time (wall clock: "
@@ -222,6 +226,36 @@ class SimulationConfig(StrictModel):
         if self.physics_hz < 1000.0:
             raise ValueError("physics_hz must be at least 1000 Hz")
         return self
+
+
+HardwareSource = Literal[SOURCES]
+
+
+class HardwareConfig(StrictModel):
+    """The real robot's error sources in the plant (:mod:`wbmpc.sim.hardware`,
+    docs/hardware.md): a profile, the sources switched on, and field-wise overrides."""
+
+    profile: str | None = Field(
+        "robot", description="where the sources' values come from: 'robot' (the robot's "
+                             "hardware.yaml), a profile file, or null (the sections below only)")
+    sources: tuple[HardwareSource, ...] | None = Field(
+        None, description="the sources switched on (default: every source the profile and the "
+                          "sections below give; [] is the ideal plant)")
+    servo: ServoModel | None = None
+    encoders: EncoderModel | None = None
+    calibration: CalibrationModel | None = None
+    compliance: ComplianceModel | None = None
+    base: BaseDriveModel | None = None
+    localisation: LocalisationModel | None = None
+
+    @field_validator("sources")
+    @classmethod
+    def _distinct_sources(cls, sources):
+        if sources is not None:
+            repeated = sorted({s for s in sources if sources.count(s) > 1})
+            if repeated:
+                raise ValueError(f"sources {repeated} are listed more than once")
+        return sources
 
 
 class ValidationConfig(StrictModel):
@@ -570,6 +604,10 @@ class ExperimentConfig(StrictModel):
                                            "or a constraint (on by default; null turns it off; "
                                            "the validation checks the same pairs either way)")
     gates: GatesConfig = GatesConfig()
+    hardware: HardwareConfig | None = Field(
+        None, description="error sources of the real robot (servos, calibration, compliance, "
+                          "base, localisation) in the plant; null: the ideal robot with "
+                          "simulation.noise")
     sweep: SweepConfig | None = Field(
         None, description="many variants of this config (wbmpc sweep; see docs/config.md)")
 
@@ -628,7 +666,7 @@ def canonical_dump(config: ExperimentConfig) -> dict:
     ``rows`` and ``penalty`` at their defaults) are left out, so that a config
     without them hashes as it did before they existed."""
     data = config.model_dump(mode="json")
-    for key in ("environment", "initial_arm_configuration", "self_collision", "sweep"):
+    for key in ("environment", "initial_arm_configuration", "self_collision", "sweep", "hardware"):
         if data.get(key) is None:
             data.pop(key, None)
     for obstacle in (data.get("environment") or {}).get("obstacles", []):

@@ -146,6 +146,13 @@ def validate_config_file(cf: ConfigFile, solvers: list[str] | None = None,
     except OSError as err:
         issues.append((cf.location(("robot",)), f"cannot read the robot description: {err}"))
         raise ConfigError(issues) from None
+    if config.hardware is not None:
+        from .builders import resolve_hardware
+        try:
+            resolve_hardware(config, robot)
+        except ConfigError as err:
+            for loc, msg in err.issues:
+                issues.append((cf.location(tuple(loc.split("."))), msg))
     if config.end_effector_frame is not None:
         try:
             robot = load_robot(config.robot, end_effector_frame=config.end_effector_frame)

@@ -10,6 +10,7 @@ import numpy as np
 from ..model.lie import heading_rotation
 from ..model.robot import Robot
 from ..sim import run_closed_loop
+from ..sim.hardware import AnchoredReference, HardwarePlant
 from ..tasks.reference import GoalSegment
 from .blocked import blocked_metrics, blocked_spans
 from .builders import (build_controller, build_monitor, build_motion_log, build_plant,
@@ -109,7 +110,15 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
         scene = build_scene(config, robot, x0)
         if scene and hasattr(plant, "set_scene"):
             plant.set_scene(scene)  # the obstacles appear at t = 0, after the settling
-        reference = build_reference(trajectory, robot, x0)
+        hardware = isinstance(plant, HardwarePlant)
+        # with hardware sources the path is commanded relative to the robot's estimate of its
+        # initial tool pose (as on the robot) and scored from the true tool's start
+        anchored = hardware and bool(plant.profile.sources)
+        x0_believed = plant.measured_state() if anchored else x0
+        reference = build_reference(trajectory, robot, x0_believed)
+        scoring = (AnchoredReference(reference, robot.end_effector_placement(x0_believed),
+                                     plant.kinematics.end_effector_placement(x0))
+                   if anchored else reference)
         controller = build_controller(config, robot, reference, solver, scene)
         monitor = build_monitor(config, robot, scene)
         motion = build_motion_log(config, reference, robot)
@@ -124,11 +133,14 @@ def run_trial(config: ExperimentConfig, trajectory: TrajectoryConfig, solver: st
     n_all = rec.count
     n_scored = min(n_all, config.recording.poses)  # the rest: the final pose after the tail
     times = rec.times[:n_all]
-    pos_err, rot_err, ee_pos, ref_pos = tracking_errors(robot, reference, times, rec.true_states[:n_all])
+    pos_err, rot_err, ee_pos, ref_pos = tracking_errors(plant.kinematics if hardware else robot,
+                                                        scoring, times, rec.true_states[:n_all])
     est_pos, est_rot, ee_est, _ = tracking_errors(robot, reference, times[:n_scored],
                                                   rec.measured_states[:n_scored])
     wall = time.perf_counter() - wall0
     noise = plant.estimator.profile.name if plant.estimator is not None else "ideal"
+    if hardware:
+        noise = f"hardware {plant.profile.name}: {', '.join(plant.profile.sources) or 'ideal'}"
     t_a, t_b, what = reference.window(config.recording.window)
     metrics = {
         "final_pos_m": float(pos_err[-1]) if n_all else float("nan"),

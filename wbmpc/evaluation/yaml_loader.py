@@ -193,6 +193,10 @@ def _resolve_paths(raw: dict, folder: Path) -> dict:
                 item = dict(item, file=str((folder / item["file"]).resolve()))
             obstacles.append(item)
         raw = dict(raw, environment=dict(environment, obstacles=obstacles))
+    hardware = raw.get("hardware")
+    if isinstance(hardware, dict) and isinstance(hardware.get("profile"), str) \
+            and hardware["profile"] not in ("robot", "") and not Path(hardware["profile"]).is_absolute():
+        raw = dict(raw, hardware=dict(hardware, profile=str((folder / hardware["profile"]).resolve())))
     return raw
 
 

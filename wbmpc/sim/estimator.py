@@ -11,12 +11,17 @@ deterministically for a given seed:
   with ``s ~ N(0, drift_per_distance)`` and ``e ~ N(0, drift_yaw_rad)`` drawn once per trial
   (a position error proportional to d: ~1 % of it at the default profile), plus a planar
   random walk of ``drift_walk_m`` per sqrt(metre) travelled; the estimated heading turns by
-  ``e * d`` (``e`` per metre travelled);
+  ``e * d`` (``e`` per metre travelled); the estimated height drifts by ``h * d`` with
+  ``h ~ N(0, vertical_drift_per_distance)`` (a visual-inertial odometry drifts in every axis:
+  the sprayed line of a path commanded relative to the start drifts vertically);
 - **noise**: white Gaussian noise on the base position (``position_noise_m`` per axis), on
   the base orientation (``orientation_noise_rad`` per axis, applied as a rotation) and on
-  each encoder (``joint_noise_rad``), drawn at every estimate.
+  each encoder (``joint_noise_rad``), drawn at every estimate;
+- **rate**: with ``rate_hz`` > 0 the base pose is a new camera frame only every ``1/rate_hz``
+  s (whole physics steps); between frames the last one is held (the encoders stay fresh).
 
-Profiles: ``ideal`` (all zero) and ``default``. Default figures, typical of a tracking camera
+Profiles: ``ideal`` (all zero) and ``tracking_camera`` (``default`` is the same profile under
+its older name, kept so that configs and results that name it stay as they are). Its figures, typical of a tracking camera
 on a slow mobile base (e.g. the Intel RealSense T265 class used on the MabiMobile):
 position noise 2 mm, orientation noise 0.1°, scale/heading drift 1 % of the distance
 travelled, random walk 2 mm/sqrt(m), latency 5 ms; encoder noise 1e-4 rad (17-bit encoders
@@ -55,13 +60,20 @@ class NoiseProfile:
     drift_walk_m: float = 0.0
     latency_s: float = 0.0
     joint_noise_rad: float = 0.0
+    vertical_drift_per_distance: float = 0.0
+    rate_hz: float = 0.0
+
+
+def _tracking_camera(name: str) -> NoiseProfile:
+    return NoiseProfile(name=name, position_noise_m=0.002, orientation_noise_rad=np.deg2rad(0.1),
+                        drift_per_distance=0.01, drift_yaw_rad=0.01, drift_walk_m=0.002,
+                        latency_s=0.005, joint_noise_rad=1e-4)
 
 
 PROFILES = {
     "ideal": NoiseProfile(name="ideal"),
-    "default": NoiseProfile(name="default", position_noise_m=0.002, orientation_noise_rad=np.deg2rad(0.1),
-                            drift_per_distance=0.01, drift_yaw_rad=0.01, drift_walk_m=0.002,
-                            latency_s=0.005, joint_noise_rad=1e-4),
+    "tracking_camera": _tracking_camera("tracking_camera"),
+    "default": _tracking_camera("default"),
 }
 
 
@@ -80,6 +92,12 @@ class StateEstimator:
         self.n_arm = n_arm
         self.scale = 1.0 + self.rng.normal(0.0, profile.drift_per_distance) if profile.drift_per_distance else 1.0
         self.yaw = self.rng.normal(0.0, profile.drift_yaw_rad) if profile.drift_yaw_rad else 0.0
+        self.vertical = (self.rng.normal(0.0, profile.vertical_drift_per_distance)
+                         if profile.vertical_drift_per_distance else 0.0)
+        # a camera frame every `frame_steps` physics steps (0: every estimate is a new frame)
+        self.frame_steps = int(round(1.0 / (profile.rate_hz * physics_dt))) if profile.rate_hz else 0
+        self._steps = 0
+        self._frame: tuple[int, np.ndarray] | None = None  # (step, base pose) of the last frame
         self.rotation = yaw_rotation(self.yaw)
         self._origin: np.ndarray | None = None
         self._last: np.ndarray | None = None
@@ -116,6 +134,7 @@ class StateEstimator:
         self.distance += step
         self._last = (px, py)
         self._buffer.append((x, self.distance))
+        self._steps += 1
 
     @property
     def walk(self) -> np.ndarray:
@@ -127,6 +146,12 @@ class StateEstimator:
         x, distance = self._buffer[0]  # the oldest kept state: `latency` ago
         x = x.copy()
         p = self.profile
+        if self.frame_steps and self._frame is not None and \
+                self._steps - self._frame[0] < self.frame_steps:
+            x[:7] = self._frame[1]  # between camera frames: the last frame's base pose
+            if p.joint_noise_rad:
+                x[7:] += self._draw(p.joint_noise_rad, self.n_arm)
+            return x
         # the base position in floats, as numpy would round it element by element:
         # origin + scale * (rotation @ displacement) + walk (+ noise)
         drifted = (self.rotation @ (x[:3] - self._origin)).tolist()
@@ -134,11 +159,15 @@ class StateEstimator:
         position = [o + self.scale * d + w for o, d, w in zip(origin, drifted, walk)]
         if p.position_noise_m:
             position = [v + n for v, n in zip(position, self._draw(p.position_noise_m, 3))]
+        if self.vertical:
+            position[2] += self.vertical * distance
         x[:3] = position
         R = yaw_rotation(self.yaw * distance) @ base_rotation(x)
         if p.orientation_noise_rad:
             R = R @ pin.exp3(np.array(self._draw(p.orientation_noise_rad, 3)))
         x[3:7] = pin.Quaternion(R).coeffs()
+        if self.frame_steps:
+            self._frame = (self._steps, x[:7].copy())
         if p.joint_noise_rad:
             x[7:] += self._draw(p.joint_noise_rad, self.n_arm)
         return x

@@ -339,5 +339,10 @@ class MuJoCoPlant(SteppedPhysicsPlant):
         self._mj.mj_step(self.model, d)
         self._state = None
 
+    def arm_torques(self) -> np.ndarray:
+        """The arm servos' torques [N m] of the last physics step (spec order)."""
+        n_wheels = len(self.robot.spec.base.wheel_joints)
+        return np.array(self.data.ctrl[n_wheels:n_wheels + self.robot.n_arm], dtype=float)
+
     def close(self) -> None:
         """Nothing to release (MuJoCo's model and data are plain memory)."""

@@ -213,9 +213,16 @@ class PyBulletPlant(SteppedPhysicsPlant):
             joints = pybullet.getJointStates(self.body, self._read_joints, physicsClientId=c)
             n_arm = self._n_arm
             self._castor_states = joints[n_arm:]
+            self._arm_joint_states = joints[:n_arm]
             self._state = np.array([*pos, orn[0] / norm, orn[1] / norm, orn[2] / norm,
                                     orn[3] / norm, *[s[0] for s in joints[:n_arm]]])
         return self._state
+
+    def arm_torques(self) -> np.ndarray:
+        """The arm motors' torques [N m] of the last physics step (spec order): PyBullet's
+        applied motor torque of each velocity motor."""
+        self.true_state()
+        return np.array([s[3] for s in self._arm_joint_states])
 
     def set_scene(self, scene: Scene) -> None:
         """Add the scene's obstacles as static bodies (from now on): contact is PyBullet's."""
