@@ -272,7 +272,7 @@ def plot_budget(cases_table: pd.DataFrame, shares: pd.DataFrame, path: Path) -> 
                         label="paper, Table I" if i == 0 else None)
         ax.set_xticks(x, trajectories, rotation=25, ha="right")
         ax.set_ylabel(f"mean {label} error [{unit}]")
-        ax.set_title(f"{label}: RSS of the ideal plant and each source's contribution")
+        ax.set_title(f"{label}: the RSS bar split into the sources' shares", fontsize=10)
         ax.grid(axis="y", alpha=0.3)
     axes[1].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     fig.savefig(path, dpi=110)

@@ -2,7 +2,7 @@
 
 - ``{config}_{solver}_wall.png``: end-effector path against the reference projected on the
   wall plane (the paper's Fig. 1b), axes in the commanded frame (left / up of the initial
-  heading) [m], and below it the error in the wall plane [mm] along each line;
+  heading) [m], and below it the error on the wall along each line, vertical and horizontal [mm];
 - ``{config}_{solver}_errors.png``: position [mm] and rotation [deg] error over time per
   trajectory, during the recorded (scored) part;
 - ``{config}_base_collision.png``: the base-collision cost over the planar end-effector
@@ -79,8 +79,9 @@ def plot_records(records: list[dict], folder: Path) -> list[Path]:
             # the error vector in the wall plane, along the path: what a sprayed line would show
             wall_ref = np.stack((ref @ left, ref @ up), 1)
             along = np.linalg.norm(wall_ref - wall_ref[0], axis=1)
-            wall_error = np.stack(((ee - ref) @ left, (ee - ref) @ up), 1)
-            ax_d.plot(along, 1e3 * np.linalg.norm(wall_error, axis=1), color=color, lw=1.2)
+            # its two components, signed: a path that drifts up or down shows as the solid line
+            ax_d.plot(along, 1e3 * ((ee - ref) @ up), color=color, lw=1.3)
+            ax_d.plot(along, 1e3 * ((ee - ref) @ left), color=color, lw=0.9, ls=":")
         ax.plot([], [], "k--", lw=0.8, label="reference")
         ax.set_xlabel("wall horizontal, left of the initial heading [m]")
         ax.set_ylabel("height above the initial end effector [m]")
@@ -90,8 +91,8 @@ def plot_records(records: list[dict], folder: Path) -> list[Path]:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
         ax_d.set_xlabel("distance along the reference from its start [m]")
-        ax_d.set_ylabel("error in the wall plane [mm]")
-        ax_d.set_ylim(bottom=0)
+        ax_d.set_ylabel("error on the wall [mm]: vertical (solid), horizontal (dotted)")
+        ax_d.axhline(0.0, color="k", lw=0.6)
         ax_d.grid(alpha=0.3)
         path = folder / f"{tag}_wall.png"
         fig.tight_layout()
