@@ -332,3 +332,10 @@ def test_every_source_off_is_the_ideal_plant_bit_for_bit(tmp_path):
     b = run_trial(off, off.trajectories[0], "riccati", sim="pybullet")
     np.testing.assert_array_equal(a.position_errors, b.position_errors)
     np.testing.assert_array_equal(a.rotation_errors, b.rotation_errors)
+
+
+def test_budget_tables_of_no_trials_are_empty_tables():
+    cases = budget_cases(("servo",))
+    points = [SweepPoint(i, f"c.p{i:04d}", {}, {}, None) for i in range(len(cases))]
+    frame, shares = budget_tables(cases, points, pd.DataFrame())
+    assert len(frame) == 0 and "mu_pos_m" in frame and len(shares) == 0 and "share_pos" in shares

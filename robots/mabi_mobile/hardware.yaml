@@ -5,7 +5,7 @@ name: mabi_mobile
 description: Mabi Speedy 12 arm on the MabiMobile base, localised by an Intel RealSense T265.
 servo:
   # Velocity loops are tuned below the arm's first resonance; with the compliance below and the
-  # arm's inertia about the shoulder at the spraying pose that resonance is about 9 Hz.
+  # arm's inertia about the shoulder at the spraying pose that resonance is about 11 Hz.
   bandwidth_hz: 5.0
   dead_time_s: 0.002     # two 1 kHz bus cycles: one to receive the set point, one to apply it
   latency_s: 0.004       # one policy period (250 Hz): a command is written at the next cycle

@@ -111,6 +111,8 @@ def budget_tables(cases: list[BudgetCase], points: list[SweepPoint], table: pd.D
     """
     by_point = {p.name: (case, p) for case, p in zip(cases, points)}
     rows = []
+    if not len(table):  # an interrupted budget before its first trial
+        table = pd.DataFrame(columns=["config", "trajectory", "status", "mu_pos_m", "mu_rot_deg"])
     for (config, trajectory), group in table.groupby(["config", "trajectory"], sort=False):
         case, _ = by_point[config]
         ok = group[group["status"] == "ok"]
@@ -120,7 +122,7 @@ def budget_tables(cases: list[BudgetCase], points: list[SweepPoint], table: pd.D
                      "mu_rot_deg": ok["mu_rot_deg"].mean(),
                      "mu_rot_sd_deg": ok["mu_rot_deg"].std(ddof=0),
                      "trials": len(group), "not_ok": int((group["status"] != "ok").sum())})
-    frame = pd.DataFrame(rows)
+    frame = pd.DataFrame(rows, columns=_CASE_COLUMNS)
     shares = []
     for trajectory, group in frame.groupby("trajectory", sort=False):
         get = {r["case"]: r for r in group.to_dict("records")}
@@ -155,7 +157,15 @@ def budget_tables(cases: list[BudgetCase], points: list[SweepPoint], table: pd.D
                 "all_pos_m": everything["mu_pos_m"] if everything is not None else np.nan,
                 "all_rot_deg": everything["mu_rot_deg"] if everything is not None else np.nan,
             })
-    return frame, pd.DataFrame(shares)
+    return frame, pd.DataFrame(shares, columns=_SHARE_COLUMNS)
+
+
+_CASE_COLUMNS = ["trajectory", "case", "kind", "source", "sources", "mu_pos_m", "mu_pos_sd_m",
+                 "mu_rot_deg", "mu_rot_sd_deg", "trials", "not_ok"]
+_SHARE_COLUMNS = ["trajectory", "source", "alone_pos_m", "alone_rot_deg", "contribution_pos_m2",
+                  "contribution_rot_deg2", "share_pos", "share_rot", "removal_gain_pos_m",
+                  "removal_gain_rot_deg", "ideal_pos_m", "ideal_rot_deg", "rss_pos_m",
+                  "rss_rot_deg", "all_pos_m", "all_rot_deg"]
 
 
 def top_sources(shares: pd.DataFrame, column: str = "share_pos", n: int = 3) -> list[tuple[str, float]]:
