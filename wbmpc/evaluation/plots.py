@@ -91,7 +91,7 @@ def plot_records(records: list[dict], folder: Path) -> list[Path]:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
         ax_d.set_xlabel("distance along the reference from its start [m]")
-        ax_d.set_ylabel("error on the wall [mm]: vertical (solid), horizontal (dotted)")
+        ax_d.set_ylabel("error on the wall [mm]\nsolid: vertical, dotted: horizontal")
         ax_d.axhline(0.0, color="k", lw=0.6)
         ax_d.grid(alpha=0.3)
         path = folder / f"{tag}_wall.png"
