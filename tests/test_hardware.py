@@ -339,3 +339,34 @@ def test_budget_tables_of_no_trials_are_empty_tables():
     points = [SweepPoint(i, f"c.p{i:04d}", {}, {}, None) for i in range(len(cases))]
     frame, shares = budget_tables(cases, points, pd.DataFrame())
     assert len(frame) == 0 and "mu_pos_m" in frame and len(shares) == 0 and "share_pos" in shares
+
+
+@pytest.mark.parametrize("engine", ["pybullet", "mujoco"])
+def test_the_engines_motor_torques_at_rest_are_the_gravity_torques(mabi, engine):
+    """Compliance in a physics plant deflects by the engine's motor torque: held still, that is
+    the torque that carries the arm, pinocchio's g(q) (to the engines' contact and castor
+    forces: 5 % of the shoulder's)."""
+    if engine == "mujoco":
+        pytest.importorskip("mujoco")
+        from wbmpc.sim.mujoco_plant import MuJoCoPlant as Engine
+    else:
+        from wbmpc.sim.pybullet_plant import PyBulletPlant as Engine
+    k = 4e4
+    inner = Engine(mabi, arm_effort_scale=2.0, settle_time=1.0)
+    plant = HardwarePlant(inner, mabi, HardwareProfile(
+        compliance=ComplianceModel(stiffness_nm_per_rad=(k,))), 0)
+    try:
+        q = mabi.initial_configuration()
+        q[7:] = [0.0, -2.16, -2.02, 0.0, 1.04, 0.0]
+        links = plant.reset(q)
+        plant.command(np.zeros(mabi.nu))
+        plant.advance_to(200_000)
+        motors = inner.true_state()
+        gravity = plant.gravity_torques(motors)
+        torques = inner.arm_torques()
+        assert abs(gravity[1]) > 50.0  # the shoulder carries the arm
+        np.testing.assert_allclose(torques, gravity, atol=0.05 * abs(gravity[1]))
+        links = plant.true_state()
+        np.testing.assert_allclose(motors[7:] - links[7:], torques / k, rtol=1e-12, atol=1e-15)
+    finally:
+        plant.close()
