@@ -710,8 +710,9 @@ def test_a_clouds_engine_shapes_are_its_occupied_voxels():
 
 def test_a_scanned_box_measures_as_the_box_to_half_a_voxel_and_its_gradient_is_the_normal():
     """A box's surface with 2 mm noise, 2 cm voxels, queried 0-25 cm outside it: the field is
-    the exact distance less half a voxel (the solid layer the engines collide with) to within
-    the noise on average, and its gradient near the faces is their normal."""
+    the exact distance less at most half a voxel (the solid layer the engines collide with),
+    to the noise, and its gradient within 3 cm of the faces is their normal (the patches'
+    planes: 3 degrees median)."""
     size, voxel, noise = np.array([0.4, 0.3, 0.6]), 0.02, 0.002
     rng = np.random.default_rng(5)
     cloud = _box_surface_points(tuple(size), 40000, seed=5) + rng.normal(0, noise, (40000, 3))
@@ -726,6 +727,10 @@ def test_a_scanned_box_measures_as_the_box_to_half_a_voxel_and_its_gradient_is_t
     error = distance - (exact - voxel / 2)
     assert np.abs(error).mean() < 2 * noise, np.abs(error).mean()
     assert np.percentile(np.abs(error), 95) < voxel / 2 + 2 * noise
+    # against the exact surface: within half a voxel plus the noise, and (but for 1 %) never
+    # farther than it by more than the noise
+    assert np.percentile(np.abs(distance - exact), 95) < voxel / 2 + noise
+    assert np.percentile(distance - exact, 99) < noise
     near_face = (exact < 0.03) & (np.count_nonzero(outside > 0, axis=1) == 1)  # off a face, not an edge
     normal = np.sign(points) * (outside > 0)
     cos = np.einsum("ij,ij->i", gradient[near_face], normal[near_face]) / np.linalg.norm(gradient[near_face], axis=1)

@@ -1,19 +1,28 @@
 """A signed distance field (an ESDF) from a point cloud, for scenes that come from a sensor.
 
 The points are binned into a voxel grid of edge ``voxel`` [m] (padded by ``padding`` [m] on every
-side); the occupied voxels are what the engines collide with. At every voxel centre x the field
-is
+side); the occupied voxels are what the engines collide with. Each grid node i carries an affine
+function d_i(x), and the field between nodes is their trilinear blend
 
-    d(x) = |x - c(v*(x))| - voxel / 2,
+    d(x) = sum_i w_i(x) d_i(x),    grad d(x) = sum_i w_i(x) grad d_i + sum_i grad w_i(x) d_i(x).
 
-where v*(x) is the occupied voxel nearest to x (scipy's exact Euclidean distance transform and
-its feature indices) and c(v) the centroid of the points in v: the distance to the scanned
-surface (the centroid averages the scanner's noise), less half a voxel, the solid layer the
-voxels stand for. Between centres ``d`` and its gradient are the trilinear interpolant and its
-exact derivative. Outside the grid the field is ``+inf`` (no obstacle within ``padding``). The
-robot is queried as the spheres covering its collision objects
-(:func:`~wbmpc.model.covering.covering_spheres`): a sphere of radius r at c is ``d(c) - r`` from
-the cloud. A cloud is a surface: the space behind it is free.
+- **Near the surface** (a node within :data:`PLANE_BAND` voxels of an occupied voxel), d_i is the
+  distance to the scanned surface's local plane, less half a voxel (the solid layer the voxels
+  stand for): ``d_i(x) = |n_v . (x - m_v)| - voxel / 2``, where v is the occupied voxel
+  nearest to the node (scipy's exact Euclidean distance transform and its feature indices) and
+  ``m_v``, ``n_v`` are the centroid and the normal (the least principal axis) of the
+  :data:`PLANE_POINTS` cloud points nearest to v's centroid (affine on each side of the plane,
+  which lies inside the solid layer). Where the neighbouring nodes' planes agree, the blend is
+  that plane's distance and its gradient the surface normal (the second sum vanishes: the
+  weights sum to one), so the field measures the distance to the points themselves, to the
+  scanner's noise averaged over the plane's points.
+- **Farther out**, d_i is a constant: the distance from the node to the centroid of the points
+  in its nearest occupied voxel, less half a voxel (the trilinear interpolant of these values).
+
+Outside the grid the field is ``+inf`` (no obstacle within ``padding``). The robot is queried
+as the spheres covering its collision objects (:func:`~wbmpc.model.covering.covering_spheres`): a
+sphere of radius r at c is ``d(c) - r`` from the cloud. A cloud is a surface: the space behind
+it is free.
 """
 
 from __future__ import annotations
@@ -82,8 +91,12 @@ def load_point_cloud(file: str, scale=(1.0, 1.0, 1.0)) -> np.ndarray:
 
 
 #: Voxels a distance grid may have (its construction needs about 40 bytes per voxel: 320 MB at
-#: the limit; the field keeps 9).
+#: the limit; the field keeps 13).
 MAX_GRID_VOXELS = 8_000_000
+#: Nodes within this many voxels of an occupied voxel carry their surface's local plane.
+PLANE_BAND = 3.0
+#: Cloud points that fit an occupied voxel's local plane.
+PLANE_POINTS = 40
 
 
 def field_padding(activation: float) -> float:
@@ -123,8 +136,11 @@ class DistanceField:
     Attributes:
         origin: (3,) centre of voxel (0, 0, 0) in the cloud's frame [m].
         voxel: Edge of a voxel [m].
-        values: (nx, ny, nz) signed distances at the voxel centres [m].
+        values: (nx, ny, nz) signed distances at the voxel centres [m] (each node's d_i there).
         occupied: (nx, ny, nz) the voxels holding points.
+        plane_of: (nx, ny, nz) the occupied voxel whose plane a node carries (-1: a constant).
+        normals: (C, 3) unit normal and ``offsets`` (C,) ``n . m`` [m] of each occupied voxel's
+            local plane (C occupied voxels).
     """
 
     def __init__(self, points: np.ndarray, voxel: float, padding: float):
@@ -142,17 +158,19 @@ class DistanceField:
         index = np.floor(points / voxel).astype(int) - low
         self.occupied = np.zeros(shape, dtype=bool)
         self.occupied[tuple(index.T)] = True
-        # at every node: the distance to the centroid of the points in the nearest occupied
-        # voxel (the transform's feature indices; an occupied node's own), less half a voxel,
-        # the solid layer the voxels are to the engines. The centroid averages the scanner's
-        # noise and has none of the transform's voxel steps; the gradient points away from the
-        # surface also inside the layer.
+        # at every node: the distance to the surface patch of the nearest occupied voxel (the
+        # transform's feature indices; an occupied node's own): to the centroid m of the points
+        # nearest to that voxel's points, less half a voxel, the solid layer the voxels are to
+        # the engines (m averages the scanner's noise: a voxel of a few outlying points does not
+        # move the surface); near the surface, to the patch's plane
         nearest = distance_transform_edt(~self.occupied, sampling=voxel, return_distances=False,
                                          return_indices=True).astype(np.int32, copy=False)
         flat = np.ravel_multi_index(tuple(index.T), shape)
         cells, inverse = np.unique(flat, return_inverse=True)
         counts = np.bincount(inverse)
-        centroid = [np.bincount(inverse, weights=points[:, a]) / counts for a in range(3)]
+        centroid = np.column_stack([np.bincount(inverse, weights=points[:, a]) / counts
+                                    for a in range(3)])
+        self.normals, self.offsets, patch = _local_planes(points, centroid)
         cell_of = np.zeros(shape, dtype=np.int32)
         cell_of.flat[cells] = np.arange(len(cells), dtype=np.int32)
         owner = cell_of[nearest[0], nearest[1], nearest[2]]  # the nearest occupied voxel's cell
@@ -162,11 +180,18 @@ class DistanceField:
             along = np.arange(shape[a]) * voxel + self.origin[a]
             broadcast = [1, 1, 1]
             broadcast[a] = shape[a]
-            squared += (along.reshape(broadcast) - centroid[a][owner]) ** 2
+            squared += (along.reshape(broadcast) - patch[:, a][owner]) ** 2
         outside = np.sqrt(squared) - voxel / 2
-        del squared, owner
-        values = outside
-        self.values = np.ascontiguousarray(values)
+        del squared
+        band = outside < PLANE_BAND * voxel
+        self.plane_of = np.where(band, owner, -1).astype(np.int32)
+        del owner
+        nodes = np.argwhere(band)
+        cells_near = self.plane_of[band]
+        n = self.normals[cells_near]
+        along = np.einsum("ij,ij->i", n, nodes * voxel + self.origin) - self.offsets[cells_near]
+        outside[band] = np.abs(along) - voxel / 2  # the node's own plane at the node
+        self.values = np.ascontiguousarray(outside)
         self._shape = np.array(shape)
         self._compiled = is_compiled()
 
@@ -237,14 +262,15 @@ class DistanceField:
 
     def query(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(distance (P,) [m], gradient (P, 3))`` at points (P, 3) in the cloud's frame: the
-        trilinear interpolant of the grid and its exact derivative; ``+inf`` and zero outside
-        the grid. The compiled kernel unless the reference implementation was chosen when the
+        trilinear blend of the nodes' functions and its exact derivative (module docstring);
+        ``+inf`` and zero outside the grid. The compiled kernel unless the reference implementation was chosen when the
         field was built (:mod:`wbmpc.jit`)."""
         points = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 3))
         if self._compiled:
             distance = np.empty(len(points))
             gradient = np.empty((len(points), 3))
-            _trilinear_kernel(self.values, self.origin, self.voxel, points, distance, gradient)
+            _blend_kernel(self.values, self.plane_of, self.normals, self.offsets, self.origin,
+                          self.voxel, points, distance, gradient)
             return distance, gradient
         return self.query_reference(points)
 
@@ -258,37 +284,71 @@ class DistanceField:
         gradient = np.zeros((len(points), 3))
         if not inside.any():
             return distance, gradient
-        b, f = base[inside], u[inside] - base[inside]
-        v = self.values
-        corners = np.empty((len(b), 2, 2, 2))
+        x, b, f = points[inside], base[inside], u[inside] - base[inside]
+        total = np.zeros(len(b))
+        grad = np.zeros((len(b), 3))
         for i in (0, 1):
             for j in (0, 1):
                 for k in (0, 1):
-                    corners[:, i, j, k] = v[b[:, 0] + i, b[:, 1] + j, b[:, 2] + k]
-        fx, fy, fz = f[:, 0], f[:, 1], f[:, 2]
-        # interpolate along z, then y, then x; the derivative of each step by the product rule
-        c_z = corners[:, :, :, 0] * (1 - fz)[:, None, None] + corners[:, :, :, 1] * fz[:, None, None]
-        dc_z = corners[:, :, :, 1] - corners[:, :, :, 0]
-        c_yz = c_z[:, :, 0] * (1 - fy)[:, None] + c_z[:, :, 1] * fy[:, None]
-        dc_yz_dy = c_z[:, :, 1] - c_z[:, :, 0]
-        dc_yz_dz = dc_z[:, :, 0] * (1 - fy)[:, None] + dc_z[:, :, 1] * fy[:, None]
-        distance[inside] = c_yz[:, 0] * (1 - fx) + c_yz[:, 1] * fx
-        gradient[inside, 0] = c_yz[:, 1] - c_yz[:, 0]
-        gradient[inside, 1] = dc_yz_dy[:, 0] * (1 - fx) + dc_yz_dy[:, 1] * fx
-        gradient[inside, 2] = dc_yz_dz[:, 0] * (1 - fx) + dc_yz_dz[:, 1] * fx
-        gradient[inside] /= self.voxel
+                    node = b + (i, j, k)
+                    wx = f[:, 0] if i else 1 - f[:, 0]
+                    wy = f[:, 1] if j else 1 - f[:, 1]
+                    wz = f[:, 2] if k else 1 - f[:, 2]
+                    sx, sy, sz = (1 if i else -1), (1 if j else -1), (1 if k else -1)
+                    value, slope = self._node_functions(node, x)
+                    weight = wx * wy * wz
+                    total += weight * value
+                    grad += weight[:, None] * slope
+                    grad[:, 0] += sx * wy * wz * value / self.voxel
+                    grad[:, 1] += wx * sy * wz * value / self.voxel
+                    grad[:, 2] += wx * wy * sz * value / self.voxel
+        distance[inside] = total
+        gradient[inside] = grad
         return distance, gradient
+
+    def _node_functions(self, node: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(d_i(x), grad d_i(x))`` of the nodes (M, 3) at points x (M, 3)."""
+        cell = self.plane_of[node[:, 0], node[:, 1], node[:, 2]]
+        value = self.values[node[:, 0], node[:, 1], node[:, 2]].copy()
+        slope = np.zeros((len(node), 3))
+        near = cell >= 0
+        if near.any():
+            n = self.normals[cell[near]]
+            along = np.einsum("ij,ij->i", n, x[near]) - self.offsets[cell[near]]
+            sign = np.where(along >= 0, 1.0, -1.0)
+            value[near] = sign * along - self.voxel / 2
+            slope[near] = sign[:, None] * n
+        return value, slope
+
+
+def _local_planes(points: np.ndarray, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(normals (C, 3), offsets (C,), centroids (C, 3))``: the plane through the centroid m
+    of the :data:`PLANE_POINTS` points nearest to each centre, normal along their least
+    principal axis (offset ``n . m``), and m."""
+    from scipy.spatial import cKDTree
+
+    k = min(PLANE_POINTS, len(points))
+    _, neighbours = cKDTree(points).query(centres, k=k)
+    neighbours = np.asarray(neighbours).reshape(len(centres), k)
+    near = points[neighbours]  # (C, k, 3)
+    mean = near.mean(axis=1)
+    spread = near - mean[:, None, :]
+    covariance = np.einsum("cki,ckj->cij", spread, spread)
+    _, axes = np.linalg.eigh(covariance)  # ascending eigenvalues
+    normals = np.ascontiguousarray(axes[:, :, 0])
+    return normals, np.einsum("ij,ij->i", normals, mean), mean
 
 
 @kernel
-def _trilinear_kernel(values, origin, voxel, points, distance, gradient):
-    """:meth:`DistanceField.query_reference` per point: the grid's trilinear interpolant at each
-    point and its derivative (z, then y, then x, as there); +inf and zero outside the grid."""
+def _blend_kernel(values, plane_of, normals, offsets, origin, voxel, points, distance, gradient):
+    """:meth:`DistanceField.query_reference` per point: the trilinear blend of the nodes'
+    functions and its derivative; +inf and zero outside the grid."""
     nx, ny, nz = values.shape
     for p in range(points.shape[0]):
-        ux = (points[p, 0] - origin[0]) / voxel
-        uy = (points[p, 1] - origin[1]) / voxel
-        uz = (points[p, 2] - origin[2]) / voxel
+        x0, x1, x2 = points[p, 0], points[p, 1], points[p, 2]
+        ux = (x0 - origin[0]) / voxel
+        uy = (x1 - origin[1]) / voxel
+        uz = (x2 - origin[2]) / voxel
         bx, by, bz = int(np.floor(ux)), int(np.floor(uy)), int(np.floor(uz))
         if bx < 0 or by < 0 or bz < 0 or bx >= nx - 1 or by >= ny - 1 or bz >= nz - 1:
             distance[p] = np.inf
@@ -297,18 +357,38 @@ def _trilinear_kernel(values, origin, voxel, points, distance, gradient):
             gradient[p, 2] = 0.0
             continue
         fx, fy, fz = ux - bx, uy - by, uz - bz
-        c_yz = np.empty(2)
-        dy = np.empty(2)
-        dz = np.empty(2)
+        total = 0.0
+        g0 = 0.0
+        g1 = 0.0
+        g2 = 0.0
         for i in range(2):
-            c00 = values[bx + i, by, bz] * (1 - fz) + values[bx + i, by, bz + 1] * fz
-            c01 = values[bx + i, by + 1, bz] * (1 - fz) + values[bx + i, by + 1, bz + 1] * fz
-            d00 = values[bx + i, by, bz + 1] - values[bx + i, by, bz]
-            d01 = values[bx + i, by + 1, bz + 1] - values[bx + i, by + 1, bz]
-            c_yz[i] = c00 * (1 - fy) + c01 * fy
-            dy[i] = c01 - c00
-            dz[i] = d00 * (1 - fy) + d01 * fy
-        distance[p] = c_yz[0] * (1 - fx) + c_yz[1] * fx
-        gradient[p, 0] = (c_yz[1] - c_yz[0]) / voxel
-        gradient[p, 1] = (dy[0] * (1 - fx) + dy[1] * fx) / voxel
-        gradient[p, 2] = (dz[0] * (1 - fx) + dz[1] * fx) / voxel
+            wx = fx if i else 1.0 - fx
+            sx = 1.0 if i else -1.0
+            for j in range(2):
+                wy = fy if j else 1.0 - fy
+                sy = 1.0 if j else -1.0
+                for k in range(2):
+                    wz = fz if k else 1.0 - fz
+                    sz = 1.0 if k else -1.0
+                    cx, cy, cz = bx + i, by + j, bz + k
+                    cell = plane_of[cx, cy, cz]
+                    n0 = 0.0
+                    n1 = 0.0
+                    n2 = 0.0
+                    if cell >= 0:  # the plane's distance at x, on x's side of it
+                        n0, n1, n2 = normals[cell, 0], normals[cell, 1], normals[cell, 2]
+                        along = (n0 * x0 + n1 * x1 + n2 * x2) - offsets[cell]
+                        sign = 1.0 if along >= 0 else -1.0
+                        value = sign * along - voxel / 2
+                        n0, n1, n2 = sign * n0, sign * n1, sign * n2
+                    else:
+                        value = values[cx, cy, cz]
+                    weight = wx * wy * wz
+                    total += weight * value
+                    g0 += weight * n0 + sx * wy * wz * value / voxel
+                    g1 += weight * n1 + wx * sy * wz * value / voxel
+                    g2 += weight * n2 + wx * wy * sz * value / voxel
+        distance[p] = total
+        gradient[p, 0] = g0
+        gradient[p, 1] = g1
+        gradient[p, 2] = g2
