@@ -370,3 +370,18 @@ def test_the_engines_motor_torques_at_rest_are_the_gravity_torques(mabi, engine)
         np.testing.assert_allclose(motors[7:] - links[7:], torques / k, rtol=1e-12, atol=1e-15)
     finally:
         plant.close()
+
+
+def test_a_trial_is_keyed_by_its_hardware_profiles_content(tmp_path):
+    """Editing the profile file invalidates the recorded trials (--resume reruns them)."""
+    from wbmpc.evaluation.trial_tasks import trial_hash
+    from wbmpc.evaluation.yaml_loader import load_config
+    from wbmpc.resources import robots_dir
+
+    profile = tmp_path / "hw.yaml"
+    profile.write_text((robots_dir() / "mabi_mobile" / "hardware.yaml").read_text())
+    config = load_config(_hardware_config(tmp_path, profile="hw.yaml"))
+    before = trial_hash(config, config.trajectories[0].name)
+    assert trial_hash(config, config.trajectories[0].name) == before
+    profile.write_text(profile.read_text().replace("bandwidth_hz: 5.0", "bandwidth_hz: 4.0", 1))
+    assert trial_hash(config, config.trajectories[0].name) != before

@@ -276,7 +276,7 @@ def resolve_hardware(config: ExperimentConfig, robot: Robot) -> HardwareProfile 
         try:
             profile.compliance.per_joint(robot.n_arm)
         except WbmpcError as err:
-            raise ConfigError([("hardware.compliance.stiffness_nm_per_rad", str(err).split(": ", 1)[1])]) from err
+            raise ConfigError([("hardware.compliance.stiffness_nm_per_rad", str(err))]) from err
     return profile
 
 

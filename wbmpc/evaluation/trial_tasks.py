@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import WbmpcError
-from ..model.robot import robot_description_files
+from ..model.robot import resolve_robot_spec_path, robot_description_files
 from .config import ExperimentConfig, canonical_dump, config_hash
 from .record_store import encode_motion
 from .statistics import median_p95, table1_statistics
@@ -135,8 +135,9 @@ def trial_hash(config: ExperimentConfig, trajectory: str) -> str:
     (``simulation.engine``), the gates (but ``gates.degraded_share``, which sets a trial's
     status) and the description. So adding a trajectory, a solver or a seed to a config, or
     tightening a gate, keeps the recorded trials valid for ``--resume``; changing a weight or the
-    trajectory itself does not. A trajectory read from a poses file includes the file's content
-    (editing the file invalidates its trials; moving it does not).
+    trajectory itself does not. A trajectory read from a poses file, a mesh obstacle and a
+    hardware profile are keyed by their files' contents (editing a file invalidates its trials;
+    moving it does not).
     """
     data = canonical_dump(config)
     degraded_share = data["gates"]["degraded_share"]
@@ -158,6 +159,14 @@ def trial_hash(config: ExperimentConfig, trajectory: str) -> str:
                 obstacle["file"] = hashlib.sha256(Path(obstacle["file"]).read_bytes()).hexdigest()
             except OSError:
                 pass
+    hardware = data.get("hardware")
+    if hardware and hardware.get("profile"):  # a profile: keyed by its content
+        try:
+            profile = (resolve_robot_spec_path(config.robot).parent / "hardware.yaml"
+                       if hardware["profile"] == "robot" else Path(hardware["profile"]))
+            hardware["profile"] = hashlib.sha256(profile.read_bytes()).hexdigest()
+        except (OSError, WbmpcError):
+            pass  # unreadable now: keyed by its name (the config check reports it)
     blob = json.dumps(data, sort_keys=True).encode()
     return hashlib.sha256(blob).hexdigest()[:12]
 

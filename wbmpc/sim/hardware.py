@@ -60,9 +60,6 @@ __all__ = ["SOURCES", "ServoModel", "EncoderModel", "CalibrationModel", "Complia
 #: The error sources, in the order reports list them.
 SOURCES = ("servo", "encoders", "calibration", "compliance", "base", "localisation")
 
-NonNegative = float
-
-
 class ServoModel(StrictModel):
     """The arm drives' velocity loop and the command path to them."""
 
@@ -99,13 +96,13 @@ class ComplianceModel(StrictModel):
         min_length=1, description="one value per arm joint, or one for all [N m/rad]")
 
     def per_joint(self, n_arm: int) -> np.ndarray:
+        """(n_arm,) stiffness [N m/rad]; raises ``WbmpcError`` for a wrong count or value."""
         values = self.stiffness_nm_per_rad
         if len(values) not in (1, n_arm):
-            raise WbmpcError(f"hardware.compliance.stiffness_nm_per_rad: {len(values)} values for "
-                             f"{n_arm} arm joints (give one per joint, or one for all)")
+            raise WbmpcError(f"{len(values)} values for {n_arm} arm joints (give one per joint, "
+                             "or one for all)")
         if min(values) <= 0:
-            raise WbmpcError("hardware.compliance.stiffness_nm_per_rad: every stiffness must be "
-                             f"positive, got {list(values)}")
+            raise WbmpcError(f"every stiffness must be positive, got {list(values)}")
         return np.full(n_arm, values[0]) if len(values) == 1 else np.array(values, dtype=float)
 
 
