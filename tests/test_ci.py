@@ -49,7 +49,7 @@ def test_an_identical_rerun_passes_against_its_baseline(baseline_run, tmp_path):
     assert "2 rows compared: 0 regressions, 0 improvements, 0 new, 0 missing" in result.stderr
     SCHEMA.validate(str(tmp_path / "junit.xml"))
     summary = (tmp_path / "summary.md").read_text()
-    assert summary.startswith("## wbmpc evaluation: passed") and "(+0.000" in summary
+    assert summary.startswith("## wbmpc evaluation: passed") and "(+0.000" not in summary
     timing = json.loads((tmp_path / "timing.json").read_text())
     assert {e["name"] for e in timing} == {"tiny riccati: MPC update median", "tiny riccati: MPC update p95",
                                            "tiny riccati: QP median"}
@@ -85,14 +85,74 @@ def test_diff_lists_new_and_missing_rows_and_refuses_a_folder_without_a_table(ba
     current.loc[0, "mu_pos_m"] *= 0.5
     current.to_csv(tmp_path / "table1.csv", index=False)
     diff = _cli("diff", baseline_run / "table1.csv", tmp_path / "table1.csv")
-    assert diff.returncode == 0, diff.stdout
+    assert diff.returncode == 1, diff.stdout  # a row of the covered config, solver and plant is gone
     assert "new row (not in the baseline): tiny/dash_new/riccati/seed 0/kinematic" in diff.stdout
-    assert "missing row (in the baseline only): tiny/dash_1/riccati/seed 0/kinematic" in diff.stdout
+    assert "missing row (in the baseline, not run): tiny/dash_1/riccati/seed 0/kinematic" in diff.stdout
     assert "improvement: tiny/dash_0/riccati/seed 0/kinematic: mu_pos_m" in diff.stdout
     empty = tmp_path / "empty"
     empty.mkdir()
     bad = _cli("diff", empty, baseline_run)
     assert bad.returncode == 2 and "no table1.csv here" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def _variant(table: pd.DataFrame, case: str) -> pd.DataFrame:
+    table = table.copy()
+    if case == "row missing":  # the baseline has a row the run does not
+        extra = table.iloc[[0]].copy()
+        extra["trajectory"] = "dash_9"
+        return pd.concat([table, extra], ignore_index=True)
+    if case == "row new":  # the run has a row the baseline does not
+        return table.iloc[[0]]
+    if case == "out of scope":  # a solver the run did not run
+        extra = table.iloc[[0]].copy()
+        extra["solver"] = "slq"
+        return pd.concat([table, extra], ignore_index=True)
+    if case == "below tolerance":
+        table.loc[0, "mu_pos_m"] *= 1.01
+        return table
+    if case == "above tolerance":  # the run looks twice as bad as the baseline
+        table.loc[0, "mu_pos_m"] *= 0.5
+        return table
+    if case == "column missing":
+        return table.drop(columns=["mu_rot_deg"])
+    raise AssertionError(case)
+
+
+@pytest.mark.parametrize("case, code, junit_failures, first_line, words", [
+    ("row missing", 1, 1, "## wbmpc evaluation: FAILED: 1 missing row",
+     "missing row (in the baseline, not run): tiny/dash_9/riccati/seed 0/kinematic"),
+    ("row new", 0, 0, "## wbmpc evaluation: passed", "new row (not in the baseline): tiny/dash_1"),
+    ("out of scope", 0, 0, "## wbmpc evaluation: passed", "1 baseline row of configs, solvers or plants"),
+    ("below tolerance", 0, 0, "## wbmpc evaluation: passed", "2 rows compared: 0 regressions"),
+    ("above tolerance", 1, 1, "## wbmpc evaluation: FAILED: 1 regression", "regression: tiny/dash_0"),
+    ("column missing", 2, None, None, "columns ['mu_rot_deg'] are missing"),
+    ("not a CSV", 2, None, None, "not a CSV table"),
+])
+def test_exit_code_junit_and_summary_agree_on_every_baseline_case(baseline_run, tmp_path, case, code,
+                                                                   junit_failures, first_line, words):
+    baseline = tmp_path / "baseline.csv"
+    if case == "not a CSV":
+        baseline.write_bytes(bytes(range(256)) * 8)
+    else:
+        _variant(pd.read_csv(baseline_run / "table1.csv"), case).to_csv(baseline, index=False)
+    path = _write(tmp_path, TWO)
+    junit, summary = tmp_path / "junit.xml", tmp_path / "summary.md"
+    run = _cli("evaluate", path, "--out", tmp_path / "out", "--no-plots", "--baseline", baseline,
+               "--junit", junit, "--summary", summary)
+    assert run.returncode == code, run.stderr
+    assert words in run.stderr, run.stderr
+    if junit_failures is None:  # refused before any trial: nothing written
+        assert "Traceback" not in run.stderr and not junit.exists()
+        assert "pandas" not in run.stderr and "codec" not in run.stderr
+        return
+    SCHEMA.validate(str(junit))
+    root = __import__("xml.etree.ElementTree", fromlist=["parse"]).parse(junit).getroot()
+    assert int(root.get("failures")) == junit_failures
+    text = summary.read_text()
+    assert text.splitlines()[0] == first_line
+    assert "(+0.000" not in text and "(-0.000" not in text
+    if junit_failures:
+        assert "❌" in text or "missing row" in text
 
 
 def test_junit_reports_failed_trials_and_gates_and_validates(tmp_path):

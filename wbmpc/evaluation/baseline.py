@@ -1,6 +1,10 @@
 """Comparing a run's Table I with a baseline: regressions, improvements, new and missing rows.
 
-Rows are matched on (config, trajectory, solver, seed, plant). For every accuracy column the
+Rows are matched on (config, trajectory, solver, seed, plant). A baseline row of a config,
+solver and plant the run covered that the run does not have is **missing** and fails the
+comparison (a trajectory or a seed dropped from the config); baseline rows of the configs,
+solvers or plants the run did not cover (``--solver`` narrowed it, the baseline holds another
+config) are out of its scope and only counted. For every accuracy column the
 signed change ``current - baseline`` is a **regression** when it exceeds both the absolute
 tolerance of its kind (position [m] or rotation [deg]) and ``relative`` times the baseline
 value (:class:`~wbmpc.evaluation.config.RegressionConfig`, per config); an equally large
@@ -76,10 +80,14 @@ class Change:
         return "same"
 
     def describe(self) -> str:
-        unit = "m" if self.column in POSITION_COLUMNS else "deg"
+        """``ROW: COLUMN OLD -> NEW UNIT (DELTA; tolerance T)``, positions in mm, rotations in
+        degrees (as Table I shows them)."""
+        position = self.column in POSITION_COLUMNS
+        unit, scale = ("mm", 1e3) if position else ("deg", 1.0)
         rel = f", {100 * self.delta / self.baseline:+.1f} %" if self.baseline else ""
-        return (f"{_row_name(self.row)}: {self.column} {self.baseline:.6g} -> {self.current:.6g} {unit} "
-                f"({self.delta:+.3g} {unit}{rel}; tolerance {self.allowed:.3g} {unit})")
+        return (f"{_row_name(self.row)}: {self.column} {self.baseline * scale:.4g} -> "
+                f"{self.current * scale:.4g} {unit} ({self.delta * scale:+.3g} {unit}{rel}; "
+                f"tolerance {self.allowed * scale:.3g} {unit})")
 
 
 @dataclass
@@ -89,7 +97,10 @@ class TableDiff:
     Attributes:
         changes: Every accuracy figure of every matched row.
         status_changes: ``(row, baseline status, current status)`` where the status changed.
-        new_rows, missing_rows: Rows only in the current table, only in the baseline.
+        new_rows: Rows only in the current table.
+        missing_rows: Baseline rows of a (config, solver, plant) the run covered that it does
+            not have (they fail the comparison).
+        out_of_scope: Baseline rows of a (config, solver, plant) the run did not cover.
         timing: ``(row, baseline ratio, current ratio)``: MPC update time over the run's
             reference solver's (see the module docstring); informative, never gated.
     """
@@ -98,6 +109,7 @@ class TableDiff:
     status_changes: list[tuple[tuple, str, str]] = field(default_factory=list)
     new_rows: list[tuple] = field(default_factory=list)
     missing_rows: list[tuple] = field(default_factory=list)
+    out_of_scope: list[tuple] = field(default_factory=list)
     timing: list[tuple[tuple, float, float]] = field(default_factory=list)
 
     @property
@@ -114,12 +126,22 @@ class TableDiff:
 
     @property
     def failed(self) -> bool:
-        return bool(self.regressions or self.status_regressions)
+        return bool(self.regressions or self.status_regressions or self.missing_rows)
+
+    def failure_counts(self) -> list[str]:
+        """What fails the comparison, counted (``['1 regression', '2 missing rows']``)."""
+        out = []
+        if self.regressions or self.status_regressions:
+            out.append(counted(len(self.regressions) + len(self.status_regressions), "regression"))
+        if self.missing_rows:
+            out.append(counted(len(self.missing_rows), "missing row"))
+        return out
 
     def messages(self) -> list[str]:
-        """One line per regression (what CI prints)."""
+        """One line per regression and missing row (what CI prints)."""
         lines = [f"regression: {c.describe()}" for c in self.regressions]
         lines += [f"regression: {_row_name(r)}: status {a} -> {b}" for r, a, b in self.status_regressions]
+        lines += [f"missing row (in the baseline, not run): {_row_name(r)}" for r in self.missing_rows]
         return lines
 
     def change_of(self, row: tuple, column: str) -> Change | None:
@@ -136,12 +158,14 @@ class TableDiff:
         out += [f"status: {_row_name(r)}: {a} -> {b}" for r, a, b in self.status_changes
                 if (r, a, b) not in self.status_regressions]
         out += [f"new row (not in the baseline): {_row_name(r)}" for r in self.new_rows]
-        out += [f"missing row (in the baseline only): {_row_name(r)}" for r in self.missing_rows]
         matched = len({c.row for c in self.changes})
         out.append(f"{counted(matched, 'row')} compared: "
                    f"{counted(len(self.regressions) + len(self.status_regressions), 'regression')}, "
                    f"{counted(len(self.improvements), 'improvement')}, {len(self.new_rows)} new, "
                    f"{len(self.missing_rows)} missing")
+        if self.out_of_scope:
+            out.append(f"{counted(len(self.out_of_scope), 'baseline row')} of configs, solvers or "
+                       "plants this run did not cover: not compared")
         return out
 
 
@@ -158,7 +182,16 @@ def read_table(path: str | Path) -> tuple[pd.DataFrame, Path]:
                                        "or a table1.csv file)")])
     try:
         table = pd.read_csv(csv)
-    except (OSError, ValueError, pd.errors.ParserError) as err:
+    except UnicodeDecodeError as err:
+        raise ConfigError([(str(csv), f"not a CSV table: byte {err.start} is not text (a "
+                                      "table1.csv written by wbmpc evaluate is UTF-8)")]) from err
+    except pd.errors.ParserError as err:
+        where = str(err).split("line", 1)[-1].split(",")[0].strip() if "line" in str(err) else "?"
+        raise ConfigError([(str(csv), f"not a CSV table: line {where} has another number of "
+                                      "fields than the header")]) from err
+    except pd.errors.EmptyDataError as err:
+        raise ConfigError([(str(csv), "not a CSV table: the file is empty")]) from err
+    except (OSError, ValueError) as err:
         raise ConfigError([(str(csv), f"cannot read the table: {err}")]) from err
     missing = [c for c in (*ROW_KEY, "status", *_REQUIRED) if c not in table]
     if missing:
@@ -198,8 +231,11 @@ def diff_tables(baseline: pd.DataFrame, current: pd.DataFrame,
     key = list(ROW_KEY)
     base = {tuple(r[k] for k in key): r for _, r in baseline.iterrows()}
     cur = {tuple(r[k] for k in key): r for _, r in current.iterrows()}
+    covered = {(k[0], k[2], k[4]) for k in cur}  # (config, solver, plant) the run covered
+    absent = [k for k in base if k not in cur]
     diff = TableDiff(new_rows=[k for k in cur if k not in base],
-                     missing_rows=[k for k in base if k not in cur])
+                     missing_rows=[k for k in absent if (k[0], k[2], k[4]) in covered],
+                     out_of_scope=[k for k in absent if (k[0], k[2], k[4]) not in covered])
     has_timing = "mpc_step_ms_median" in baseline and "mpc_step_ms_median" in current
     ref_base = _reference_times(baseline) if has_timing else {}
     ref_cur = _reference_times(current) if has_timing else {}

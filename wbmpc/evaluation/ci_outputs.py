@@ -5,8 +5,9 @@
   that raised or crashed), per gate and row (the figure against the gate), and per row against
   the baseline when there is one. Valid against the JUnit schema of Jenkins / Surefire
   (``tests/schemas/junit.xsd`` in the repository).
-- :func:`markdown_summary`: Table I with the change against the baseline in each cell, the
-  gates, the regressions, fit for a CI job summary or a pull-request comment.
+- :func:`markdown_summary`: a first line that says what failed, Table I with the changes
+  beyond the tolerance against the baseline, the gates, the regressions and missing rows, fit
+  for a CI job summary or a pull-request comment.
 - :func:`timing_json`: the "smaller is better" list of ``{name, unit, value}`` that benchmark
   history tools read (github-action-benchmark's ``customSmallerIsBetter``).
 """
@@ -22,6 +23,7 @@ import pandas as pd
 from .baseline import ROW_KEY, TableDiff
 from .config import ExperimentConfig
 from .evaluate import failed_rows, timing_summary
+from .wording import counted
 
 __all__ = ["junit_xml", "markdown_summary", "timing_json", "write_ci_outputs"]
 
@@ -103,7 +105,9 @@ def junit_xml(records: list[dict], table: pd.DataFrame, configs: list[Experiment
         if diff is not None:
             for key in diff.missing_rows:
                 if key[0] == config.name:
-                    case(f"{config.name}.regression", f"against the baseline: {'/'.join(map(str, key[1:]))}",
+                    _, trajectory, solver, seed, sim = key
+                    case(f"{config.name}.regression",
+                         f"against the baseline: {trajectory}/{solver}/seed {seed}/{sim}",
                          kind="missing", failure="this row is in the baseline but was not run")
         suite.set("tests", str(counts["tests"]))
         suite.set("failures", str(counts["failures"]))
@@ -118,11 +122,12 @@ def junit_xml(records: list[dict], table: pd.DataFrame, configs: list[Experiment
 
 
 def _cell(value, scale: float, digits: int, change=None) -> str:
+    """A figure, with its change against the baseline where that exceeds the tolerance."""
     if value is None or not math.isfinite(float(value)):
         return "–"
     text = f"{float(value) * scale:.{digits}f}"
-    if change is not None and math.isfinite(change.delta):
-        mark = {"regression": " ❌", "improvement": " ✅"}.get(change.verdict, "")
+    if change is not None and math.isfinite(change.delta) and change.verdict != "same":
+        mark = {"regression": " ❌", "improvement": " ✅"}[change.verdict]
         text += f" ({change.delta * scale:+.{digits}f}{mark})"
     return text
 
@@ -130,16 +135,22 @@ def _cell(value, scale: float, digits: int, change=None) -> str:
 def markdown_summary(table: pd.DataFrame, configs: list[ExperimentConfig], gate_failures: list[str],
                      diff: TableDiff | None = None, provenance: dict | None = None,
                      baseline_name: str = "") -> str:
-    """Table I (with the change against the baseline in parentheses), gates, regressions."""
+    """Table I (with the changes beyond the tolerance against the baseline in parentheses),
+    gates, regressions; the first line says what failed."""
     failing = failed_rows(table, configs)
-    verdict = "passed"
-    if len(failing) or gate_failures or (diff is not None and diff.failed):
-        verdict = "FAILED"
-    out = [f"## wbmpc evaluation: {verdict}", ""]
+    reasons = []
+    if len(failing):
+        reasons.append(f"{counted(len(failing), 'trial')} failed")
+    if gate_failures:
+        reasons.append(counted(len(gate_failures), "gate miss"))
     if diff is not None:
-        out += [f"Changes against the baseline{f' ({baseline_name})' if baseline_name else ''} in "
-                "parentheses; ❌ a regression beyond the config's tolerance, ✅ an improvement "
-                "beyond it.", ""]
+        reasons += diff.failure_counts()
+    out = [f"## wbmpc evaluation: FAILED: {', '.join(reasons)}" if reasons
+           else "## wbmpc evaluation: passed", ""]
+    if diff is not None:
+        out += [f"Against the baseline{f' ({baseline_name})' if baseline_name else ''}: a change "
+                "beyond the config's tolerance is in parentheses, ❌ a regression, ✅ an "
+                "improvement; the others are within it. Positions in mm, rotations in degrees.", ""]
     for config in configs:
         rows = table[table["config"] == config.name]
         out += [f"### {config.name}", "",

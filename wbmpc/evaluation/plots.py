@@ -158,7 +158,8 @@ def plot_base_collision(config, folder: Path) -> Path | None:
     ax.add_patch(Circle((0, 0), reach, fill=False, ec="red", ls="--", lw=1.2, label="reach"))
     ax.set_xlabel("end-effector x in the base frame (forward) [m]")
     ax.set_ylabel("end-effector y in the base frame (left) [m]")
-    ax.set_title(f"{config.name}: base-collision cost, {robot.spec.name}")
+    ax.set_title(f"{config.name}: base-collision cost, {robot.spec.name}\n(of the end effector's "
+                 "planar position in the base frame: the same at every height)", fontsize=9)
     ax.set_aspect("equal")
     ax.legend(loc="upper right", fontsize=8)
     return _save(plt, fig, folder, f"{_safe(config.name)}_base_collision.png")
@@ -214,33 +215,75 @@ def plot_scene(config, records: list[dict], folder: Path) -> Path | None:
     mine = [r for r in records if r.get("config") == config.name and r.get("motion")]
     if not mine:
         return None
+    from ..model.lie import heading_rotation
+    from ..model.scene_distances import SceneDistances
+
     plt = _pyplot()
     robot = build_robot(config)
-    fig, ax = plt.subplots(figsize=(7, 6))
+    fig, ax = plt.subplots(figsize=(11, 6.5))
     _, first = decode_motion(mine[0]["motion"])
-    for obstacle in build_scene(config, robot, first[0]).obstacles:
+    scene = build_scene(config, robot, first[0])
+    for obstacle in scene.obstacles:
         outline = _footprint(obstacle)
         ax.fill(outline[:, 0], outline[:, 1], color="0.6", alpha=0.5)
         ax.plot(outline[:, 0], outline[:, 1], color="0.3", lw=1)
         ax.annotate(obstacle.name, outline.mean(axis=0), fontsize=8, ha="center")
+    distances = SceneDistances(robot, scene)
+    fx, fy = robot.spec.base.footprint
+    corners = np.array([[fx, fy], [-fx, fy], [-fx, -fy], [fx, -fy], [fx, fy]]) / 2
     for record in mine:
-        _, states = decode_motion(record["motion"])
+        times, states = decode_motion(record["motion"])
         ee = np.array([robot.end_effector_placement(q).translation for q in states])
+        style = _series_style(mine, record)
         label = f"{record['trajectory']} ({record['solver']}, seed {record['seed']})"
-        line, = ax.plot(ee[:, 0], ee[:, 1], lw=1.5, label=f"{label}: end effector")
-        ax.plot(states[:, 0], states[:, 1], ls="--", lw=1.2, color=line.get_color(),
-                label=f"{label}: base")
-        clearance = record.get("min_env_clearance_m")
-        if clearance is not None and np.isfinite(clearance):
-            ax.annotate(f"closest {1e3 * clearance:.0f} mm ({record.get('closest_env_pair', '')})",
-                        ee[-1, :2], fontsize=7, color=line.get_color())
-    ax.set_aspect("equal")
+        ax.plot(ee[:, 0], ee[:, 1], label=label, **style)
+        ax.plot(states[:, 0], states[:, 1], color=style["color"], ls=(0, (2, 2)), lw=0.8)
+        # the base's footprint along its path, about every second
+        every = max(1, int(round(len(times) / max(times[-1] - times[0], 1e-9))))
+        for q in states[::every]:
+            R = heading_rotation(q)[:2, :2]
+            outline = corners @ R.T + q[:2]
+            ax.plot(outline[:, 0], outline[:, 1], color=style["color"], lw=0.5, alpha=0.35)
+        pairs = [distances.closest(q) for q in states]
+        gaps = np.array([getattr(p, "distance", np.inf) for p in pairs])
+        if np.isfinite(gaps).any():
+            i = int(np.argmin(gaps))  # where and when the robot came closest
+            closest = pairs[i]
+            where = np.asarray(closest.point_on_robot)[:2]
+            ax.plot(*where, marker="o", ms=5, mfc="none", color=style["color"])
+            ax.annotate(f"closest {1e3 * gaps[i]:.0f} mm at {times[i]:.1f} s "
+                        f"({closest.robot_object} / {closest.obstacle})",
+                        where, xytext=(6, 6), textcoords="offset points", fontsize=7,
+                        color=style["color"])
+            touching = np.array([pair.point_on_robot[:2] for pair, gap in zip(pairs, gaps)
+                                 if pair is not None and gap <= 0.0]).reshape(-1, 2)
+            if len(touching):  # where the robot (any link, the base too) was in contact
+                ax.plot(touching[:, 0], touching[:, 1], "x", color="red", ms=4,
+                        label=f"{label}: contact ({len(touching)} samples, "
+                              f"{times[gaps <= 0.0][0]:.1f}-{times[gaps <= 0.0][-1]:.1f} s)")
+    ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("world x [m]")
     ax.set_ylabel("world y [m]")
-    ax.set_title(f"{config.name}: obstacles (grey, seen from above), base (dashed) and "
-                 "end-effector paths", fontsize=9)
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2)
+    ax.set_title(f"{config.name}: obstacles (grey) seen from above; end effector (solid), base "
+                 "centre (dotted) and footprint (outlines, about every second)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    fig.tight_layout()
     return _save(plt, fig, folder, f"{_safe(config.name)}_scene.png")
+
+
+def _series_style(records: list[dict], record: dict) -> dict:
+    """Matplotlib style of one trial among ``records``: a colour per trajectory (tab20: up to
+    20 distinct), a line style and width per solver and seed, so that no two series look alike
+    and a solver's line does not hide under another's."""
+    import matplotlib
+
+    trajectories = list(dict.fromkeys(r["trajectory"] for r in records))
+    variants = list(dict.fromkeys((r["solver"], r["seed"]) for r in records))
+    colours = matplotlib.colormaps["tab20" if len(trajectories) > 10 else "tab10"]
+    k = variants.index((record["solver"], record["seed"]))
+    styles = ["-", "--", ":", "-."]
+    return {"color": colours(trajectories.index(record["trajectory"]) % colours.N),
+            "ls": styles[k % len(styles)], "lw": 2.2 - 1.4 * k / max(len(variants) - 1, 1)}
 
 
 def plot_clearances(config, records: list[dict], folder: Path) -> Path | None:
@@ -276,8 +319,9 @@ def plot_clearances(config, records: list[dict], folder: Path) -> Path | None:
         if scene is not None:
             series.insert(0, [getattr(scene.closest(q), "distance", np.inf) for q in states])
         label = f"{record['trajectory']} ({record['solver']}, seed {record['seed']})"
+        style = _series_style(mine, record)
         for ax, values in zip(axes[:, 0], series):
-            ax.plot(times, 1e3 * np.asarray(values), lw=1.2, label=label)
+            ax.plot(times, 1e3 * np.asarray(values), label=label, **style)
     for ax, title in zip(axes[:, 0], panels):
         ax.axhline(0.0, color="k", ls="--", lw=0.8)
         ax.set_ylabel(f"{title} [mm]", fontsize=8)

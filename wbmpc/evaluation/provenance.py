@@ -42,7 +42,9 @@ def _git_commit() -> str:
             dirty = subprocess.run(["git", "-C", str(where), "status", "--porcelain", "--untracked-files=no",
                                     "--", *_SOURCES], capture_output=True, text=True, timeout=5).stdout.strip()
             return out.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
-    return "unknown (not run from a git checkout)"
+    from .trial_tasks import source_hash
+
+    return f"unknown (not run from a git checkout; wbmpc's code hash {source_hash()[:12]})"
 
 
 def provenance(command: list[str] | None = None) -> dict:

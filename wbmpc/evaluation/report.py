@@ -239,6 +239,15 @@ def provenance_lines(prov: dict) -> list[str]:
             f"- command: `{prov['command']}`", ""]
 
 
+def _made_by(rows) -> str:
+    """The line under a Table I heading: which plant, solvers and estimation made it."""
+    def listed(column):
+        return ", ".join(map(str, dict.fromkeys(rows[column]))) if column in rows else "?"
+    plants = listed("sim")
+    return (f"**Plant:** {plants} · **solvers:** {listed('solver')} · **estimation:** "
+            f"{listed('noise')} · **seeds:** {listed('seed')}")
+
+
 def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failures: list[str],
                      prov: dict, run_notes: list[str] | None = None, views: dict | None = None) -> str:
     table = table_from_records(records)
@@ -247,7 +256,7 @@ def _report_markdown(records: list[dict], configs: dict[str, dict], gate_failure
         out += ["## This run", ""] + [f"- {note}" for note in run_notes] + [""]
     for name in dict.fromkeys(table["config"]):
         rows = table[table["config"] == name]
-        out += [f"## Table I: {name}", "",
+        out += [f"## Table I: {name}", "", _made_by(rows), "",
                 "Mean (μ) and standard deviation (σ) of the end-effector position and rotation "
                 "errors over the recorded poses of each trajectory (the paper's Table I).", "",
                 _table1_markdown(rows), ""]

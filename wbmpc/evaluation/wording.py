@@ -4,7 +4,7 @@ from __future__ import annotations
 
 __all__ = ["counted"]
 
-_IRREGULAR = {"trajectory": "trajectories", "summary": "summaries"}
+_IRREGULAR = {"trajectory": "trajectories", "summary": "summaries", "gate miss": "gate misses"}
 
 
 def counted(n: int, noun: str) -> str:
