@@ -273,8 +273,9 @@ def plot_scene(config, records: list[dict], folder: Path) -> Path | None:
 
 def _series_style(records: list[dict], record: dict) -> dict:
     """Matplotlib style of one trial among ``records``: a colour per trajectory (tab20: up to
-    20 distinct), a line style and width per solver and seed, so that no two series look alike
-    and a solver's line does not hide under another's."""
+    20 distinct), a line style, width and shade per solver and seed (the first thick and light,
+    the next thinner, dashed and darker), so that no two series look alike and two solvers'
+    identical lines both show."""
     import matplotlib
 
     trajectories = list(dict.fromkeys(r["trajectory"] for r in records))
@@ -282,8 +283,11 @@ def _series_style(records: list[dict], record: dict) -> dict:
     colours = matplotlib.colormaps["tab20" if len(trajectories) > 10 else "tab10"]
     k = variants.index((record["solver"], record["seed"]))
     styles = ["-", "--", ":", "-."]
-    return {"color": colours(trajectories.index(record["trajectory"]) % colours.N),
-            "ls": styles[k % len(styles)], "lw": 2.2 - 1.4 * k / max(len(variants) - 1, 1)}
+    colour = np.array(colours(trajectories.index(record["trajectory"]) % colours.N))
+    shade = 0.55 ** min(k, 2)  # later variants darker: a thin dark dash shows on a thick line
+    colour[:3] *= shade
+    return {"color": tuple(colour), "ls": styles[k % len(styles)],
+            "lw": 2.6 - 1.6 * k / max(len(variants) - 1, 1)}
 
 
 def plot_clearances(config, records: list[dict], folder: Path) -> Path | None:
