@@ -295,3 +295,56 @@ def test_the_replay_marks_a_blocked_span_and_names_what_held_it(runs, browser, t
         readouts[t] = browser.find_element("id", "wbmpc-readout").text
     assert "blocked" not in readouts[5.0]
     assert "blocked (held by FOREARM_0 / board)" in readouts[12.0]
+
+
+def test_a_folder_replays_as_one_page_with_a_picker_the_wall_the_trail_and_the_scored_window(browser, tmp_path):
+    """The committed kinematic paper experiment: `--trial lateral` (a prefix of two trials) with
+    --out is one page with a picker; the wall is in the scene; the closest robot-obstacle pair
+    when lateral_long drives along the wall is the base and the wall; the trail grows with time;
+    the scored window lies inside the trial."""
+    folder = Path(__file__).resolve().parent.parent / "results" / "airbrush_kinematic"
+    out = tmp_path / "lateral.html"
+    result = CliRunner().invoke(main, ["replay", str(folder), "--trial", "lateral", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+
+    def load(url):
+        browser.get(url)
+        deadline = time.monotonic() + 60
+        while not browser.execute_script("return !!(window.wbmpcReplay && window.wbmpcReplay.ready)"):
+            assert time.monotonic() < deadline, "the replay never became ready"
+            time.sleep(0.1)
+
+    load(out.resolve().as_uri())
+    assert browser.execute_script("return wbmpcReplay.trials") == [
+        "airbrush/lateral_long/riccati/seed 0", "airbrush/lateral_long/slq/seed 0"]
+    assert browser.execute_script("return wbmpcReplay.obstacles") == ["wall"]
+    assert browser.execute_script('return wbmpcReplay.hasObject(["wbmpc", "obstacles", "wall", "0"])')
+    lengths = []
+    for t in (2.0, 20.0):
+        browser.execute_script(f"wbmpcReplay.seek({t})")
+        lengths.append(browser.execute_script("return wbmpcReplay.trailLength()"))
+    assert 0 < lengths[0] < lengths[1]
+    series_times = np.array(json.loads((folder / "trials.jsonl").read_text().splitlines()[-2])["series"]["time_s"])
+    browser.execute_script("wbmpcReplay.seek(33.5)")
+    pair = browser.execute_script("return wbmpcReplay.closestObstaclePair()")
+    assert "wall" in pair and "base_link" in pair, pair
+    keep = os.environ.get("WBMPC_SCREENSHOT_DIR")
+    if keep:
+        browser.save_screenshot(str(Path(keep) / "replay_lateral_long_wall.png"))
+    a, b = browser.execute_script("return wbmpcReplay.scored")
+    duration = browser.execute_script("return wbmpcReplay.duration")
+    assert 0 < a < b <= duration + 1e-6 and len(series_times) > 0
+    load(out.resolve().as_uri() + "#trial=1")
+    assert browser.execute_script("return wbmpcReplay.trial") == 1
+    errors = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
+    assert not errors, errors
+
+
+def test_replay_trial_names_match_a_unique_prefix_or_list_the_candidates(runs, tmp_path):
+    runner = CliRunner()
+    result = runner.invoke(main, ["replay", str(runs["with"]), "--trial", "airbrush/horiz",
+                                  "--out", str(tmp_path / "p.html")])
+    assert result.exit_code == 0, result.output
+    result = runner.invoke(main, ["replay", str(runs["with"]), "--trial", "vert"])
+    assert result.exit_code == 2 and "no trial 'vert'" in result.output
+    assert "airbrush/horizontal_mid/riccati/0" in result.output
