@@ -348,3 +348,46 @@ def test_replay_trial_names_match_a_unique_prefix_or_list_the_candidates(runs, t
     result = runner.invoke(main, ["replay", str(runs["with"]), "--trial", "vert"])
     assert result.exit_code == 2 and "no trial 'vert'" in result.output
     assert "airbrush/horizontal_mid/riccati/0" in result.output
+
+
+def test_the_html_report_is_one_page_with_sortable_tables_figures_and_the_replay(runs, browser):
+    """report.html opens from disk: its tables sort by a clicked column, every figure is
+    embedded and drawn, and the embedded replay becomes ready inside its frame."""
+    page = runs["with"] / "report.html"
+    html_text = page.read_text()
+    assert "<script src" not in html_text.split("srcdoc")[0] and 'src="plots/' not in html_text
+    browser.get(page.resolve().as_uri())
+    deadline = time.monotonic() + 30
+    while not browser.execute_script("return !!(window.wbmpcReport && window.wbmpcReport.ready)"):
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    assert browser.execute_script("return wbmpcReport.tables") >= 2
+    images = browser.execute_script(
+        "return Array.from(document.images).map((i) => [i.alt, i.complete && i.naturalWidth])")
+    assert len(images) >= 3 and all(width > 100 for _, width in images), images
+    # sort the timing or Table I column of the first table both ways
+    first = browser.execute_script("""
+        const table = document.querySelector("table");
+        const th = table.querySelectorAll("thead th");
+        const column = Array.from(th).findIndex((h) => h.textContent.includes("μ pos"));
+        const read = () => Array.from(table.tBodies[0].rows).map((r) => parseFloat(r.cells[column].textContent));
+        th[column].click(); const up = read();
+        th[column].click(); const down = read();
+        return [column, up, down];""")
+    column, up, down = first
+    assert column >= 0 and up == sorted(up) and down == sorted(down, reverse=True)
+    frame = browser.find_element("css selector", "iframe.replay")
+    browser.switch_to.frame(frame)
+    try:
+        deadline = time.monotonic() + 60
+        while not browser.execute_script("return !!(window.wbmpcReplay && window.wbmpcReplay.ready)"):
+            assert time.monotonic() < deadline, "the embedded replay never became ready"
+            time.sleep(0.1)
+        assert browser.execute_script("return wbmpcReplay.duration") > 30
+    finally:
+        browser.switch_to.default_content()
+    keep = os.environ.get("WBMPC_SCREENSHOT_DIR")
+    if keep:
+        browser.save_screenshot(str(Path(keep) / "report_html.png"))
+    errors = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
+    assert not errors, errors

@@ -1,4 +1,5 @@
-"""Outputs of a run: table1.csv, report.md (Table I, timing, provenance), plots/, configs.json,
+"""Outputs of a run: table1.csv, report.md (Table I, timing, provenance), report.html (the same
+as one self-contained page with the figures and the replay), plots/, configs.json,
 provenance.json.
 
 Everything is derived from the trial records, so ``wbmpc report DIR`` rebuilds it from
@@ -13,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..errors import WbmpcError
 from .config import ExperimentConfig, config_hash
 from .evaluate import check_gates, table_from_records, timing_summary
 from .provenance import display_path, provenance
@@ -330,9 +332,32 @@ def write_outputs(out_dir: Path, records: list[dict], configs: list[ExperimentCo
                 if figure is not None:
                     written["plots"].append(figure)
         views = collect_views()
-    write_text_atomic(_report_markdown(records, config_map, gate_failures, prov, run_notes, views),
-                      out_dir / "report.md")
+    markdown = _report_markdown(records, config_map, gate_failures, prov, run_notes, views)
+    write_text_atomic(markdown, out_dir / "report.md")
+    if plots:
+        write_text_atomic(_html_report(out_dir, markdown, records, config_map), out_dir / "report.html")
+        written["html"] = out_dir / "report.html"
     return written
+
+
+def _html_report(out_dir: Path, markdown: str, records: list[dict], config_map: dict) -> str:
+    """report.html, with one replay page of the report's trials (the first of each trajectory)
+    embedded where meshcat is installed."""
+    from .html_report import report_html
+    from .replay import MISSING_VIEWER, ReplayError, replay_page, select_records
+
+    configs = {h: ExperimentConfig.model_validate(c) for h, c in config_map.items()}
+    chosen = [(r, configs[r["config_hash"]]) for r in select_records(records)
+              if r.get("config_hash") in configs]
+    replay, note = None, "No trial has a motion log (recording.motion_hz: 0)."
+    if chosen:
+        try:
+            replay = replay_page(chosen)
+        except ImportError:
+            note = MISSING_VIEWER
+        except (ReplayError, WbmpcError) as err:
+            note = f"No replay: {err}"
+    return report_html(out_dir, markdown, replay, note)
 
 
 def rebuild_report(out_dir: Path, command: list[str] | None = None, plots: bool = True,
