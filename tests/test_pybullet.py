@@ -383,3 +383,8 @@ def test_pybullets_own_prints_do_not_reach_the_console(tmp_path):
     assert "ok (obstacles" in result.stdout
     for noise in ("pybullet build time", "b3Warning", "No inertial data"):
         assert noise not in result.stdout + result.stderr
+    verbose = subprocess.run([sys.executable, "-m", "wbmpc.cli", "--verbose", "validate",
+                              str(configs_dir() / "obstacles.yaml")],
+                             capture_output=True, text=True, cwd=root)
+    assert verbose.returncode == 0 and "ok (obstacles" in verbose.stdout
+    assert "pybullet build time" in verbose.stdout + verbose.stderr  # --verbose shows it

@@ -170,12 +170,17 @@ def _executor(executor: str, workers: int, scheduler: str | None, gui: bool = Fa
 
 @click.group()
 @click.version_option(package_name="wbmpc")
-def main() -> None:
+@click.option("--verbose", is_flag=True,
+              help="Show the physics engines' own console output too (PyBullet's build time and "
+                   "URDF importer warnings), in this process and its workers.")
+def main(verbose: bool) -> None:
     """Whole-body kinematic MPC of mobile manipulators: batch evaluation (Pankert & Hutter).
 
     Start with `wbmpc evaluate` (the bundled paper experiment), `wbmpc solvers` (the QP
     backends usable here) or `wbmpc validate CONFIG`.
     """
+    if verbose:
+        os.environ["WBMPC_VERBOSE"] = "1"
 
 
 _run_options = [

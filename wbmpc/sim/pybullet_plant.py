@@ -38,7 +38,11 @@ def _native_output_silenced(fd: int):
     PyBullet's C code prints its build time to stderr when its module loads and "No inertial
     data for link ..." to stdout for every link without one while it loads a URDF, between the
     tool's own lines. Python's streams are flushed first, C's stdio buffers before the
-    descriptor is restored (else they would print at exit)."""
+    descriptor is restored (else they would print at exit). ``wbmpc --verbose`` (the
+    environment variable ``WBMPC_VERBOSE``) keeps them."""
+    if os.environ.get("WBMPC_VERBOSE"):  # wbmpc --verbose: the engine's lines are wanted
+        yield
+        return
     sys.stdout.flush()
     sys.stderr.flush()
     try:
