@@ -736,3 +736,13 @@ def test_a_scanned_box_measures_as_the_box_to_half_a_voxel_and_its_gradient_is_t
     cos = np.einsum("ij,ij->i", gradient[near_face], normal[near_face]) / np.linalg.norm(gradient[near_face], axis=1)
     assert near_face.sum() > 100 and np.isfinite(cos).all()  # no flat cell near the surface
     assert np.median(np.degrees(np.arccos(np.clip(cos, -1, 1)))) < 5.0
+
+
+def test_the_distance_only_query_is_the_querys_distance():
+    rng = np.random.default_rng(4)
+    cloud = _box_surface_points((0.3, 0.4, 0.5), 6000, seed=4) + rng.normal(0, 0.002, (6000, 3))
+    field = DistanceField(cloud, 0.03, 0.3)
+    points = rng.uniform(-0.5, 0.5, (3000, 3))
+    np.testing.assert_array_equal(field.distances(points), field.query(points)[0])
+    np.testing.assert_allclose(field.distances(points), field.query_reference(points)[0],
+                               rtol=0, atol=1e-12)

@@ -274,6 +274,16 @@ class DistanceField:
             return distance, gradient
         return self.query_reference(points)
 
+    def distances(self, points: np.ndarray) -> np.ndarray:
+        """The distances (P,) [m] of :meth:`query` alone (no gradient: about half the work)."""
+        points = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 3))
+        if self._compiled:
+            distance = np.empty(len(points))
+            _blend_distance_kernel(self.values, self.plane_of, self.normals, self.offsets,
+                                   self.origin, self.voxel, points, distance)
+            return distance
+        return self.query_reference(points)[0]
+
     def query_reference(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`query` in numpy (what the compiled kernel is held to)."""
         points = np.asarray(points, dtype=float).reshape(-1, 3)
@@ -392,3 +402,37 @@ def _blend_kernel(values, plane_of, normals, offsets, origin, voxel, points, dis
         gradient[p, 0] = g0
         gradient[p, 1] = g1
         gradient[p, 2] = g2
+
+
+@kernel
+def _blend_distance_kernel(values, plane_of, normals, offsets, origin, voxel, points, distance):
+    """The distance of :func:`_blend_kernel` alone, the same operations in the same order."""
+    nx, ny, nz = values.shape
+    for p in range(points.shape[0]):
+        x0, x1, x2 = points[p, 0], points[p, 1], points[p, 2]
+        ux = (x0 - origin[0]) / voxel
+        uy = (x1 - origin[1]) / voxel
+        uz = (x2 - origin[2]) / voxel
+        bx, by, bz = int(np.floor(ux)), int(np.floor(uy)), int(np.floor(uz))
+        if bx < 0 or by < 0 or bz < 0 or bx >= nx - 1 or by >= ny - 1 or bz >= nz - 1:
+            distance[p] = np.inf
+            continue
+        fx, fy, fz = ux - bx, uy - by, uz - bz
+        total = 0.0
+        for i in range(2):
+            wx = fx if i else 1.0 - fx
+            for j in range(2):
+                wy = fy if j else 1.0 - fy
+                for k in range(2):
+                    wz = fz if k else 1.0 - fz
+                    cx, cy, cz = bx + i, by + j, bz + k
+                    cell = plane_of[cx, cy, cz]
+                    if cell >= 0:
+                        along = (normals[cell, 0] * x0 + normals[cell, 1] * x1
+                                 + normals[cell, 2] * x2) - offsets[cell]
+                        sign = 1.0 if along >= 0 else -1.0
+                        value = sign * along - voxel / 2
+                    else:
+                        value = values[cx, cy, cz]
+                    total += wx * wy * wz * value
+        distance[p] = total

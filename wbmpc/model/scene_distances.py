@@ -251,7 +251,7 @@ class SceneDistances:
                 continue
             if obstacle.kind == "field":
                 local = (flat - self._obstacle_centre[b]) @ self._obstacle_R[b]
-                distance = obstacle.field.query(local)[0]
+                distance = obstacle.field.distances(local)
             else:
                 distance = point_to_shape(obstacle, self._obstacle_R[b], self._obstacle_centre[b],
                                            flat)
@@ -280,9 +280,10 @@ class SceneDistances:
             slot = self._joint_slot[a]
             joint_R, joint_t = self._joint_frames()
             points = self._surface_in_joint[a] @ joint_R[slot].T + joint_t[slot]
-            d, normal = self._field_spheres(b, points, np.zeros(len(points)))
-            i = int(np.argmin(d))
-            return float(d[i]), points[i], points[i] - d[i] * normal[i], normal[i]
+            R, c = self._obstacle_R[b], self._obstacle_centre[b]
+            i = int(np.argmin(self.obstacles[b].field.distances((points - c) @ R)))
+            d, normal = self._field_spheres(b, points[i:i + 1], np.zeros(1))  # its gradient
+            return float(d[0]), points[i], points[i] - d[0] * normal[0], normal[0]
         R, t = self._object_transform(a)
         return self._query(a, b, R, t)
 
