@@ -280,7 +280,11 @@ def _trial_scene(record: dict, config: ExperimentConfig, robot: Robot) -> tuple[
     viz = MeshcatVisualizer(model, None, geom)
     viz.initViewer(viewer=vis)
     viz.loadViewerModel(rootNodeName="robot", visual_color=[0.75, 0.75, 0.8, 1.0])
-    scene = build_scene(config, robot, states[0])
+    try:
+        scene = build_scene(config, robot, states[0])
+    except (WbmpcError, ValueError, OSError, ImportError):  # a cloud or mesh file gone since
+        from ..model.obstacles import Scene
+        scene = Scene()
     obstacles = _draw_obstacles(vis, scene) if scene else []
     path_ref, _ = reference.sample(np.linspace(0.0, reference.t_end, 600))
     vis["wbmpc/reference"].set_object(g.Line(g.PointsGeometry(path_ref.T.astype(np.float32)),
