@@ -37,11 +37,6 @@ def _plant(robot, profile: HardwareProfile, seed: int = 0, step_us: int = 1000, 
     return HardwarePlant(inner, robot, profile, seed)
 
 
-def _q0(robot):
-    return robot.configuration(arm=robot.named_arm_configuration("spray_forward")) \
-        if hasattr(robot, "named_arm_configuration") else robot.initial_configuration()
-
-
 # --------------------------------------------------------------------------- servo
 @pytest.mark.parametrize("delay_s, bandwidth_hz", [(0.006, 5.0), (0.0, 20.0), (0.012, 0.0)])
 def test_a_constant_rate_lags_by_the_dead_time_and_the_time_constant(mabi, delay_s, bandwidth_hz):
@@ -90,21 +85,19 @@ def test_an_encoder_offset_moves_the_believed_tool_by_the_lever_times_the_offset
     displaced by r e, r the tool's distance from that axis."""
     profile = HardwareProfile(calibration=CalibrationModel(joint_offset_rad=0.002))
     plant = _plant(mabi, profile, seed=3)
-    x_true = plant.reset(mabi.configuration(arm=[0.3, -2.16, -2.02, 0.0, 1.04, 0.0])
-                         if hasattr(mabi, "configuration") else mabi.initial_configuration())
+    x_true = plant.reset(mabi.configuration(arm=[0.3, -2.16, -2.02, 0.0, 1.04, 0.0]))
     x_meas = plant.measured_state()
     np.testing.assert_allclose(x_meas[7:] - x_true[7:], plant.joint_offsets, atol=1e-15)
     only_first = x_true.copy()
     only_first[7] += plant.joint_offsets[0]
     tool_true = mabi.end_effector_placement(x_true).translation
     tool_believed = mabi.end_effector_placement(only_first).translation
-    axis_point = mabi.model.joints[mabi.model.getJointId("SH_ROT")]
     pin.forwardKinematics(mabi.model, mabi.data, x_true)
     shoulder = mabi.data.oMi[mabi.model.getJointId("SH_ROT")]
     axis = shoulder.rotation[:, 2]
     radial = tool_true - shoulder.translation
     lever = np.linalg.norm(radial - axis * (axis @ radial))
-    assert axis_point is not None and lever > 0.5
+    assert lever > 0.5
     e = plant.joint_offsets[0]
     assert np.linalg.norm(tool_believed - tool_true) == pytest.approx(lever * abs(e), rel=1e-3)
 

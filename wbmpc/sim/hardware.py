@@ -300,6 +300,7 @@ class HardwarePlant:
         inner: The plant it wraps; ``profile``: the sources; ``kinematics``: a
             :class:`TrueKinematics` (``calibration``) or the robot.
         joint_offsets: (n_arm,) encoder zero offsets [rad] (0 without ``calibration``).
+        encoder_step: An encoder count [rad] (0: continuous readings).
         base_scale: (v, omega) factors of the wheels' radius, track and slip errors.
     """
 
@@ -326,7 +327,7 @@ class HardwarePlant:
             sample = CalibrationSample(profile.calibration, n, _stream(seed, "calibration"))
             self.joint_offsets = sample.joint_offsets
             self.kinematics = TrueKinematics(robot, sample)
-        self.count = 2 * math.pi / 2 ** profile.encoders.bits if profile.encoders is not None else 0.0
+        self.encoder_step = 2 * math.pi / 2 ** profile.encoders.bits if profile.encoders is not None else 0.0
         self.stiffness = profile.compliance.per_joint(n) if profile.compliance is not None else None
         model = robot.model
         self._arm_v = np.array([model.joints[model.getJointId(j)].idx_v for j in robot.spec.arm_joints])
@@ -386,8 +387,8 @@ class HardwarePlant:
         zero offsets and counts."""
         x = np.array(self.inner.measured_state(), dtype=float)
         x[7:] += self.joint_offsets
-        if self.count:
-            x[7:] = np.round(x[7:] / self.count) * self.count
+        if self.encoder_step:
+            x[7:] = np.round(x[7:] / self.encoder_step) * self.encoder_step
         self._last_measurement = x
         return x
 
