@@ -230,19 +230,21 @@ def test_the_bundled_profile_gives_every_source_and_the_sources_are_independent(
 
 # --------------------------------------------------------------------------- the budget
 def test_budget_shares_and_the_root_sum_square_follow_their_definitions():
-    cases = budget_cases(("servo", "localisation"))
-    assert [c.name for c in cases] == ["ideal", "only servo", "only localisation", "all",
-                                       "without servo", "without localisation"]
-    mu = {"ideal": 0.003, "only servo": 0.004, "only localisation": 0.008, "all": 0.0087,
-          "without servo": 0.0085, "without localisation": 0.0041}
+    cases = budget_cases(("servo", "localisation", "base"))
+    assert [c.name for c in cases] == ["ideal", "only servo", "only base", "only localisation",
+                                       "all", "without servo", "without base", "without localisation"]
+    assert [c.name for c in budget_cases(("servo", "base"))] == ["ideal", "only servo", "only base", "all"]
+    mu = {"ideal": 0.003, "only servo": 0.004, "only localisation": 0.008, "only base": 0.003,
+          "all": 0.0087, "without servo": 0.0085, "without localisation": 0.0041,
+          "without base": 0.0087}
     points = [SweepPoint(i, f"c.p{i:04d}", {}, {}, None) for i in range(len(cases))]
     rows = [{"config": p.name, "trajectory": "t", "status": "ok", "mu_pos_m": mu[c.name] + d,
              "mu_rot_deg": 10 * mu[c.name]} for c, p in zip(cases, points) for d in (-1e-4, 1e-4)]
     frame, shares = budget_tables(cases, points, pd.DataFrame(rows))
-    assert len(frame) == 6
+    assert len(frame) == 8
     assert frame.set_index("case").loc["only servo", "mu_pos_m"] == pytest.approx(0.004)
     shares = shares.set_index("source")
-    c_servo, c_loc = 0.004 ** 2 - 0.003 ** 2, 0.008 ** 2 - 0.003 ** 2
+    c_servo, c_loc = 0.004 ** 2 - 0.003 ** 2, 0.008 ** 2 - 0.003 ** 2  # base: 0
     assert shares.loc["servo", "share_pos"] == pytest.approx(c_servo / (c_servo + c_loc))
     assert shares.loc["localisation", "rss_pos_m"] == pytest.approx(math.sqrt(0.003 ** 2 + c_servo + c_loc))
     assert shares.loc["servo", "removal_gain_pos_m"] == pytest.approx(0.0087 - 0.0085)
@@ -261,13 +263,16 @@ def test_budget_runs_every_case_and_writes_its_report(tmp_path):
     run = _cli("budget", path, "--sim", "kinematic", "--out", out, "--workers", "2")
     assert run.returncode == 0, run.stderr
     table = pd.read_csv(out / "budget.csv")
-    assert list(table["case"]) == ["ideal", "only compliance", "only localisation", "all",
-                                   "without compliance", "without localisation"]
+    assert list(table["case"]) == ["ideal", "only compliance", "only localisation", "all"]
     assert (table["not_ok"] == 0).all()
     ideal = table.set_index("case").loc["ideal", "mu_pos_m"]
     assert table.set_index("case").loc["only localisation", "mu_pos_m"] > ideal
     shares = pd.read_csv(out / "shares.csv")
     assert set(shares["source"]) == {"compliance", "localisation"}
+    # with two sources "all but one" is the other alone: its removal gain from that case
+    loc = shares.set_index("source").loc["localisation"]
+    only_compliance = table.set_index("case").loc["only compliance", "mu_pos_m"]
+    assert loc["removal_gain_pos_m"] == pytest.approx(loc["all_pos_m"] - only_compliance)
     assert shares["share_pos"].sum() == pytest.approx(1.0)
     assert (out / "plots" / "budget.png").stat().st_size > 10_000
     report = (out / "budget.md").read_text()

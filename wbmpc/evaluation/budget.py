@@ -1,7 +1,7 @@
 """The error budget: how much of the tracking error each hardware error source causes.
 
 ``wbmpc budget CONFIG`` runs the config's trials (its trajectories, seeds and solvers) in
-``2 S + 2`` cases of its ``hardware:`` section's S sources, as points of one sweep
+``2 S + 2`` cases of its ``hardware:`` section's S sources (4 for two), as points of one sweep
 (:mod:`wbmpc.evaluation.sweep`: the executors, crash isolation and ``--resume`` are the sweep's):
 
 - ``ideal``: no source (the plant alone);
@@ -59,12 +59,15 @@ class BudgetCase:
 
 
 def budget_cases(sources: tuple[str, ...]) -> list[BudgetCase]:
-    """The ``2 S + 2`` cases of S sources (in :data:`~wbmpc.sim.hardware.SOURCES` order)."""
+    """The ``2 S + 2`` cases of S sources (in :data:`~wbmpc.sim.hardware.SOURCES` order; with
+    one source ``ideal`` and ``only``, with two no ``without`` cases: those are the ``only``
+    ones)."""
     sources = tuple(s for s in SOURCES if s in sources)
     cases = [BudgetCase("ideal", "ideal", None, ())]
     cases += [BudgetCase(f"only {s}", "only", s, (s,)) for s in sources]
-    cases.append(BudgetCase("all", "all", None, sources))
     if len(sources) > 1:
+        cases.append(BudgetCase("all", "all", None, sources))
+    if len(sources) > 2:  # with two sources, all but one is the other alone: not run twice
         cases += [BudgetCase(f"without {s}", "without", s, tuple(x for x in sources if x != s))
                   for s in sources]
     return cases
@@ -124,9 +127,11 @@ def budget_tables(cases: list[BudgetCase], points: list[SweepPoint], table: pd.D
                      "trials": len(group), "not_ok": int((group["status"] != "ok").sum())})
     frame = pd.DataFrame(rows, columns=_CASE_COLUMNS)
     shares = []
+    sets = {frozenset(c.sources): c.name for c in cases}  # a case by its sources
+    every = frozenset(s for c in cases for s in c.sources)
     for trajectory, group in frame.groupby("trajectory", sort=False):
         get = {r["case"]: r for r in group.to_dict("records")}
-        ideal, everything = get.get("ideal"), get.get("all")
+        ideal, everything = get.get("ideal"), get.get(sets.get(every, "all"))
         if ideal is None:
             continue
         contributions = {}
@@ -140,7 +145,7 @@ def budget_tables(cases: list[BudgetCase], points: list[SweepPoint], table: pd.D
         rss_pos = float(np.sqrt(ideal["mu_pos_m"] ** 2 + total_pos))
         rss_rot = float(np.sqrt(ideal["mu_rot_deg"] ** 2 + total_rot))
         for source, (c_pos, c_rot) in contributions.items():
-            without = get.get(f"without {source}")
+            without = get.get(sets.get(every - {source}, f"without {source}"))
             shares.append({
                 "trajectory": trajectory, "source": source,
                 "alone_pos_m": get[f"only {source}"]["mu_pos_m"],
