@@ -41,6 +41,29 @@ def test_nested_aliases_are_refused_before_anything_walks_their_expansion(tmp_pa
                      r"more than \d+: refused", result.stderr), result.stderr
 
 
+def test_the_refusal_needs_neither_the_batch_tool_nor_a_walk_of_the_expansion(tmp_path):
+    """The alias budget is counted on the composed graph (each node once) before anything walks
+    the expansion, and `validate` refuses the file before it imports the batch tool's runners
+    and reports (pandas): the refusal costs the library's import alone."""
+    from wbmpc.evaluation.yaml_loader import _expanded_values
+
+    lines = ["name: laughs", 'a: &a ["x","x","x","x","x","x","x","x","x","x"]']
+    for previous, name in zip("abcdef", "bcdefg"):
+        lines.append(f"{name}: &{name} [" + ",".join([f"*{previous}"] * 10) + "]")
+    text = "\n".join(lines) + "\n"
+    node = yaml.compose(text)
+    # the root, "laughs", then a (10 scalars and itself: 11), b (10 a's and itself: 111), ...
+    assert _expanded_values(node, 10**9) == 1 + 1 + sum(int("1" * k) for k in range(2, 9))
+    assert _expanded_values(node, 1000) == 1001  # counting stops past the limit
+    path = tmp_path / "laughs.yaml"
+    path.write_text(text + "trajectories: [{name: t, line: {start: [0, 0, 0], end: [0, -0.1, 0]}}]\n")
+    probe = ("import sys\nfrom wbmpc.cli import main\n"
+             f"try:\n    main(['validate', {str(path)!r}])\nexcept SystemExit as exit:\n"
+             "    print(exit.code, 'pandas' in sys.modules)\n")
+    result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT)
+    assert result.stdout.split() == ["2", "False"], (result.stdout, result.stderr)
+
+
 def test_aliases_within_reason_are_read(tmp_path):
     text = ("name: anchors\n"
             "trajectories:\n"

@@ -20,26 +20,36 @@ from pathlib import Path
 import click
 
 from .errors import ConfigError, OutputBusyError, OutputError, WbmpcError
-from .evaluation.baseline import diff_tables, read_table, tolerances_beside
-from .evaluation.bench import bench_table, run_benchmarks
-from .evaluation.ci_outputs import write_ci_outputs
-from .evaluation.config import RegressionConfig
 from .evaluation.config_checks import validate_config_file
-from .evaluation.evaluate import SIGNAL_EXIT_CODES
-from .evaluation.evaluate import compare as run_compare
-from .evaluation.evaluate import evaluate as run_evaluation
-from .evaluation.evaluate import (EvaluationResult, on_sigterm, outcome, run_notes,
-                                  table_from_records, write_compare_outputs)
-from .evaluation.executors import DaskExecutor, LocalExecutor
 from .evaluation.provenance import display_path, machine_description, provenance
-from .evaluation.record_store import OutputFolderLock, write_text_atomic
-from .evaluation.report import rebuild_report, write_outputs
-from .evaluation.trial_tasks import make_tasks
 from .evaluation.wording import counted
 from .evaluation.yaml_loader import load_config_file
 from .resources import default_config_path
 from .sim import PLANT_NAMES
 from .solvers import check_solver, registered_solvers, solver_entry
+
+
+def _load_batch_tool() -> None:
+    """Import the batch tool's runners, records and reports (pandas and all) into this module:
+    on the way into a command, so that ``--help`` and the refusal of a file that does not
+    load (``validate`` reads every file first) cost the library's import alone."""
+    if "run_evaluation" in globals():
+        return
+    from .evaluation.baseline import diff_tables, read_table, tolerances_beside
+    from .evaluation.bench import bench_table, run_benchmarks
+    from .evaluation.ci_outputs import write_ci_outputs
+    from .evaluation.config import RegressionConfig
+    from .evaluation.evaluate import SIGNAL_EXIT_CODES
+    from .evaluation.evaluate import compare as run_compare
+    from .evaluation.evaluate import evaluate as run_evaluation
+    from .evaluation.evaluate import (EvaluationResult, on_sigterm, outcome, run_notes,
+                                      table_from_records, write_compare_outputs)
+    from .evaluation.executors import DaskExecutor, LocalExecutor
+    from .evaluation.record_store import OutputFolderLock, write_text_atomic
+    from .evaluation.report import rebuild_report, write_outputs
+    from .evaluation.trial_tasks import make_tasks
+    globals().update({name: value for name, value in locals().items()})
+
 
 EXIT_OK, EXIT_GATE, EXIT_INPUT, EXIT_TRIALS, EXIT_OUTPUT = 0, 1, 2, 3, 4
 
@@ -181,6 +191,8 @@ def main(verbose: bool) -> None:
     """
     if verbose:
         os.environ["WBMPC_VERBOSE"] = "1"
+    if click.get_current_context().invoked_subcommand != "validate":
+        _load_batch_tool()  # validate loads it once its files have loaded
 
 
 _run_options = [
@@ -334,6 +346,7 @@ def validate(configs):
     from .evaluation.sweep_points import count_points, expand
 
     loaded, problems = _load_all(configs), []
+    _load_batch_tool()
     for cf in loaded:
         if cf.config.sweep is not None:
             try:

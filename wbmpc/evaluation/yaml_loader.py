@@ -103,6 +103,36 @@ def _distinct_nodes(root) -> int:
     return len(seen)
 
 
+def _expanded_values(root, limit: int) -> int | None:
+    """How many values the document has with its aliases expanded (each node's count is
+    computed once: linear in the distinct nodes), or None for a node that contains itself
+    (the positions' walk reports where). Stops counting beyond ``limit``."""
+    size: dict[int, int] = {}
+    on_path: set[int] = set()
+    stack = [(root, False)]
+    while stack:
+        node, children_done = stack.pop()
+        key = id(node)
+        if children_done:
+            on_path.discard(key)
+            children = ([v for pair in node.value for v in pair[1:]]
+                        if isinstance(node, yaml.MappingNode) else
+                        node.value if isinstance(node, yaml.SequenceNode) else [])
+            size[key] = min(limit + 1, 1 + sum(size[id(c)] for c in children))
+            continue
+        if key in size:
+            continue
+        if key in on_path:
+            return None
+        on_path.add(key)
+        stack.append((node, True))
+        if isinstance(node, yaml.MappingNode):
+            stack.extend((pair[1], False) for pair in node.value if id(pair[1]) not in size)
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend((item, False) for item in node.value if id(item) not in size)
+    return size[id(root)]
+
+
 def _node_positions(node, path=(), out=None, keys=None, mappings=None, ancestors=frozenset(),
                     budget=None):
     """Positions of every value node, of every mapping key (``keys``), and the mapping paths.
@@ -239,6 +269,9 @@ def load_config_file(path: str | Path) -> ConfigFile:
                             f"the top level must be a mapping, not {type(raw).__name__}")])
     distinct = _distinct_nodes(node)
     try:
+        expanded = _expanded_values(node, distinct + ALIAS_EXPANSION_BUDGET)
+        if expanded is not None and expanded > distinct + ALIAS_EXPANSION_BUDGET:
+            raise _TooLarge()  # before any walk of the expansion
         values, keys, mappings = _node_positions(node, budget=[distinct + ALIAS_EXPANSION_BUDGET])
     except _TooLarge:
         raise ConfigError([(f"{path}:1:1: (yaml)",
