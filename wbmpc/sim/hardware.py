@@ -32,9 +32,9 @@ the same way in every engine:
   (:class:`~wbmpc.sim.estimator.StateEstimator`): noise, drift per distance travelled
   (planar, heading and vertical), a random walk, latency and frame rate.
 
-Every source draws from its own seeded stream (``(seed, source)``), so a source's samples are
-the same whether it acts alone or with the others: the budget's cases differ by the sources
-only.
+Every source draws from its own seeded stream (``(seed, source)``; the camera's is its
+estimator's own ``seed``), so a source's samples are the same whether it acts alone or with the
+others: the budget's cases differ by the sources only.
 """
 
 from __future__ import annotations
