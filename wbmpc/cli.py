@@ -15,11 +15,13 @@ import json
 import os
 import signal
 import sys
+from importlib import import_module
 from pathlib import Path
 
 import click
 
 from .errors import ConfigError, OutputBusyError, OutputError, WbmpcError
+from .evaluation.config import RegressionConfig
 from .evaluation.config_checks import validate_config_file
 from .evaluation.provenance import display_path, machine_description, provenance
 from .evaluation.wording import counted
@@ -29,26 +31,37 @@ from .sim import PLANT_NAMES
 from .solvers import check_solver, registered_solvers, solver_entry
 
 
-def _load_batch_tool() -> None:
-    """Import the batch tool's runners, records and reports (pandas and all) into this module:
-    on the way into a command, so that ``--help`` and the refusal of a file that does not
-    load (``validate`` reads every file first) cost the library's import alone."""
-    if "run_evaluation" in globals():
-        return
-    from .evaluation.baseline import diff_tables, read_table, tolerances_beside
-    from .evaluation.bench import bench_table, run_benchmarks
-    from .evaluation.ci_outputs import write_ci_outputs
-    from .evaluation.config import RegressionConfig
+def _lazy(module: str, name: str):
+    """``wbmpc.evaluation.<module>.<name>``, imported at its first call: the batch tool's
+    runners, records and reports (pandas and all) load on the way into a command, so that
+    ``--help`` and the refusal of a file that does not load cost the library's import alone."""
+    def call(*args, **kwargs):
+        return getattr(import_module(f"wbmpc.evaluation.{module}"), name)(*args, **kwargs)
+    call.__name__ = name
+    return call
+
+
+diff_tables, read_table = _lazy("baseline", "diff_tables"), _lazy("baseline", "read_table")
+tolerances_beside = _lazy("baseline", "tolerances_beside")
+bench_table, run_benchmarks = _lazy("bench", "bench_table"), _lazy("bench", "run_benchmarks")
+write_ci_outputs = _lazy("ci_outputs", "write_ci_outputs")
+run_compare, run_evaluation = _lazy("evaluate", "compare"), _lazy("evaluate", "evaluate")
+EvaluationResult, outcome = _lazy("evaluate", "EvaluationResult"), _lazy("evaluate", "outcome")
+on_sigterm, run_notes = _lazy("evaluate", "on_sigterm"), _lazy("evaluate", "run_notes")
+table_from_records = _lazy("evaluate", "table_from_records")
+write_compare_outputs = _lazy("evaluate", "write_compare_outputs")
+DaskExecutor, LocalExecutor = _lazy("executors", "DaskExecutor"), _lazy("executors", "LocalExecutor")
+OutputFolderLock = _lazy("record_store", "OutputFolderLock")
+write_text_atomic = _lazy("record_store", "write_text_atomic")
+rebuild_report, write_outputs = _lazy("report", "rebuild_report"), _lazy("report", "write_outputs")
+make_tasks = _lazy("trial_tasks", "make_tasks")
+
+
+def _signal_exit_code(interrupted: str) -> int:
+    """The exit code of a run interrupted by ``interrupted`` (130 SIGINT, 143 SIGTERM)."""
     from .evaluation.evaluate import SIGNAL_EXIT_CODES
-    from .evaluation.evaluate import compare as run_compare
-    from .evaluation.evaluate import evaluate as run_evaluation
-    from .evaluation.evaluate import (EvaluationResult, on_sigterm, outcome, run_notes,
-                                      table_from_records, write_compare_outputs)
-    from .evaluation.executors import DaskExecutor, LocalExecutor
-    from .evaluation.record_store import OutputFolderLock, write_text_atomic
-    from .evaluation.report import rebuild_report, write_outputs
-    from .evaluation.trial_tasks import make_tasks
-    globals().update({name: value for name, value in locals().items()})
+
+    return SIGNAL_EXIT_CODES.get(interrupted, 130)
 
 
 EXIT_OK, EXIT_GATE, EXIT_INPUT, EXIT_TRIALS, EXIT_OUTPUT = 0, 1, 2, 3, 4
@@ -191,8 +204,6 @@ def main(verbose: bool) -> None:
     """
     if verbose:
         os.environ["WBMPC_VERBOSE"] = "1"
-    if click.get_current_context().invoked_subcommand != "validate":
-        _load_batch_tool()  # validate loads it once its files have loaded
 
 
 _run_options = [
@@ -346,7 +357,6 @@ def validate(configs):
     from .evaluation.sweep_points import count_points, expand
 
     loaded, problems = _load_all(configs), []
-    _load_batch_tool()
     for cf in loaded:
         if cf.config.sweep is not None:
             try:
@@ -551,7 +561,7 @@ def compare(configs, solver_list, sim, out_dir, workers, resume, executor, sched
     for note in run_notes(result):
         click.echo(note, err=True)
     if result.interrupted:
-        sys.exit(SIGNAL_EXIT_CODES.get(result.interrupted, 130))
+        sys.exit(_signal_exit_code(result.interrupted))
     if (~summary["usable"].astype(bool)).any() or (summary["failed_trials"] > 0).any():
         sys.exit(EXIT_TRIALS)
 
@@ -635,6 +645,20 @@ def _model_check(cf, solvers, sim):
     return check
 
 
+def _exit_if_interrupted_or_failed(result) -> None:
+    """A sweep's or budget's exit: 130 / 143 when interrupted, 3 naming every failed trial."""
+    from .evaluation.sweep import FAILED_STATUSES
+
+    if result.evaluation.interrupted:
+        sys.exit(_signal_exit_code(result.evaluation.interrupted))
+    failed = [r for r in result.records if r.get("status") in FAILED_STATUSES]
+    for r in failed:
+        click.echo(f"trial {r['status']}: {r['config']}/{r['trajectory']}/{r['solver']}"
+                   f"/seed {r['seed']}", err=True)
+    if failed:
+        sys.exit(EXIT_TRIALS)
+
+
 @main.command()
 @click.argument("config", type=click.Path(path_type=Path))
 @click.option("--set", "set_options", multiple=True, metavar="PATH=V1,V2,...",
@@ -672,7 +696,7 @@ def sweep(config, set_options, solvers, sim, out_dir, workers, resume, executor,
     codes: 0 done, 1 no point is feasible, 2 bad input (nothing run), 3 some trials errored or
     crashed, 4 an output could not be written, 130 / 143 interrupted (--resume continues).
     """
-    from .evaluation.sweep import FAILED_STATUSES, run_sweep
+    from .evaluation.sweep import run_sweep
     from .evaluation.sweep_points import expand
     from .evaluation.sweep_report import write_sweep_outputs
 
@@ -723,14 +747,7 @@ def sweep(config, set_options, solvers, sim, out_dir, workers, resume, executor,
                + (f", {out_dir / 'best.yaml'}" if result.best is not None else ""))
     for note in run_notes(result.evaluation) + result.notes:
         click.echo(note, err=True)
-    if result.evaluation.interrupted:
-        sys.exit(SIGNAL_EXIT_CODES.get(result.evaluation.interrupted, 130))
-    failed = [r for r in result.records if r.get("status") in FAILED_STATUSES]
-    for r in failed:
-        click.echo(f"trial {r['status']}: {r['config']}/{r['trajectory']}/{r['solver']}"
-                   f"/seed {r['seed']}", err=True)
-    if failed:
-        sys.exit(EXIT_TRIALS)
+    _exit_if_interrupted_or_failed(result)
     if result.best is None:
         click.echo("no point is feasible: " + (", ".join(sweep_config.constraints) or
                                                "every point has failed trials"), err=True)
@@ -765,7 +782,7 @@ def budget(config, seeds, solvers, sim, out_dir, workers, resume, executor, sche
     from .evaluation.budget import (budget_points, budget_sweep, budget_tables,
                                     check_budget_config, top_sources, write_budget_outputs)
     from .evaluation.builders import build_robot, resolve_hardware
-    from .evaluation.sweep import FAILED_STATUSES, run_sweep
+    from .evaluation.sweep import run_sweep
 
     prov = provenance()
     solvers = list(solvers) or None
@@ -805,14 +822,7 @@ def budget(config, seeds, solvers, sim, out_dir, workers, resume, executor, sche
     click.echo(f"wrote {written['budget']}, {written['report']}")
     for note in run_notes(result.evaluation):
         click.echo(note, err=True)
-    if result.evaluation.interrupted:
-        sys.exit(SIGNAL_EXIT_CODES.get(result.evaluation.interrupted, 130))
-    failed = [r for r in result.records if r.get("status") in FAILED_STATUSES]
-    for r in failed:
-        click.echo(f"trial {r['status']}: {r['config']}/{r['trajectory']}/{r['solver']}"
-                   f"/seed {r['seed']}", err=True)
-    if failed:
-        sys.exit(EXIT_TRIALS)
+    _exit_if_interrupted_or_failed(result)
 
 
 @main.command()

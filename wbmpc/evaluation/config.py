@@ -20,8 +20,7 @@ from .sweep_config import SweepConfig
 from ..costs.paper import (BASE_COLLISION_DELTA, BASE_COLLISION_MARGIN, BASE_COLLISION_SIGMA,
                            PAPER_DELTA, PAPER_WEIGHTS)
 from ..sim import PLANT_NAMES
-from ..sim.hardware import (SOURCES, BaseDriveModel, CalibrationModel, ComplianceModel,
-                            EncoderModel, LocalisationModel, ServoModel)
+from ..sim.hardware import SOURCES, HardwareSections
 from ..strict_model import StrictModel
 from ..tasks.trajectories import APPROACH_TIME, LINE_SPEED, RAMP_TIME, SETTLE_TIME, TAIL_TIME
 
@@ -231,7 +230,7 @@ class SimulationConfig(StrictModel):
 HardwareSource = Literal[SOURCES]
 
 
-class HardwareConfig(StrictModel):
+class HardwareConfig(HardwareSections):
     """The real robot's error sources in the plant (:mod:`wbmpc.sim.hardware`,
     docs/hardware.md): a profile, the sources switched on, and field-wise overrides."""
 
@@ -241,12 +240,6 @@ class HardwareConfig(StrictModel):
     sources: tuple[HardwareSource, ...] | None = Field(
         None, description="the sources switched on (default: every source the profile and the "
                           "sections below give; [] is the ideal plant)")
-    servo: ServoModel | None = None
-    encoders: EncoderModel | None = None
-    calibration: CalibrationModel | None = None
-    compliance: ComplianceModel | None = None
-    base: BaseDriveModel | None = None
-    localisation: LocalisationModel | None = None
 
     @field_validator("sources")
     @classmethod

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..jit import is_compiled, kernel
+from ..jit import inline_helper, is_compiled, kernel
 
 __all__ = ["DistanceField", "load_point_cloud", "POINT_CLOUD_SUFFIXES", "MISSING_PLY", "MAX_GRID_VOXELS",
            "field_padding", "grid_shape", "occupied_voxels", "finest_voxel"]
@@ -349,6 +349,19 @@ def _local_planes(points: np.ndarray, centres: np.ndarray) -> tuple[np.ndarray, 
     return normals, np.einsum("ij,ij->i", normals, mean), mean
 
 
+@inline_helper
+def _node_function(values, plane_of, normals, offsets, voxel, cx, cy, cz, x0, x1, x2):
+    """``(d_i(x), grad d_i)`` of node (cx, cy, cz) at x: its plane's distance on x's side less
+    half a voxel, or its constant (zero gradient)."""
+    cell = plane_of[cx, cy, cz]
+    if cell < 0:
+        return values[cx, cy, cz], 0.0, 0.0, 0.0
+    n0, n1, n2 = normals[cell, 0], normals[cell, 1], normals[cell, 2]
+    along = (n0 * x0 + n1 * x1 + n2 * x2) - offsets[cell]
+    sign = 1.0 if along >= 0 else -1.0
+    return sign * along - voxel / 2, sign * n0, sign * n1, sign * n2
+
+
 @kernel
 def _blend_kernel(values, plane_of, normals, offsets, origin, voxel, points, distance, gradient):
     """:meth:`DistanceField.query_reference` per point: the trilinear blend of the nodes'
@@ -380,19 +393,8 @@ def _blend_kernel(values, plane_of, normals, offsets, origin, voxel, points, dis
                 for k in range(2):
                     wz = fz if k else 1.0 - fz
                     sz = 1.0 if k else -1.0
-                    cx, cy, cz = bx + i, by + j, bz + k
-                    cell = plane_of[cx, cy, cz]
-                    n0 = 0.0
-                    n1 = 0.0
-                    n2 = 0.0
-                    if cell >= 0:  # the plane's distance at x, on x's side of it
-                        n0, n1, n2 = normals[cell, 0], normals[cell, 1], normals[cell, 2]
-                        along = (n0 * x0 + n1 * x1 + n2 * x2) - offsets[cell]
-                        sign = 1.0 if along >= 0 else -1.0
-                        value = sign * along - voxel / 2
-                        n0, n1, n2 = sign * n0, sign * n1, sign * n2
-                    else:
-                        value = values[cx, cy, cz]
+                    value, n0, n1, n2 = _node_function(values, plane_of, normals, offsets, voxel,
+                                                       bx + i, by + j, bz + k, x0, x1, x2)
                     weight = wx * wy * wz
                     total += weight * value
                     g0 += weight * n0 + sx * wy * wz * value / voxel
@@ -425,14 +427,7 @@ def _blend_distance_kernel(values, plane_of, normals, offsets, origin, voxel, po
                 wy = fy if j else 1.0 - fy
                 for k in range(2):
                     wz = fz if k else 1.0 - fz
-                    cx, cy, cz = bx + i, by + j, bz + k
-                    cell = plane_of[cx, cy, cz]
-                    if cell >= 0:
-                        along = (normals[cell, 0] * x0 + normals[cell, 1] * x1
-                                 + normals[cell, 2] * x2) - offsets[cell]
-                        sign = 1.0 if along >= 0 else -1.0
-                        value = sign * along - voxel / 2
-                    else:
-                        value = values[cx, cy, cz]
+                    value = _node_function(values, plane_of, normals, offsets, voxel,
+                                           bx + i, by + j, bz + k, x0, x1, x2)[0]
                     total += wx * wy * wz * value
         distance[p] = total

@@ -52,24 +52,10 @@ def resolve_robot_spec_path(robot: str | Path, relative_to: Path | None = None) 
 
 
 def _read_spec(path: Path) -> RobotSpec:
-    import yaml
-    from pydantic import ValidationError
-
+    from ..strict_model import model_from_yaml
     from .robot_spec import RobotSpec
 
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise RobotModelError(f"{path}: malformed YAML: {err}") from err
-    if not isinstance(raw, dict):
-        raise RobotModelError(f"{path}: a robot spec must be a mapping")
-    try:
-        return RobotSpec.model_validate(raw)
-    except ValidationError as err:
-        lines = [
-            f"{path}: {'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in err.errors()
-        ]
-        raise RobotModelError("\n".join(lines)) from err
+    return model_from_yaml(path, RobotSpec, RobotModelError, "a robot spec")
 
 
 def _build_urdf_model(urdf_path: Path, root_joint: pin.JointModel | None) -> pin.Model:

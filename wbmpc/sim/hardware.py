@@ -49,13 +49,14 @@ from pydantic import Field
 
 from ..errors import WbmpcError
 from ..model.robot import Robot
-from ..strict_model import StrictModel
+from ..strict_model import StrictModel, model_from_yaml
 from .estimator import NoiseProfile, StateEstimator
 from .plant import PlantSample
 
 __all__ = ["SOURCES", "ServoModel", "EncoderModel", "CalibrationModel", "ComplianceModel",
-           "BaseDriveModel", "LocalisationModel", "HardwareProfile", "CalibrationSample",
-           "TrueKinematics", "HardwarePlant", "AnchoredReference", "load_hardware_profile"]
+           "BaseDriveModel", "LocalisationModel", "HardwareSections", "HardwareProfile",
+           "CalibrationSample", "TrueKinematics", "HardwarePlant", "AnchoredReference",
+           "load_hardware_profile"]
 
 #: The error sources, in the order reports list them.
 SOURCES = ("servo", "encoders", "calibration", "compliance", "base", "localisation")
@@ -144,17 +145,23 @@ class LocalisationModel(StrictModel):
                             rate_hz=self.rate_hz)
 
 
-class HardwareProfile(StrictModel):
-    """The error sources of one robot (a section left out is an ideal part)."""
+class HardwareSections(StrictModel):
+    """One section per error source (:data:`SOURCES`; a section left out is an ideal part):
+    what a profile file and a config's ``hardware:`` section share."""
 
-    name: str = "custom"
-    description: str = ""
     servo: ServoModel | None = None
     encoders: EncoderModel | None = None
     calibration: CalibrationModel | None = None
     compliance: ComplianceModel | None = None
     base: BaseDriveModel | None = None
     localisation: LocalisationModel | None = None
+
+
+class HardwareProfile(HardwareSections):
+    """The error sources of one robot."""
+
+    name: str = "custom"
+    description: str = ""
 
     @property
     def sources(self) -> tuple[str, ...]:
@@ -172,22 +179,10 @@ def load_hardware_profile(path: Path) -> HardwareProfile:
     Raises:
         WbmpcError: the file is missing, not YAML, or not a profile (``FILE: field: problem``).
     """
-    import yaml
-    from pydantic import ValidationError
-
     try:
-        raw = yaml.safe_load(Path(path).read_text())
+        return model_from_yaml(path, HardwareProfile, WbmpcError, "a hardware profile")
     except OSError as err:
         raise WbmpcError(f"{path}: cannot read the hardware profile: {err.strerror}") from err
-    except yaml.YAMLError as err:
-        raise WbmpcError(f"{path}: malformed YAML: {err}") from err
-    if not isinstance(raw, dict):
-        raise WbmpcError(f"{path}: a hardware profile must be a mapping of its sources")
-    try:
-        return HardwareProfile.model_validate(raw)
-    except ValidationError as err:
-        raise WbmpcError("\n".join(f"{path}: {'.'.join(str(p) for p in e['loc'])}: {e['msg']}"
-                                   for e in err.errors())) from err
 
 
 def _stream(seed: int, source: str) -> np.random.Generator:
